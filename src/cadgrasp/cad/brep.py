@@ -1,0 +1,158 @@
+"""B-rep queries that return plain numpy arrays: mass properties, tessellation, faces and UV evaluation."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from OCP.BRep import BRep_Tool
+from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.BRepGProp import BRepGProp, BRepGProp_Face
+from OCP.BRepMesh import BRepMesh_IncrementalMesh
+from OCP.BRepTools import BRepTools
+from OCP.GeomAbs import GeomAbs_Plane
+from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
+from OCP.GProp import GProp_GProps
+from OCP.IntTools import IntTools_FClass2d
+from OCP.TopAbs import TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED
+from OCP.TopExp import TopExp
+from OCP.TopLoc import TopLoc_Location
+from OCP.TopoDS import TopoDS
+from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as TopTools_IndexedMapOfShape
+
+
+@dataclass
+class MassProperties:
+    volume: float                 # mm^3
+    centre_of_mass: np.ndarray    # (3,) mm
+    inertia_per_density: np.ndarray  # (3, 3) mm^5, about the centre of mass; x density = mass * mm^2
+    area: float                   # mm^2, total face area
+
+
+def mass_properties(shape) -> MassProperties:
+    volume_props = GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape, volume_props)
+    volume = volume_props.Mass()
+    com = volume_props.CentreOfMass()
+    matrix = volume_props.MatrixOfInertia()
+    inertia = np.array([[matrix.Value(i, j) for j in (1, 2, 3)] for i in (1, 2, 3)])
+    if volume < 0:  # a solid stored inside out: same body, reversed signs
+        volume, inertia = -volume, -inertia
+    surface_props = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(shape, surface_props)
+    return MassProperties(volume=float(volume), centre_of_mass=np.array([com.X(), com.Y(), com.Z()]),
+                          inertia_per_density=inertia, area=float(surface_props.Mass()))
+
+
+def faces_of(shape) -> list:
+    """The unique faces of a shape, in the deterministic order of OpenCASCADE's indexed map."""
+    face_map = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, face_map)
+    return [TopoDS.Face(face_map.FindKey(i)) for i in range(1, face_map.Extent() + 1)]
+
+
+def tessellate(shape, faces: list, linear_deflection: float, angular_deflection: float):
+    """Triangles of every face, wound so that normals point out of the material.
+
+    Returns vertices (V, 3) mm, triangles (T, 3) int, and the face index of each triangle (T,).
+    """
+    BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, True)
+    vertex_blocks, triangle_blocks, face_blocks = [], [], []
+    offset = 0
+    for index, face in enumerate(faces):
+        location = TopLoc_Location()
+        poly = BRep_Tool.Triangulation_s(face, location)
+        if poly is None:
+            continue
+        trsf = location.Transformation()
+        nodes = np.empty((poly.NbNodes(), 3))
+        for i in range(poly.NbNodes()):
+            p = poly.Node(i + 1).Transformed(trsf)
+            nodes[i] = (p.X(), p.Y(), p.Z())
+        tris = np.empty((poly.NbTriangles(), 3), dtype=np.int64)
+        for i in range(poly.NbTriangles()):
+            tris[i] = poly.Triangle(i + 1).Get()
+        tris -= 1
+        if face.Orientation() == TopAbs_REVERSED:
+            tris = tris[:, ::-1]
+        vertex_blocks.append(nodes)
+        triangle_blocks.append(tris + offset)
+        face_blocks.append(np.full(len(tris), index, dtype=np.int64))
+        offset += len(nodes)
+    if not triangle_blocks:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.vstack(vertex_blocks), np.vstack(triangle_blocks), np.concatenate(face_blocks)
+
+
+@dataclass
+class FaceGeometry:
+    """What sampling needs to know of one face, with no OCP type in it."""
+
+    index: int
+    is_plane: bool
+    uv_bounds: tuple          # (u0, u1, v0, v1)
+    plane_origin: np.ndarray | None = None  # plane faces: point at (u, v) = (0, 0)
+    plane_u: np.ndarray | None = None       # plane faces: unit vector of +u
+    plane_v: np.ndarray | None = None       # plane faces: unit vector of +v
+    plane_normal: np.ndarray | None = None  # plane faces: outward unit normal
+
+
+class FaceEvaluator:
+    """Evaluates points and outward normals of the faces of one shape at UV parameters."""
+
+    def __init__(self, faces: list):
+        self._faces = faces
+        self._classifiers: dict[int, IntTools_FClass2d] = {}
+
+    def geometry(self, index: int) -> FaceGeometry:
+        face = self._faces[index]
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+        adaptor = BRepAdaptor_Surface(face, True)
+        geometry = FaceGeometry(index=index, is_plane=adaptor.GetType() == GeomAbs_Plane,
+                                uv_bounds=(u0, u1, v0, v1))
+        if geometry.is_plane:
+            position = adaptor.Plane().Position()
+            trsf = adaptor.Trsf()
+            to_np = lambda d: np.array([d.X(), d.Y(), d.Z()])  # noqa: E731
+            origin = position.Location().Transformed(trsf)
+            x_dir = position.XDirection().Transformed(trsf)
+            y_dir = position.YDirection().Transformed(trsf)
+            normal = position.Direction().Transformed(trsf)
+            sign = -1.0 if face.Orientation() == TopAbs_REVERSED else 1.0
+            geometry.plane_origin = to_np(origin)
+            geometry.plane_u, geometry.plane_v = to_np(x_dir), to_np(y_dir)
+            geometry.plane_normal = sign * to_np(normal)
+        return geometry
+
+    def inside(self, index: int, uv: np.ndarray) -> np.ndarray:
+        """True where a UV point lies inside the face's trimmed boundary (holes excluded)."""
+        classifier = self._classifiers.get(index)
+        if classifier is None:
+            classifier = self._classifiers[index] = IntTools_FClass2d(self._faces[index], 1e-7)
+        return np.fromiter((classifier.Perform(gp_Pnt2d(u, v)) == TopAbs_IN for u, v in uv),
+                           dtype=bool, count=len(uv))
+
+    def points_normals(self, index: int, uv: np.ndarray):
+        """Exact surface points (K, 3) and outward unit normals (K, 3) at UV parameters."""
+        evaluator = BRepGProp_Face(self._faces[index])
+        points = np.empty((len(uv), 3))
+        normals = np.empty((len(uv), 3))
+        p, n = gp_Pnt(), gp_Vec()
+        for k, (u, v) in enumerate(uv):
+            evaluator.Normal(u, v, p, n)
+            points[k] = (p.X(), p.Y(), p.Z())
+            normals[k] = (n.X(), n.Y(), n.Z())
+        length = np.linalg.norm(normals, axis=1)
+        ok = length > 1e-12
+        normals[ok] /= length[ok, None]
+        return points, normals, ok
+
+    def iso_lengths(self, index: int, n: int = 9):
+        """Mean 3D lengths (mm) of the u and v iso-lines across the face's UV box."""
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(self._faces[index])
+        us, vs = np.linspace(u0, u1, n), np.linspace(v0, v1, n)
+        uu, vv = np.meshgrid(us, vs, indexing="ij")
+        pts, _, _ = self.points_normals(index, np.column_stack([uu.ravel(), vv.ravel()]))
+        grid = pts.reshape(len(us), len(vs), 3)
+        along_u = np.linalg.norm(np.diff(grid, axis=0), axis=2).sum(axis=0).mean()
+        along_v = np.linalg.norm(np.diff(grid, axis=1), axis=2).sum(axis=1).mean()
+        return float(along_u), float(along_v)

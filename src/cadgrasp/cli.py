@@ -1,0 +1,49 @@
+"""The ``cadgrasp`` command. Errors a user can fix print one line and exit 2; see the README."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from . import __version__
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, CadGraspError
+
+SUBCOMMANDS = ["plan", "tools"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
+    parser = argparse.ArgumentParser(prog="cadgrasp", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"cadgrasp {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"cadgrasp.commands.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except CadGraspError as error:
+        print(f"cadgrasp: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except (ValueError, FileNotFoundError, PermissionError, IsADirectoryError) as error:
+        # Raised by option validation and output paths: the user's to fix, not a bug.
+        print(f"cadgrasp: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("cadgrasp: interrupted", file=sys.stderr)
+        return 130
+    except Exception as error:  # noqa: BLE001 - last resort: one line, not a traceback
+        if args.debug or os.environ.get("CADGRASP_DEBUG"):
+            raise
+        print(f"cadgrasp: internal error: {type(error).__name__}: {error} (rerun with --debug)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

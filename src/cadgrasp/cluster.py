@@ -1,0 +1,77 @@
+"""Stage 4, cluster: keep one grasp per group of near-identical grasps.
+
+Two-stage DBSCAN as in the thesis: first the approach directions by angle, then, inside each
+direction cluster, the positions. ``min_samples`` is 1, so a lone valid grasp is its own cluster
+and is never dropped as noise. The best grasp of each cluster (highest score, then lowest torque,
+then lowest index) represents it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .grasps import GraspSet
+
+
+def _dbscan_labels(values: np.ndarray, eps: float) -> np.ndarray:
+    from sklearn.cluster import DBSCAN  # imported here: it costs about a second
+
+    if len(values) == 1:
+        return np.zeros(1, dtype=np.int64)
+    return DBSCAN(eps=eps, min_samples=1).fit(values).labels_
+
+
+def two_stage_labels(directions: np.ndarray, positions: np.ndarray, angle_deg: float, eps_mm: float):
+    """Cluster label of each grasp; labels are numbered in order of first appearance."""
+    if len(directions) == 0:
+        return np.zeros(0, dtype=np.int64)
+    # Euclidean distance between unit vectors is 2 sin(angle / 2); identical directions are merged
+    # first so that a large plane's thousand equal normals cost one point.
+    chord = 2.0 * np.sin(np.radians(angle_deg) / 2.0)
+    unique, inverse = np.unique(np.round(directions, 9), axis=0, return_inverse=True)
+    direction_label = _dbscan_labels(unique, chord)[inverse.ravel()]
+    labels = np.empty(len(directions), dtype=np.int64)
+    next_label = 0
+    for d in np.unique(direction_label):
+        members = np.flatnonzero(direction_label == d)
+        sub = _dbscan_labels(positions[members], eps_mm)
+        labels[members] = sub + next_label
+        next_label += sub.max() + 1
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank_of = np.argsort(np.argsort(first))
+    return rank_of[inverse.ravel()]
+
+
+def best_per_cluster(grasps: GraspSet, labels: np.ndarray) -> np.ndarray:
+    """Index of the best grasp of each cluster."""
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.lexsort((np.arange(len(grasps)), grasps.torque_nm, -grasps.score))
+    _, first = np.unique(labels[order], return_index=True)
+    return np.sort(order[first])
+
+
+def cluster_dbscan(grasps: GraspSet, angle_deg: float, eps_mm: float) -> GraspSet:
+    labels = two_stage_labels(grasps.approach, grasps.positions, angle_deg, eps_mm)
+    return grasps.take(best_per_cluster(grasps, labels))
+
+
+def thin_by_distance(grasps: GraspSet, min_distance_mm: float) -> GraspSet:
+    """The thesis's f5: walk grasps best first and keep one only if no kept grasp is within
+    ``min_distance_mm`` of it (same approach direction within 10 degrees)."""
+    if len(grasps) == 0:
+        return grasps
+    from scipy.spatial import cKDTree
+
+    order = np.lexsort((np.arange(len(grasps)), grasps.torque_nm, -grasps.score))
+    tree = cKDTree(grasps.positions)
+    taken = np.zeros(len(grasps), dtype=bool)
+    blocked = np.zeros(len(grasps), dtype=bool)
+    cos_limit = np.cos(np.radians(10.0))
+    for i in order:
+        if blocked[i]:
+            continue
+        taken[i] = True
+        near = np.asarray(tree.query_ball_point(grasps.positions[i], min_distance_mm), dtype=np.int64)
+        same_way = grasps.approach[near] @ grasps.approach[i] >= cos_limit
+        blocked[near[same_way]] = True
+    return grasps.take(np.flatnonzero(taken))

@@ -1,0 +1,42 @@
+"""Options shared by the subcommands that load a part and plan grasps."""
+from __future__ import annotations
+
+import argparse
+
+from ..physics import DEFAULT_ACCELERATION, DEFAULT_SAFETY_FACTOR
+from ..planners.base import PlanOptions
+
+
+def add_part_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("part")
+    group.add_argument("--density", type=float, help="material density in g/cm^3 (default 7.85, steel)")
+    group.add_argument("--material", help="material name instead of --density (steel, aluminium, abs, ...)")
+    group.add_argument("--unit", help="the unit the file's numbers are really in, when its header is wrong "
+                                      "(mm, cm, m, inch, foot)")
+    group.add_argument("--allow-assembly", action="store_true",
+                       help="treat a STEP assembly as one rigid body instead of refusing it")
+
+
+def add_plan_options(parser: argparse.ArgumentParser) -> None:
+    add_part_options(parser)
+    group = parser.add_argument_group("planning")
+    group.add_argument("--tools", help="tool file (one tool or a list, native or thesis format) or a folder "
+                                       "of them; default: the built-in catalogue")
+    group.add_argument("--spacing", type=float, help="surface sample spacing in mm (default: part diagonal "
+                                                     "/ 60, clamped to 1..5 mm)")
+    group.add_argument("--resolution", type=float, default=1.0, help="height-map cell size in mm (default 1)")
+    group.add_argument("--safety", type=float, default=DEFAULT_SAFETY_FACTOR,
+                       help=f"force safety factor S (default {DEFAULT_SAFETY_FACTOR})")
+    group.add_argument("--accel", type=float, default=DEFAULT_ACCELERATION,
+                       help=f"lift acceleration in m/s^2 (default {DEFAULT_ACCELERATION})")
+    group.add_argument("--no-cluster", action="store_true", help="export every valid sample, unclustered")
+
+
+def part_kwargs(args) -> dict:
+    return {"density": args.density, "material": args.material, "unit": args.unit,
+            "allow_assembly": args.allow_assembly}
+
+
+def plan_options(args) -> PlanOptions:
+    return PlanOptions(resolution_mm=args.resolution, safety_factor=args.safety, acceleration=args.accel,
+                       cluster=not args.no_cluster)

@@ -1,0 +1,57 @@
+"""``cadgrasp plan PART.step``: grasps for every tool, written as one JSON file."""
+from __future__ import annotations
+
+import os
+import sys
+
+from .common import add_plan_options, part_kwargs, plan_options
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("plan", help="plan grasps for one STEP part and write them as JSON")
+    parser.add_argument("part", help="STEP file (.step / .stp)")
+    parser.add_argument("-o", "--output", help="output JSON (default: PART_grasps.json beside the part)")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_plan_options(parser)
+    parser.set_defaults(run=run)
+
+
+def default_output(part_path: str) -> str:
+    stem, _ = os.path.splitext(part_path)
+    return stem + "_grasps.json"
+
+
+def run(args) -> int:
+    from ..export import to_document, write_json
+    from ..pipeline import plan
+    from ..tools import load_tools
+
+    tools = load_tools(args.tools)
+    output = args.output or default_output(args.part)
+    result = plan(args.part, tools, spacing=args.spacing, options=plan_options(args), **part_kwargs(args))
+    document = to_document(result)
+    write_json(document, output)
+    if not args.quiet:
+        print_summary(result, output)
+    return 0
+
+
+def print_summary(result, output: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    part = result.part
+    console = Console(file=sys.stdout, highlight=False)
+    for warning in part.warnings:
+        console.print(f"warning: {warning}")
+    size = " x ".join(f"{v:.1f}" for v in part.extent)
+    console.print(f"{part.path}: {size} mm, {part.mass:.1f} g, {len(result.samples)} samples "
+                  f"at {result.samples.spacing:.2f} mm")
+    table = Table("tool", "family", "grasps", "best score", "best torque N*m", "rejected (samples)")
+    for grasp_set in result.grasp_sets:
+        rejected = ", ".join(f"{k} {v}" for k, v in sorted(grasp_set.rejected.items()) if v)
+        best = (f"{grasp_set.score[0]:.3f}", f"{grasp_set.torque_nm[0]:.4f}") if len(grasp_set) else ("-", "-")
+        table.add_row(grasp_set.tool.name, grasp_set.tool.family, str(len(grasp_set)), *best, rejected)
+    console.print(table)
+    timing = ", ".join(f"{k} {v:.2f} s" for k, v in result.timings.items())
+    console.print(f"wrote {output} ({timing})")

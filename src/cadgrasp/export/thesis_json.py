@@ -1,0 +1,138 @@
+"""The grasp file: the thesis's schema (appendix 1) plus what a cell needs, in documented units.
+
+Kept from the thesis so existing consumers work: cad_file_path, export_time, meta (mass g,
+centre_of_mass mm, matrix_of_inertia g*mm^2, descriptions.units), point_sets.tool_K.specifications
+and point_sets.tool_K.points.point_J with position, quaternion and max_torque (g*mm).
+Added: schema_version, part and run information, per set the tool name, family and counts, per
+point the normal, score and its parts, rank and family-specific fields.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from importlib import resources
+
+import numpy as np
+
+from .. import __version__
+from ..physics import NM_TO_GMM, required_force_n
+
+SCHEMA_VERSION = "1.0"
+
+UNITS = {"length": "mm", "mass": "g", "torque": "g*mm", "force": "N", "inertia": "g*mm^2",
+         "angle": "deg", "acceleration": "m/s^2", "density": "g/cm^3", "area": "mm^2"}
+
+
+def _xyz(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _number(value):
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _point(grasp_set, k: int, rank: int) -> dict:
+    point = {
+        "position": _xyz(grasp_set.positions[k]),
+        "quaternion": dict(zip("xyzw", map(float, grasp_set.quaternions[k]))),
+        "max_torque": float(grasp_set.torque_nm[k] * NM_TO_GMM),
+        "rank": rank,
+        "normal": _xyz(grasp_set.approach[k]),
+        "score": float(grasp_set.score[k]),
+        "score_parts": {name: _number(values[k]) for name, values in sorted(grasp_set.score_parts.items())},
+        "face_id": int(grasp_set.face[k]),
+    }
+    for name, values in sorted(grasp_set.extras.items()):
+        value = values[k]
+        point[name] = _xyz(value) if np.ndim(value) == 1 and len(value) == 3 else _number(value)
+    return point
+
+
+def to_document(result, selection: dict | None = None) -> dict:
+    part, options = result.part, result.options
+    point_sets = {}
+    for i, grasp_set in enumerate(result.grasp_sets):
+        tool = grasp_set.tool
+        point_sets[f"tool_{i}"] = {
+            "tool_name": tool.name,
+            "family": tool.family,
+            "specifications": tool.thesis_specifications(),
+            "tool": tool.model_dump(mode="json"),
+            "n_samples": int(grasp_set.n_samples),
+            "n_points": len(grasp_set),
+            "rejected": dict(sorted(grasp_set.rejected.items())),
+            "points": {f"point_{j}": _point(grasp_set, j, j) for j in range(len(grasp_set))},
+        }
+    document = {
+        "schema_version": SCHEMA_VERSION,
+        "generator": f"cadgrasp {__version__}",
+        "cad_file_path": part.path,
+        "export_time": time.strftime("%a %b %d %H:%M:%S %Y", time.localtime()),
+        "meta": {
+            "mass": float(part.mass),
+            "centre_of_mass": [float(c) for c in part.centre_of_mass],
+            "matrix_of_inertia": [[float(c) for c in row] for row in part.inertia],
+            "volume": float(part.volume),
+            "surface_area": float(part.area),
+            "density": float(part.density),
+            "bounding_box": {"min": _xyz(part.mesh.bounds[0]), "max": _xyz(part.mesh.bounds[1])},
+            "file_unit": part.file_unit,
+            "n_solids": int(part.n_solids),
+            "warnings": list(part.warnings),
+            "descriptions": {
+                "units": UNITS,
+                "coordinate_frame": "step_file_origin",
+                "tool_origin": "step_file_origin",
+                "position": "Global coordinate using step file coordinate space: the tool's contact point "
+                            "(vacuum tools) or the midpoint between the two contacts (grippers).",
+                "normal": "Pointing towards the approach direction: unit vector from the part toward the tool "
+                          "(the tool's +Z axis).",
+                "quaternion": "(x, y, z, w), rotates the tool frame into the part frame; tool +Z is the "
+                              "normal, so a grasp on a face whose outward normal is +Z has the identity "
+                              "(suction) or a rotation about Z only.",
+                "max_torque": "Peel torque m * g * lever at this grasp, g*mm (gram-force times mm).",
+                "score": "0..1, higher is better; see score_parts and the README.",
+            },
+            "run": {
+                "sample_spacing": float(result.samples.spacing),
+                "n_samples": len(result.samples),
+                "height_map_resolution": options.resolution_mm,
+                "safety_factor": options.safety_factor,
+                "acceleration": options.acceleration,
+                "required_force": required_force_n(part.mass, options.acceleration, options.safety_factor),
+                "margin_cap": options.margin_cap_mm,
+                "clustered": options.cluster,
+                "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
+            },
+        },
+        "point_sets": point_sets,
+    }
+    if selection is not None:
+        document["tool_selection"] = selection
+    return document
+
+
+def load_schema() -> dict:
+    return json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(encoding="utf-8"))
+
+
+def write_json(document: dict, path: str) -> str:
+    """Write atomically: a reader never sees a half-written file, a failure leaves none behind."""
+    directory = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"output folder does not exist: {directory}")
+    fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=".json", dir=directory)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            json.dump(document, handle, indent=1, allow_nan=False)
+            handle.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

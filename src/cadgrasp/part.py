@@ -1,0 +1,104 @@
+"""Stage 1, load part: a STEP file becomes a Part (mesh, mass properties, face ids), all in mm and g."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from .errors import InputError
+
+#: Densities in g/cm^3 for ``--material``.
+MATERIALS = {
+    "steel": 7.85, "stainless": 8.00, "aluminium": 2.70, "aluminum": 2.70, "cast_iron": 7.20,
+    "brass": 8.50, "copper": 8.96, "titanium": 4.43, "abs": 1.05, "pla": 1.24, "nylon": 1.15,
+    "pom": 1.41, "wood": 0.70,
+}
+DEFAULT_DENSITY = MATERIALS["steel"]
+#: Tessellation tolerances: chord height (mm) and angle (rad). Height maps see the mesh, so the
+#: chord height bounds how far a curved surface's height can be off (well under any cup's d_p).
+DEFAULT_LINEAR_DEFLECTION = 0.05
+DEFAULT_ANGULAR_DEFLECTION = 0.25
+_LARGEST_PLAUSIBLE_PART_MM = 5000.0
+
+
+@dataclass
+class Part:
+    """A rigid part in the STEP file's frame. Lengths mm, mass g, inertia g*mm^2 about the centre of mass."""
+
+    path: str
+    mesh: trimesh.Trimesh
+    triangle_face: np.ndarray   # (T,) B-rep face index of each mesh triangle
+    density: float              # g/cm^3
+    volume: float               # mm^3
+    area: float                 # mm^2
+    mass: float                 # g
+    centre_of_mass: np.ndarray  # (3,) mm
+    inertia: np.ndarray         # (3, 3) g*mm^2 about the centre of mass, axes of the STEP frame
+    file_unit: str
+    n_solids: int
+    brep: object = field(repr=False)  # cad.BRepHandle: opaque outside the cad subpackage
+    warnings: list = field(default_factory=list)
+
+    @property
+    def mass_kg(self) -> float:
+        return self.mass / 1000.0
+
+    @property
+    def extent(self) -> np.ndarray:
+        return self.mesh.bounds[1] - self.mesh.bounds[0]
+
+
+def resolve_density(density: float | None, material: str | None) -> float:
+    if density is not None and material is not None:
+        raise InputError("give --density or --material, not both")
+    if material is not None:
+        key = material.lower().replace("-", "_").replace(" ", "_")
+        if key not in MATERIALS:
+            raise InputError(f"unknown material {material!r}; known: {', '.join(sorted(MATERIALS))}")
+        return MATERIALS[key]
+    if density is None:
+        return DEFAULT_DENSITY
+    if not np.isfinite(density) or density <= 0:
+        raise InputError(f"density must be a positive number of g/cm^3, got {density}")
+    return float(density)
+
+
+def load_part(path: str | os.PathLike, density: float | None = None, material: str | None = None,
+              unit: str | None = None, allow_assembly: bool = False,
+              linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
+              angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> Part:
+    """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable."""
+    from .cad.handle import open_step  # OCP is imported only when a part is loaded
+
+    path = os.fspath(path)
+    rho = resolve_density(density, material)
+    try:
+        handle = open_step(path, unit_override=unit, allow_assembly=allow_assembly)
+    except InputError as error:
+        error.subject = error.subject or path
+        raise
+    props = handle.mass_properties()
+    if props.volume <= 1e-9:
+        raise InputError("has solids with no volume", subject=path)
+    vertices, triangles, triangle_face = handle.tessellate(linear_deflection, angular_deflection)
+    if len(triangles) == 0:
+        raise InputError("could not be tessellated", subject=path)
+    mesh = trimesh.Trimesh(vertices, triangles, process=True, validate=False)
+    # process=True merges duplicate vertices but keeps triangle order, so face ids still line up.
+    if len(mesh.faces) != len(triangle_face):
+        mesh = trimesh.Trimesh(vertices, triangles, process=False)
+    if mesh.volume < 0:  # a solid stored inside out: flip so normals point out of the material
+        mesh.invert()
+
+    rho_g_per_mm3 = rho / 1000.0
+    part = Part(path=path, mesh=mesh, triangle_face=triangle_face, density=rho,
+                volume=props.volume, area=props.area, mass=props.volume * rho_g_per_mm3,
+                centre_of_mass=props.centre_of_mass, inertia=props.inertia_per_density * rho_g_per_mm3,
+                file_unit=handle.file_unit, n_solids=handle.n_solids, brep=handle)
+    if float(part.extent.max()) > _LARGEST_PLAUSIBLE_PART_MM:
+        part.warnings.append(
+            f"part is {part.extent.max():.0f} mm long; if the file's unit ({handle.file_unit}) is wrong, "
+            "pass --unit with the unit its numbers are really in")
+    return part

@@ -1,0 +1,75 @@
+"""The pipeline: load part -> sample surface -> evaluate per tool -> cluster -> rank.
+
+Shared by the Python API, the CLI and batch runs; exporting is left to the caller.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from . import cluster, rank
+from .grasps import GraspSet
+from .part import Part, load_part
+from .planners import PLANNERS
+from .planners.base import PlanContext, PlanOptions
+from .raycast import RayCaster
+from .sampling import SurfaceSamples, sample_surface
+from .tools import ToolSpec, load_tools
+
+
+@dataclass
+class PlanResult:
+    part: Part
+    samples: SurfaceSamples
+    grasp_sets: list[GraspSet]   # one per tool, in the order the tools were given
+    options: PlanOptions
+    timings: dict = field(default_factory=dict)  # seconds per stage
+
+
+def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
+              options: PlanOptions | None = None) -> PlanResult:
+    options = (options or PlanOptions()).validate()
+    timings = {}
+    t0 = time.perf_counter()
+    samples = sample_surface(part, spacing)
+    timings["sample"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
+    by_family: dict[str, list[int]] = {}
+    for i, tool in enumerate(tools):
+        by_family.setdefault(tool.family, []).append(i)
+    candidates: list[GraspSet | None] = [None] * len(tools)
+    for family, members in by_family.items():
+        planner, _ = PLANNERS[family]
+        for i, grasp_set in zip(members, planner(ctx, [tools[i] for i in members])):
+            candidates[i] = grasp_set
+    timings["evaluate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    eps = options.position_eps_mm or 1.5 * samples.spacing
+    final = []
+    for tool, grasp_set in zip(tools, candidates):
+        if options.cluster:
+            _, clustering = PLANNERS[tool.family]
+            if clustering == "dbscan":
+                grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
+            else:
+                grasp_set = cluster.thin_by_distance(grasp_set, max(eps, tool.footprint_radius_mm()))
+        final.append(rank.rank(grasp_set))
+    timings["cluster_rank"] = time.perf_counter() - t0
+    return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings)
+
+
+def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,
+         **load_options) -> PlanResult:
+    """Plan grasps for a STEP file. ``tools``: a list of ToolSpec, a tool file/folder path, or None
+    for the built-in catalogue. ``load_options`` go to ``load_part`` (density, material, unit...)."""
+    if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
+        tools = load_tools(tools)
+    t0 = time.perf_counter()
+    part = load_part(path, **load_options)
+    load_time = time.perf_counter() - t0
+    result = plan_part(part, list(tools), spacing=spacing, options=options)
+    result.timings = {"load": load_time, **result.timings}
+    return result

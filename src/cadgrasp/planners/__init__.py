@@ -1,0 +1,13 @@
+"""Planners by family: ``plan(ctx, tools) -> [GraspSet]`` (candidates, before clustering) and how
+the pipeline thins each family's candidates ("dbscan" or "thin"). A new family adds one line here."""
+from __future__ import annotations
+
+from . import suction
+
+PLANNERS = {
+    "suction": (suction.plan, "dbscan"),
+}
+
+
+def register(family: str, plan, clustering: str = "dbscan") -> None:
+    PLANNERS[family] = (plan, clustering)

@@ -1,0 +1,50 @@
+"""What every planner receives: the part, its surface samples, a ray caster and the options."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics import DEFAULT_ACCELERATION, DEFAULT_SAFETY_FACTOR
+from ..part import Part
+from ..raycast import RayCaster
+from ..sampling import SurfaceSamples
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Planner options; every length in mm.
+
+    resolution_mm: height-map cell size. A feature wider than one cell is always seen.
+    margin_cap_mm: positional margins are measured up to this far (and the score saturates there).
+    safety_factor: holding force must reach S x m (g + a).
+    acceleration: vertical acceleration a of the lift, m/s^2.
+    normal_angle_deg / position_eps_mm: the two DBSCAN radii (position default: 1.5 x sample spacing).
+    """
+
+    resolution_mm: float = 1.0
+    margin_cap_mm: float = 5.0
+    safety_factor: float = DEFAULT_SAFETY_FACTOR
+    acceleration: float = DEFAULT_ACCELERATION
+    normal_angle_deg: float = 10.0
+    position_eps_mm: float | None = None
+    cluster: bool = True
+
+    def validate(self) -> "PlanOptions":
+        for name in ("resolution_mm", "margin_cap_mm", "safety_factor", "normal_angle_deg"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a positive number, got {value}")
+        if not np.isfinite(self.acceleration) or self.acceleration < 0:
+            raise ValueError(f"acceleration must be >= 0 m/s^2, got {self.acceleration}")
+        if self.safety_factor < 1:
+            raise ValueError(f"safety_factor must be >= 1, got {self.safety_factor}")
+        return self
+
+
+@dataclass
+class PlanContext:
+    part: Part
+    samples: SurfaceSamples
+    caster: RayCaster
+    options: PlanOptions

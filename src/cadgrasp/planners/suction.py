@@ -1,0 +1,143 @@
+"""Suction cups: which samples a round cup of diameter D and lip compression d_p can hold.
+
+A cup centred on a sample is accepted when every height-map cell that its disk touches lies within
+d_p of the sample's tangent plane: that one test is the thesis's three filters at once (f1 flat
+enough, f2 no hole/edge under the disk since those read far below or -inf, f3 free approach since
+the rays come from outside the part and see whatever stands above first). Then the load checks
+(f4 peel torque, force with safety factor, payload).
+
+Distances instead of per-cup masks: for each sample we find the distance to the nearest "bad" cell
+(|height| > d_p). A cup of radius r fits when that distance, less the half diagonal of a cell, is
+more than r; what is left over is the grasp's positional margin. One map thus serves every cup and
+gives the margin for free.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from ..frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
+from ..grasps import GraspSet
+from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from ..physics import vacuum_force_n
+from ..tools.suction import SuctionCup
+from . import vacuum
+from .base import PlanContext
+
+_CHUNK = 1500
+_EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
+
+
+def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, penetrations):
+    """For samples on plane faces: {d_p: distance (mm) to the nearest bad cell, inf beyond reach}."""
+    h = ctx.options.resolution_mm
+    pts, nrm = ctx.samples.points, ctx.samples.normals
+    out = {dp: np.full(len(pts), np.inf) for dp in penetrations}
+    for members, normal, offset in plane_groups(pts, nrm, index):
+        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h)
+        ab = pmap.coords(pts[members])
+        own = pmap.cell_of(ab)
+        for dp in penetrations:
+            bad = ~(np.abs(pmap.heights) <= dp)
+            if not bad.any():
+                continue
+            boundary = bad & ndimage.binary_dilation(~bad, structure=_EIGHT_NEIGHBOURS)
+            cells = np.argwhere(boundary)
+            if len(cells) == 0:  # the whole lattice is bad
+                out[dp][members] = 0.0
+                continue
+            d, _ = cKDTree(pmap.cell_centres(cells)).query(ab, distance_upper_bound=reach)
+            d[bad[own[:, 0], own[:, 1]]] = 0.0
+            out[dp][members] = d
+    return out
+
+
+def _curved_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, penetrations, r_min: float):
+    """For samples on curved faces: one local map per sample (after a cheap coarse rejection)."""
+    h = ctx.options.resolution_mm
+    pts, nrm = ctx.samples.points, ctx.samples.normals
+    out = {dp: np.full(len(pts), np.inf) for dp in penetrations}
+    if len(index) == 0:
+        return out
+    offsets = disk_offsets(reach, h)
+    radii = np.hypot(offsets[:, 0], offsets[:, 1])
+    # Coarse test: cells of the smallest cup's disk only, on a coarser lattice. A bad cell there at
+    # the largest d_p rejects the sample for every cup, so the test never loses a grasp.
+    inner = max(r_min - h, 0.0)
+    coarse = disk_offsets(inner, max(h, inner / 4.0)) if inner > 0 else np.zeros((1, 2))
+    loosest = max(penetrations)
+    for start in range(0, len(index), _CHUNK):
+        chunk = index[start:start + _CHUNK]
+        rough = local_heights(ctx.caster, pts[chunk], nrm[chunk], coarse)
+        alive = np.all(np.abs(rough) <= loosest, axis=1)
+        for dp in penetrations:
+            out[dp][chunk[~alive]] = 0.0
+        chunk = chunk[alive]
+        if len(chunk) == 0:
+            continue
+        # Near cells first: a bad cell within the smallest cup's reach gives the exact distance,
+        # and most curved samples have one, so only the rest need the far ring of the map.
+        near = radii <= r_min + ctx.options.margin_cap_mm + 2 * h
+        heights = local_heights(ctx.caster, pts[chunk], nrm[chunk], offsets[near])
+        distance = {dp: np.where(~(np.abs(heights) <= dp), radii[near][None, :], np.inf).min(axis=1)
+                    for dp in penetrations}
+        # The loosest d_p has the fewest bad cells: where it found one, every stricter d_p did too.
+        far = np.flatnonzero(np.isinf(distance[loosest]))
+        if len(far) and (~near).any():
+            outer = local_heights(ctx.caster, pts[chunk[far]], nrm[chunk[far]], offsets[~near])
+            for dp in penetrations:
+                ring = np.where(~(np.abs(outer) <= dp), radii[~near][None, :], np.inf).min(axis=1)
+                distance[dp][far] = np.minimum(distance[dp][far], ring)
+        for dp in penetrations:
+            out[dp][chunk] = distance[dp]
+    return out
+
+
+def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
+    """Candidate grasps (before clustering) of every cup in ``tools``."""
+    samples, opts = ctx.samples, ctx.options
+    h = opts.resolution_mm
+    if len(samples) == 0:
+        return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
+    r_max = max(t.radius_mm for t in tools)
+    r_min = min(t.radius_mm for t in tools)
+    reach = r_max + opts.margin_cap_mm + 2 * h
+    penetrations = sorted({t.penetration_mm for t in tools})
+    all_index = np.arange(len(samples))
+    planar = _planar_bad_distance(ctx, all_index[samples.planar], reach, penetrations)
+    curved = _curved_bad_distance(ctx, all_index[~samples.planar], reach, penetrations, r_min)
+    half_diagonal = h * np.sqrt(0.5)
+
+    x_axes, _ = tangent_frames(samples.normals)
+    quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
+    results = []
+    for tool in tools:
+        dp = tool.penetration_mm
+        distance = np.where(samples.planar, planar[dp], curved[dp])
+        margin = distance - half_diagonal - tool.radius_mm
+        geometry_ok = margin > 0
+        hold = tool.rated_force_n
+        if hold is None and tool.vacuum_kpa is not None:
+            hold = float(vacuum_force_n(tool.vacuum_kpa, np.pi * tool.radius_mm ** 2))
+        checks = vacuum.load_checks(ctx, samples.points, samples.normals, hold, tool.rated_torque_nm,
+                                    tool.max_payload_kg)
+        ok = geometry_ok & checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
+        rejected = {
+            "no_flat_area": int((~geometry_ok).sum()),
+            "torque": int((geometry_ok & ~checks["torque_ok"]).sum()),
+            "force": int((geometry_ok & checks["torque_ok"] & ~checks["force_ok"]).sum()),
+            "payload": 0 if checks["payload_ok"] else int(len(samples)),
+        }
+        keep = np.flatnonzero(ok)
+        margin = np.minimum(margin, opts.margin_cap_mm)
+        scores = vacuum.score(ctx, checks, margin)
+        results.append(GraspSet(
+            tool=tool, positions=samples.points[keep], approach=samples.normals[keep],
+            quaternions=quaternions[keep], torque_nm=checks["torque_nm"][keep], score=scores[keep],
+            face=samples.face[keep],
+            score_parts={"torque_ratio": checks["torque_ratio"][keep],
+                         "force_safety_factor": checks["force_safety_factor"][keep],
+                         "margin_mm": margin[keep]},
+            rejected=rejected, n_samples=len(samples)))
+    return results

@@ -1,0 +1,78 @@
+"""Batched ray casting (Embree through trimesh) and the height maps built from it."""
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+_CHUNK = 2_000_000
+
+
+class RayCaster:
+    """First-hit and all-hit ray queries on one mesh. Distances in mm, ``inf`` where a ray misses."""
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        self.mesh = mesh
+        self._scene = None
+        try:
+            from embreex import mesh_construction, rtcore_scene
+            from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+            self._intersector = RayMeshIntersector(mesh, scale_to_box=False)
+            # First hits go to Embree directly: its hit distance is all we need, and skipping
+            # trimesh's hit-point reconstruction halves the cost.
+            self._scene = rtcore_scene.EmbreeScene()
+            mesh_construction.TriangleMesh(scene=self._scene, vertices=mesh.triangles.astype(np.float32))
+            self.engine = "embree"
+        except ImportError:  # pragma: no cover - embreex missing: correct but slow
+            self._intersector = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+            self.engine = "python"
+        centre = mesh.bounding_sphere.primitive.center if len(mesh.vertices) else np.zeros(3)
+        self.bounding_centre = np.asarray(centre, dtype=float)
+        self.bounding_radius = float(np.linalg.norm(mesh.vertices - self.bounding_centre, axis=1).max())
+
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance along each unit direction to the first triangle hit, and that triangle (-1 on miss)."""
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        directions = np.broadcast_to(np.asarray(directions, dtype=np.float64), origins.shape)
+        distance = np.full(len(origins), np.inf)
+        triangle = np.full(len(origins), -1, dtype=np.int64)
+        for start in range(0, len(origins), _CHUNK):
+            o, d = origins[start:start + _CHUNK], directions[start:start + _CHUNK]
+            if self._scene is not None:
+                hit = self._scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
+                tri = np.asarray(hit["primID"], dtype=np.int64)
+                ok = tri >= 0
+                distance[start:start + len(o)][ok] = np.asarray(hit["tfar"], dtype=np.float64)[ok]
+                triangle[start:start + len(o)][ok] = tri[ok]
+                continue
+            locations, index_ray, index_tri = self._intersector.intersects_location(o, d, multiple_hits=False)
+            if len(index_ray):
+                distance[start + index_ray] = np.einsum("ij,ij->i", locations - o[index_ray], d[index_ray])
+                triangle[start + index_ray] = index_tri
+        return distance, triangle
+
+    def all_hits(self, origins: np.ndarray, directions: np.ndarray):
+        """Every hit of every ray: (ray index, distance, triangle), sorted by ray then distance."""
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        directions = np.broadcast_to(np.asarray(directions, dtype=np.float64), origins.shape)
+        locations, index_ray, index_tri = self._intersector.intersects_location(
+            origins, np.ascontiguousarray(directions), multiple_hits=True)
+        distance = np.einsum("ij,ij->i", locations - origins[index_ray], directions[index_ray])
+        order = np.lexsort((distance, index_ray))
+        return index_ray[order], distance[order], index_tri[order]
+
+    def clearance_above(self, points: np.ndarray, axes: np.ndarray) -> np.ndarray:
+        """Distance (mm) from each point along its axis to a start point safely outside the part."""
+        return np.linalg.norm(points - self.bounding_centre, axis=1) + self.bounding_radius + 1.0
+
+
+def height_samples(caster: RayCaster, origins_on_plane: np.ndarray, axes: np.ndarray, reference: np.ndarray,
+                   start_height: np.ndarray) -> np.ndarray:
+    """Height (mm, along ``axes``) of the topmost surface above points of a plane, relative to ``reference``.
+
+    Rays start ``start_height`` above each plane point and travel down the axis; a miss gives -inf.
+    """
+    starts = origins_on_plane + axes * start_height[:, None]
+    distance, _ = caster.first_hit(starts, -axes)
+    top = start_height - distance
+    return top - reference

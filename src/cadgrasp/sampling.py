@@ -1,0 +1,92 @@
+"""Stage 2, sample surface: points on every B-rep face with the exact outward normal.
+
+Each face gets a grid in its UV parameters whose steps are ``spacing`` mm long on the surface
+(from the face's mean iso-line lengths), cell-centred, so a face of area A gets about A / spacing^2
+points. Points outside the face's trimmed boundary (holes, cut-outs) are dropped by OpenCASCADE's
+classifier. On each plane face the foot of the centre of mass is added when it lies on the face: that
+is where suction torque is least, so the best grasp is never lost between grid points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .part import Part
+
+#: Spacing bounds (mm) for the default, which is the part's bounding diagonal / 60 clamped to them.
+MIN_DEFAULT_SPACING = 1.0
+MAX_DEFAULT_SPACING = 5.0
+_MAX_GRID_PER_FACE = 250_000
+
+
+@dataclass
+class SurfaceSamples:
+    points: np.ndarray    # (N, 3) mm, on the exact surface
+    normals: np.ndarray   # (N, 3) unit, out of the material
+    face: np.ndarray      # (N,) B-rep face index
+    planar: np.ndarray    # (N,) True where the face is a plane
+    spacing: float        # mm
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def take(self, index) -> "SurfaceSamples":
+        return SurfaceSamples(self.points[index], self.normals[index], self.face[index],
+                              self.planar[index], self.spacing)
+
+
+def default_spacing(part: Part) -> float:
+    diagonal = float(np.linalg.norm(part.extent))
+    return float(np.clip(diagonal / 60.0, MIN_DEFAULT_SPACING, MAX_DEFAULT_SPACING))
+
+
+def _axis_centres(lo: float, hi: float, length_mm: float, spacing: float) -> np.ndarray:
+    count = max(1, int(round(length_mm / spacing)))
+    step = (hi - lo) / count
+    return lo + (np.arange(count) + 0.5) * step
+
+
+def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
+    """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``)."""
+    spacing = default_spacing(part) if spacing is None else float(spacing)
+    if not np.isfinite(spacing) or spacing <= 0:
+        raise ValueError(f"spacing must be positive, got {spacing}")
+    evaluator = part.brep.evaluator
+    blocks = []
+    for index in range(part.brep.n_faces):
+        geometry = evaluator.geometry(index)
+        u0, u1, v0, v1 = geometry.uv_bounds
+        if geometry.is_plane:
+            length_u, length_v = u1 - u0, v1 - v0  # a plane's parameters are lengths in mm
+        else:
+            length_u, length_v = evaluator.iso_lengths(index)
+        if length_u * length_v / spacing ** 2 > _MAX_GRID_PER_FACE:
+            scale = np.sqrt(length_u * length_v / spacing ** 2 / _MAX_GRID_PER_FACE)
+            length_u, length_v = length_u / scale, length_v / scale
+        uu, vv = np.meshgrid(_axis_centres(u0, u1, length_u, spacing),
+                             _axis_centres(v0, v1, length_v, spacing), indexing="ij")
+        uv = np.column_stack([uu.ravel(), vv.ravel()])
+        if geometry.is_plane:
+            foot = part.centre_of_mass - geometry.plane_origin
+            uv = np.vstack([uv, [[foot @ geometry.plane_u, foot @ geometry.plane_v]]])
+        uv = uv[evaluator.inside(index, uv)]
+        if len(uv) == 0:
+            continue
+        if geometry.is_plane:
+            points = (geometry.plane_origin + uv[:, :1] * geometry.plane_u + uv[:, 1:] * geometry.plane_v)
+            normals = np.broadcast_to(geometry.plane_normal, points.shape).copy()
+        else:
+            points, normals, ok = evaluator.points_normals(index, uv)
+            points, normals = points[ok], normals[ok]  # singular points (cone apex, pole) have no normal
+        blocks.append((points, normals, np.full(len(points), index), geometry.is_plane))
+    if not blocks:
+        empty = np.zeros((0, 3))
+        return SurfaceSamples(empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), spacing)
+    return SurfaceSamples(
+        points=np.vstack([b[0] for b in blocks]),
+        normals=np.vstack([b[1] for b in blocks]),
+        face=np.concatenate([b[2] for b in blocks]).astype(np.int64),
+        planar=np.concatenate([np.full(len(b[0]), b[3]) for b in blocks]),
+        spacing=spacing,
+    )

@@ -1,0 +1,49 @@
+"""Suction cup spec."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from ..physics import NM_TO_GMM
+from .base import ToolSpec
+
+
+class SuctionCup(ToolSpec):
+    """A round suction cup. ``penetration_mm`` is how far its lip compresses (the thesis's d_p)."""
+
+    family = "suction"
+    type: Literal["suction"] = "suction"
+    diameter_mm: float = Field(gt=0, le=2000)
+    penetration_mm: float = Field(gt=0, le=200)
+    rated_force_n: float | None = Field(default=None, gt=0, description="vertical holding force, N")
+    rated_torque_nm: float | None = Field(default=None, gt=0, description="peel (tilting) torque, N*m")
+    vacuum_kpa: float | None = Field(default=None, gt=0, le=101.325,
+                                     description="vacuum below ambient, kPa; gives force when not rated")
+    max_payload_kg: float | None = Field(default=None, gt=0)
+    reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
+
+    @property
+    def radius_mm(self) -> float:
+        return self.diameter_mm / 2.0
+
+    def footprint_radius_mm(self) -> float:
+        return self.radius_mm
+
+    def thesis_specifications(self) -> dict:
+        return {"name": self.name, "type": "suction", "max_width": self.diameter_mm,
+                "max_penetration": self.penetration_mm,
+                "max_torque": None if self.rated_torque_nm is None else self.rated_torque_nm * NM_TO_GMM}
+
+    @classmethod
+    def from_template(cls, entry: dict) -> dict:
+        """Native fields from a thesis-template entry already checked by the template model."""
+        spec = entry["specification"]
+        load, dist = spec["max_load"], spec["max_distances"]
+        return {"name": entry["name"], "type": "suction",
+                "diameter_mm": spec["end_effector"]["dimensions"]["diameter"],
+                "penetration_mm": dist["max_height_diff"],
+                "rated_force_n": load.get("max_force") or None,
+                "rated_torque_nm": load.get("max_torque") or None,
+                "max_payload_kg": load.get("max_payload") or None,
+                "reach_mm": dist.get("max_reach") or None}

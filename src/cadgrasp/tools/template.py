@@ -1,0 +1,71 @@
+"""The thesis's tool-file template (one object per tool: name, type, specification, min_coverage)."""
+from __future__ import annotations
+
+from typing import Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: A rating is a number or ``false`` for "not rated".
+Rating = Union[Literal[False], None, float]
+
+
+class _Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class Dimensions(_Open):
+    diameter: float | None = Field(default=None, gt=0)
+    x: float | None = Field(default=None, gt=0)
+    y: float | None = Field(default=None, gt=0)
+    z: float | None = Field(default=None, gt=0)
+
+
+class EndEffector(_Open):
+    type: Literal["circular", "rectangular"] | None = None
+    dimensions: Dimensions
+
+
+class MaxLoad(_Open):
+    max_payload: Rating = None
+    max_force: Rating = None
+    max_torque: Rating = None
+
+
+class MaxDistances(_Open):
+    min_reach: Rating = None
+    max_reach: Rating = None
+    max_height_diff: Rating = None
+    min_stroke: Rating = None
+    max_stroke: Rating = None
+    max_convex_curve: Rating = None
+
+
+class Specification(_Open):
+    end_effector: EndEffector
+    max_load: MaxLoad = MaxLoad()
+    max_distances: MaxDistances = MaxDistances()
+
+
+class TemplateTool(_Open):
+    name: str = Field(min_length=1)
+    type: str
+    specification: Specification
+    min_coverage: float | None = Field(default=None, ge=0, le=1)
+
+
+class MissingField(ValueError):
+    """A template entry lacks a field its family needs; ``path`` is relative to the entry."""
+
+    def __init__(self, path: str, message: str):
+        super().__init__(message)
+        self.path = path
+
+
+def need(entry: dict, dotted: str, what: str):
+    """The value at ``dotted`` in a template entry, or MissingField naming the path."""
+    value = entry
+    for key in dotted.split("."):
+        value = value.get(key) if isinstance(value, dict) else None
+    if value is None or value is False:
+        raise MissingField(dotted, f"required for {what}")
+    return value
