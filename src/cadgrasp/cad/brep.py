@@ -146,13 +146,21 @@ class FaceEvaluator:
         normals[ok] /= length[ok, None]
         return points, normals, ok
 
-    def iso_lengths(self, index: int, n: int = 9):
-        """Mean 3D lengths (mm) of the u and v iso-lines across the face's UV box."""
+    def iso_lengths(self, index: int, lines: int = 9, points: int = 17):
+        """Mean 3D lengths (mm) of the face's u and v iso-lines, taken at the centres of ``lines``
+        equal bands of its UV box (centres, not edges: a sphere's edge iso-lines shrink to its poles)."""
         u0, u1, v0, v1 = BRepTools.UVBounds_s(self._faces[index])
-        us, vs = np.linspace(u0, u1, n), np.linspace(v0, v1, n)
-        uu, vv = np.meshgrid(us, vs, indexing="ij")
-        pts, _, _ = self.points_normals(index, np.column_stack([uu.ravel(), vv.ravel()]))
-        grid = pts.reshape(len(us), len(vs), 3)
-        along_u = np.linalg.norm(np.diff(grid, axis=0), axis=2).sum(axis=0).mean()
-        along_v = np.linalg.norm(np.diff(grid, axis=1), axis=2).sum(axis=1).mean()
-        return float(along_u), float(along_v)
+        centres = (np.arange(lines) + 0.5) / lines
+        along = np.linspace(0.0, 1.0, points)
+        lengths = []
+        for fixed_u in (False, True):
+            a, b = np.meshgrid(centres, along, indexing="ij")  # a: which line, b: position along it
+            if fixed_u:
+                uv = np.column_stack([u0 + a.ravel() * (u1 - u0), v0 + b.ravel() * (v1 - v0)])
+            else:
+                uv = np.column_stack([u0 + b.ravel() * (u1 - u0), v0 + a.ravel() * (v1 - v0)])
+            pts, _, _ = self.points_normals(index, uv)
+            grid = pts.reshape(lines, points, 3)
+            lengths.append(float(np.linalg.norm(np.diff(grid, axis=1), axis=2).sum(axis=1).mean()))
+        along_u, along_v = lengths
+        return along_u, along_v

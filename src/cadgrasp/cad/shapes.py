@@ -54,6 +54,15 @@ def prism(polygon_xy, height: float, z: float = 0.0):
     return BRepPrimAPI_MakePrism(face, gp_Vec(0, 0, height)).Shape()
 
 
+def planar_face(polygon_xy, z: float = 0.0):
+    """A lone face, no solid: what a surface model holds."""
+    maker = BRepBuilderAPI_MakePolygon()
+    for x, y in polygon_xy:
+        maker.Add(gp_Pnt(x, y, z))
+    maker.Close()
+    return BRepBuilderAPI_MakeFace(maker.Wire()).Face()
+
+
 def cut(a, b):
     return BRepAlgoAPI_Cut(a, b).Shape()
 
