@@ -7,6 +7,7 @@ from pydantic import Field
 
 from ..physics import NM_TO_GMM
 from .base import ToolSpec
+from .template import need
 
 
 class SuctionCup(ToolSpec):
@@ -39,10 +40,10 @@ class SuctionCup(ToolSpec):
     def from_template(cls, entry: dict) -> dict:
         """Native fields from a thesis-template entry already checked by the template model."""
         spec = entry["specification"]
-        load, dist = spec["max_load"], spec["max_distances"]
+        load, dist = spec.get("max_load", {}), spec.get("max_distances", {})
         return {"name": entry["name"], "type": "suction",
-                "diameter_mm": spec["end_effector"]["dimensions"]["diameter"],
-                "penetration_mm": dist["max_height_diff"],
+                "diameter_mm": need(entry, "specification.end_effector.dimensions.diameter", "a suction cup"),
+                "penetration_mm": need(entry, "specification.max_distances.max_height_diff", "a suction cup"),
                 "rated_force_n": load.get("max_force") or None,
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,

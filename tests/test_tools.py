@@ -1,0 +1,101 @@
+"""Tool files: thesis template, native format, lists, folders, and errors with JSON paths."""
+import json
+
+import pytest
+
+from cadgrasp.errors import InputError
+from cadgrasp.tools import SuctionCup, builtin_catalogue, load_tools
+
+from conftest import SHARED_CAD
+
+THESIS_CUP = {
+    "name": "Piab piGRIP S-15", "type": "suction",
+    "specification": {
+        "end_effector": {"type": "circular", "dimensions": {"diameter": 15}},
+        "max_load": {"max_payload": 0.87, "max_force": 8.5, "max_torque": 0.0638},
+        "max_distances": {"min_reach": 0, "max_reach": 215, "max_height_diff": 0.5},
+    },
+}
+
+
+def write(tmp_path, data, name="tools.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+def test_thesis_template_cup(tmp_path):
+    (tool,) = load_tools(write(tmp_path, THESIS_CUP))
+    assert isinstance(tool, SuctionCup)
+    assert (tool.diameter_mm, tool.penetration_mm, tool.rated_force_n, tool.rated_torque_nm) == (15, 0.5, 8.5, 0.0638)
+    assert tool.max_payload_kg == 0.87 and tool.reach_mm == 215
+    # Export keeps the thesis's torque unit: 0.0638 N*m = 6505.8 g*mm.
+    assert tool.thesis_specifications()["max_torque"] == pytest.approx(0.0638 * 1e6 / 9.80665)
+
+
+def test_false_means_not_rated(tmp_path):
+    entry = json.loads(json.dumps(THESIS_CUP))
+    entry["specification"]["max_load"].update(max_force=False, max_torque=False)
+    (tool,) = load_tools(write(tmp_path, entry))
+    assert tool.rated_force_n is None and tool.rated_torque_nm is None
+
+
+def test_native_list_and_folder(tmp_path):
+    native = {"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 1.0}
+    assert [t.name for t in load_tools(write(tmp_path, [native, THESIS_CUP]))] == ["cup 20", "Piab piGRIP S-15"]
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    write(folder, THESIS_CUP, "b.json")
+    write(folder, native, "a.json")
+    assert [t.name for t in load_tools(str(folder))] == ["cup 20", "Piab piGRIP S-15"]
+
+
+def test_every_problem_reported_with_its_path(tmp_path):
+    bad_template = json.loads(json.dumps(THESIS_CUP))
+    bad_template["specification"]["max_load"]["max_force"] = "lots"
+    del bad_template["specification"]["max_distances"]["max_height_diff"]
+    bad_native = {"name": "x", "type": "suction", "diameter_mm": -3, "penetration_mm": 0.5, "colour": "red"}
+    with pytest.raises(InputError) as info:
+        load_tools(write(tmp_path, [bad_template, bad_native, {"name": "y", "type": "teleporter"}]))
+    message = str(info.value)
+    assert "\n" not in message
+    assert "$[0].specification.max_load.max_force" in message
+    assert "$[1].diameter_mm" in message and "$[1].colour" in message
+    assert "$[2].type" in message and "teleporter" in message
+
+
+def test_missing_template_field_named(tmp_path):
+    entry = json.loads(json.dumps(THESIS_CUP))
+    del entry["specification"]["max_distances"]["max_height_diff"]
+    with pytest.raises(InputError, match=r"\$\.specification\.max_distances\.max_height_diff"):
+        load_tools(write(tmp_path, entry))
+
+
+@pytest.mark.parametrize("content, expected", [
+    ("{not json", "not valid JSON"), ("[]", "empty list"), ("42", "JSON object"),
+])
+def test_malformed_files(tmp_path, content, expected):
+    path = tmp_path / "t.json"
+    path.write_text(content)
+    with pytest.raises(InputError, match=expected):
+        load_tools(str(path))
+
+
+def test_missing_file_and_duplicates(tmp_path):
+    with pytest.raises(InputError, match="not found"):
+        load_tools(str(tmp_path / "nope.json"))
+    with pytest.raises(InputError, match="unique"):
+        load_tools(write(tmp_path, [THESIS_CUP, THESIS_CUP]))
+
+
+def test_catalogue_has_the_piab_cups():
+    names = {t.name for t in builtin_catalogue()}
+    assert {"Piab piGRIP S-15", "Piab piGRIP S-25", "Piab piGRIP S-35", "Piab piGRIP S-50"} <= names
+
+
+@pytest.mark.skipif(not (SHARED_CAD.parent / "tool-template-example.json").exists(), reason="shared absent")
+def test_shared_template_cup_entry_parses():
+    data = json.loads((SHARED_CAD.parent / "tool-template-example.json").read_text())
+    from cadgrasp.tools.loader import parse_tool
+    cup = parse_tool(data[0])
+    assert cup.diameter_mm == 15 and cup.penetration_mm == 0.5
