@@ -2,10 +2,11 @@
 the pipeline thins each family's candidates ("dbscan" or "thin"). A new family adds one line here."""
 from __future__ import annotations
 
-from . import suction
+from . import sponge, suction
 
 PLANNERS = {
     "suction": (suction.plan, "dbscan"),
+    "sponge": (sponge.plan, "dbscan"),
 }
 
 

@@ -2,10 +2,14 @@
 from __future__ import annotations
 
 from .base import ToolSpec
+from .gripper import ParallelGripper
+from .sponge import FoamPad
 from .suction import SuctionCup
 
 FAMILIES: dict[str, type[ToolSpec]] = {
     "suction": SuctionCup,
+    "gripper": ParallelGripper,
+    "sponge": FoamPad,
 }
 
 

@@ -1,0 +1,321 @@
+"""Foam pads: which samples a rectangular pad of w x h mm, compression d_p and minimum coverage p_c
+can hold, at which rotation about the normal, and how far it may slide.
+
+The test is the thesis's Algorithm 4 on the height map under the pad's footprint (a lattice of
+w/res x h/res cells, res = the height-map resolution):
+
+* peak = the highest height in the footprint; if peak > d_p, something of the part stands above the
+  pad (or the pad would not reach the sample) and the grasp fails: the free-approach filter, since
+  the rays come from outside the part and see first whatever stands above;
+* coverage = share of footprint cells whose height lies within d_p below the peak (a miss, -inf,
+  is never covered); the grasp holds when coverage >= p_c.
+
+Every sample is tried at each pad rotation (``FoamPad.rotations_deg``); the best-scoring rotation
+is kept, so the exported quaternion carries it (tool +X along the pad's width).
+
+Speed. On plane faces no per-sample rays are cast: the plane's shared height lattice is resampled
+onto a lattice aligned with the rotated pad, where every footprint is an axis-aligned window. The
+window maximum (the peak) is then two 1-D running maxima over the whole lattice, and the count of
+covered cells a summed-area table per distinct peak level (peaks are rounded to 1 um, and a plane
+face has few levels: itself and whatever stands on it). Shifted windows for the margin cost a
+look-up each. On curved faces each sample gets one local lattice (after a coarse rejection) that
+serves all rotations.
+
+Positional margin: the pad is shifted by k x res mm (k = 1, 2, ... up to the margin cap) in 8
+directions of its plane (along its edges and diagonals); the margin is the largest radius all of
+whose shifts, and all smaller ones, still pass (coverage counted against max(p_c, the coverage the
+force needs when the force comes from vacuum x covered area)). It is a multiple of res, 0 when a
+1-res shift already fails. Peel torque barely changes over a few mm, so shifts do not re-test it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+from ..frames import matrices_from_axes, quaternions_from_matrices, rotate_about, tangent_frames
+from ..grasps import GraspSet
+from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from ..physics import lift_load_n, vacuum_force_n
+from ..tools.sponge import FoamPad
+from . import vacuum
+from .base import PlanContext
+
+_TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
+_LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
+_MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
+_CURVED_CHUNK = 64
+_COARSE_SLACK = 0.8       # curved prefilter: reject when the covered-area estimate < 0.8 x p_c x pad area
+_DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
+_DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
+
+
+def _cells(pad: FoamPad, h: float) -> tuple[int, int]:
+    return max(1, int(round(pad.width_mm / h))), max(1, int(round(pad.height_mm / h)))
+
+
+def shift_rings(h: float, cap_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Shift radii (R,) mm = h, 2h, ... <= cap, and their node shifts (R, 8, 2) along the pad's axes."""
+    radii = h * np.arange(1, int(np.floor(cap_mm / h + 1e-9)) + 1)
+    return radii, np.rint(radii[:, None, None] * _DIRECTIONS[None] / h).astype(np.int64)
+
+
+def window_max(heights: np.ndarray, nw: int, nh: int) -> np.ndarray:
+    """(GU-nw+1, GV-nh+1): the maximum of ``heights`` over the nw x nh window starting at each node."""
+    gu, gv = heights.shape
+    m = maximum_filter1d(heights, nw, axis=0, mode="constant", cval=-np.inf)[nw // 2: nw // 2 + gu - nw + 1]
+    return maximum_filter1d(m, nh, axis=1, mode="constant", cval=-np.inf)[:, nh // 2: nh // 2 + gv - nh + 1]
+
+
+def _levels(peaks: np.ndarray) -> np.ndarray:
+    """Peak levels for counting, never below the peak (a higher level counts fewer cells: conservative)."""
+    level = np.ceil(peaks / _LEVEL_MM - 1e-6) * _LEVEL_MM
+    if len(np.unique(level)) > _MAX_LEVELS:
+        step = max(_LEVEL_MM, float(np.ptp(level)) / _MAX_LEVELS)
+        level = np.ceil(level / step - 1e-9) * step
+    return level
+
+
+def window_coverage(heights: np.ndarray, starts: np.ndarray, peaks: np.ndarray, nw: int, nh: int,
+                    dp: float) -> np.ndarray:
+    """Coverage (0..1) of the windows starting at ``starts`` (K, 2), whose peaks are given: the share
+    of their cells with height >= peak - dp. Windows whose peak exceeds dp get 0 (they fail anyway)."""
+    coverage = np.zeros(len(starts))
+    live = np.flatnonzero(np.isfinite(peaks) & (peaks <= dp + _TOL_MM))
+    if len(live) == 0:
+        return coverage
+    level = _levels(peaks[live])
+    gu, gv = heights.shape
+    table = np.zeros((gu + 1, gv + 1), dtype=np.int32)
+    i, j = starts[live, 0], starts[live, 1]
+    for value in np.unique(level):
+        sel = level == value
+        covered = heights >= value - dp - _TOL_MM
+        table[1:, 1:] = covered.cumsum(axis=0, dtype=np.int32).cumsum(axis=1, dtype=np.int32)
+        a, b = i[sel], j[sel]
+        count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
+        coverage[live[sel]] = count / float(nw * nh)
+    return coverage
+
+
+def _margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """ring_pass (K, R): every shift of ring r passes -> the margin (mm): radius of the last ring before
+    the first failing one."""
+    if ring_pass.shape[1] == 0:
+        return np.zeros(len(ring_pass))
+    leading = np.cumprod(ring_pass, axis=1).sum(axis=1)
+    return np.concatenate([[0.0], radii])[leading]
+
+
+def _evaluate_plane(ctx, pad: FoamPad, pmap, ab: np.ndarray, angles_deg, need_shift: float):
+    """Per sample of one plane group and per rotation: peak (mm), coverage, margin (mm)."""
+    h, dp = ctx.options.resolution_mm, pad.penetration_mm
+    nw, nh = _cells(pad, h)
+    radii, rings = shift_rings(h, ctx.options.margin_cap_mm)
+    pad_nodes = int(np.abs(rings).max()) + 2 if len(radii) else 2
+    k, r = len(ab), len(angles_deg)
+    peak, coverage, margin = np.empty((k, r)), np.empty((k, r)), np.empty((k, r))
+    na, nb = pmap.heights.shape
+    for col, angle in enumerate(np.radians(angles_deg)):
+        c, s = np.cos(angle), np.sin(angle)
+        u = ab[:, 0] * c + ab[:, 1] * s
+        v = -ab[:, 0] * s + ab[:, 1] * c
+        u_lo = (np.floor(u.min() / h) - (nw // 2 + pad_nodes)) * h
+        v_lo = (np.floor(v.min() / h) - (nh // 2 + pad_nodes)) * h
+        gu = int(np.ceil(u.max() / h) - np.floor(u.min() / h)) + 2 * (nw // 2 + pad_nodes) + 1
+        gv = int(np.ceil(v.max() / h) - np.floor(v.min() / h)) + 2 * (nh // 2 + pad_nodes) + 1
+        uu = u_lo + np.arange(gu)[:, None] * h
+        vv = v_lo + np.arange(gv)[None, :] * h
+        ia = np.rint((uu * c - vv * s - pmap.a0) / h).astype(np.int64)
+        ib = np.rint((uu * s + vv * c - pmap.b0) / h).astype(np.int64)
+        inside = (ia >= 0) & (ia < na) & (ib >= 0) & (ib < nb)
+        grid = np.where(inside, pmap.heights[np.clip(ia, 0, na - 1), np.clip(ib, 0, nb - 1)], -np.inf)
+        base = np.column_stack([np.rint((u - u_lo) / h - (nw - 1) / 2.0),
+                                np.rint((v - v_lo) / h - (nh - 1) / 2.0)]).astype(np.int64)
+        starts = (base[:, None, :] + np.concatenate([np.zeros((1, 2), np.int64), rings.reshape(-1, 2)])[None])
+        starts = starts.reshape(-1, 2)
+        peaks_map = window_max(grid, nw, nh)
+        starts[:, 0] = np.clip(starts[:, 0], 0, peaks_map.shape[0] - 1)
+        starts[:, 1] = np.clip(starts[:, 1], 0, peaks_map.shape[1] - 1)
+        peaks = peaks_map[starts[:, 0], starts[:, 1]]
+        cover = window_coverage(grid, starts, peaks, nw, nh, dp).reshape(k, -1)
+        peaks = peaks.reshape(k, -1)
+        peak[:, col], coverage[:, col] = peaks[:, 0], cover[:, 0]
+        shifted_ok = (peaks[:, 1:] <= dp + _TOL_MM) & (cover[:, 1:] >= need_shift - 1e-9)
+        margin[:, col] = _margins(shifted_ok.reshape(k, len(radii), 8).all(axis=2), radii)
+    return peak, coverage, margin
+
+
+def _square_lattice(radius: float, h: float):
+    n = int(np.ceil(radius / h))
+    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
+    offsets = np.column_stack([i.ravel(), j.ravel()]) * h
+    return n, offsets, np.hypot(offsets[:, 0], offsets[:, 1]) <= radius + 1e-9
+
+
+def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift: float):
+    """Per curved sample and rotation: peak, coverage, margin; samples the coarse test rejects get
+    peak +inf when something stands above, else coverage 0."""
+    h, dp, opts = ctx.options.resolution_mm, pad.penetration_mm, ctx.options
+    pts, nrm = ctx.samples.points[index], ctx.samples.normals[index]
+    k, r = len(index), len(angles_deg)
+    peak, coverage, margin = np.full((k, r), -np.inf), np.zeros((k, r)), np.zeros((k, r))
+    if k == 0:
+        return peak, coverage, margin
+    nw, nh = _cells(pad, h)
+    radii, rings = shift_rings(h, opts.margin_cap_mm)
+    pad_nodes = int(np.abs(rings).max()) + 1 if len(radii) else 1
+    half_diag = pad.footprint_radius_mm()
+    # Coarse rejection. Every rotated footprint holds the pad's inscribed disk, so a coarse point
+    # there higher than d_p fails every rotation; and a covered cell is at most d_p below the sample
+    # (the peak is at least the sample's own height, 0), so coarse points of the circumscribed disk
+    # at or above -d_p bound the covered area from above (as an estimate, hence the slack).
+    step = max(h, min(pad.width_mm, pad.height_mm) / 12.0)
+    coarse = disk_offsets(half_diag, step)
+    coarse_r = np.hypot(coarse[:, 0], coarse[:, 1])
+    rough = local_heights(ctx.caster, pts, nrm, coarse)
+    blocked = np.any((rough > dp + _TOL_MM) & (coarse_r <= min(pad.width_mm, pad.height_mm) / 2.0)[None], axis=1)
+    area_estimate = (rough >= -dp - _TOL_MM).sum(axis=1) * step * step
+    hopeless = area_estimate < _COARSE_SLACK * pad.min_coverage * pad.area_mm2
+    peak[blocked] = np.inf
+    alive = np.flatnonzero(~blocked & ~hopeless)
+    if len(alive) == 0:
+        return peak, coverage, margin
+    n, lattice, in_disk = _square_lattice(half_diag + (pad_nodes + 1) * h, h)
+    side = 2 * n + 1
+    x0, _ = tangent_frames(nrm)
+    gu, gv = nw + 2 * pad_nodes, nh + 2 * pad_nodes
+    uu = (np.arange(gu) - (gu - 1) / 2.0)[:, None] * h
+    vv = (np.arange(gv) - (gv - 1) / 2.0)[None, :] * h
+    for start in range(0, len(alive), _CURVED_CHUNK):
+        chunk = alive[start:start + _CURVED_CHUNK]
+        local = np.full((len(chunk), side * side), -np.inf)
+        local[:, in_disk] = local_heights(ctx.caster, pts[chunk], nrm[chunk], lattice[in_disk], x_axes=x0[chunk])
+        local = local.reshape(len(chunk), side, side)
+        for col, angle in enumerate(np.radians(angles_deg)):
+            c, s = np.cos(angle), np.sin(angle)
+            ia = np.clip(np.rint((uu * c - vv * s) / h).astype(np.int64) + n, 0, side - 1)
+            ib = np.clip(np.rint((uu * s + vv * c) / h).astype(np.int64) + n, 0, side - 1)
+            grid = local[:, ia, ib]  # (B, gu, gv), pad axes aligned with the lattice
+
+            def window(di: int, dj: int, rows):
+                w = grid[rows, pad_nodes + di: pad_nodes + di + nw, pad_nodes + dj: pad_nodes + dj + nh]
+                top = w.max(axis=(1, 2))
+                cover = (w >= (top - dp - _TOL_MM)[:, None, None]).sum(axis=(1, 2)) / float(nw * nh)
+                cover[~(top <= dp + _TOL_MM)] = 0.0
+                return top, cover
+
+            every = np.arange(len(chunk))
+            top, cover = window(0, 0, every)
+            peak[chunk, col], coverage[chunk, col] = top, cover
+            ok = (top <= dp + _TOL_MM) & (cover >= pad.min_coverage - 1e-9)
+            still = every[ok]
+            reached = np.zeros(len(chunk))
+            for radius, ring in zip(radii, rings):
+                if len(still) == 0:
+                    break
+                ring_ok = np.ones(len(still), dtype=bool)
+                for di, dj in ring:
+                    t, cv = window(int(di), int(dj), still)
+                    ring_ok &= (t <= dp + _TOL_MM) & (cv >= need_shift - 1e-9)
+                still = still[ring_ok]
+                reached[still] = radius
+            margin[chunk, col] = reached
+    return peak, coverage, margin
+
+
+def _hold_force(pad: FoamPad, coverage: np.ndarray):
+    """Holding force (N): the rating when there is one, else vacuum x covered area; None: not rated."""
+    if pad.rated_force_n is not None:
+        return pad.rated_force_n
+    if pad.vacuum_kpa is not None:
+        return vacuum_force_n(pad.vacuum_kpa, coverage * pad.area_mm2)
+    return None
+
+
+def _force_coverage(ctx: PlanContext, pad: FoamPad) -> float:
+    """Coverage the force check needs when the force is vacuum x covered area (else 0)."""
+    if pad.rated_force_n is not None or pad.vacuum_kpa is None:
+        return 0.0
+    required = lift_load_n(ctx.part.mass, ctx.options.acceleration) * ctx.options.safety_factor
+    return float(required / vacuum_force_n(pad.vacuum_kpa, pad.area_mm2))
+
+
+def evaluate(ctx: PlanContext, pad: FoamPad, groups=None):
+    """Per sample and rotation (N, R): peak (mm), coverage (0..1), margin (mm). ``groups``: cached
+    (members, plane map) pairs of the plane samples."""
+    samples, h = ctx.samples, ctx.options.resolution_mm
+    angles = pad.rotations_deg()
+    n, r = len(samples), len(angles)
+    peak, coverage, margin = np.full((n, r), -np.inf), np.zeros((n, r)), np.zeros((n, r))
+    need_shift = max(pad.min_coverage, _force_coverage(ctx, pad))
+    if groups is None:
+        groups = _plane_maps(ctx, pad.footprint_radius_mm())
+    for members, pmap in groups:
+        p, c, m = _evaluate_plane(ctx, pad, pmap, pmap.coords(samples.points[members]), angles, need_shift)
+        peak[members], coverage[members], margin[members] = p, c, m
+    curved = np.flatnonzero(~samples.planar)
+    p, c, m = _evaluate_curved(ctx, pad, curved, angles, need_shift)
+    peak[curved], coverage[curved], margin[curved] = p, c, m
+    return angles, peak, coverage, margin
+
+
+def _plane_maps(ctx: PlanContext, half_diag: float):
+    h = ctx.options.resolution_mm
+    reach = half_diag + ctx.options.margin_cap_mm + 3 * h
+    pts, nrm = ctx.samples.points, ctx.samples.normals
+    index = np.flatnonzero(ctx.samples.planar)
+    return [(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h))
+            for members, normal, offset in plane_groups(pts, nrm, index)]
+
+
+def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
+    """Candidate grasps (before clustering) of every foam pad in ``tools``: one per sample, at its
+    best-scoring pad rotation."""
+    samples, opts = ctx.samples, ctx.options
+    if len(samples) == 0:
+        return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
+    # One set of plane maps, wide enough for the largest pad, serves every pad.
+    groups = _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools))
+    x0, _ = tangent_frames(samples.normals)
+    results = []
+    for pad in tools:
+        dp = pad.penetration_mm
+        angles, peak, coverage, margin = evaluate(ctx, pad, groups)
+        peak_ok = peak <= dp + _TOL_MM
+        geometry_ok = peak_ok & (coverage >= pad.min_coverage - 1e-9)
+        scores, force_ok, checks_by_rotation = [], [], []
+        for col in range(len(angles)):
+            checks = vacuum.load_checks(ctx, samples.points, samples.normals, _hold_force(pad, coverage[:, col]),
+                                        pad.rated_torque_nm, pad.max_payload_kg)
+            checks_by_rotation.append(checks)
+            force_ok.append(checks["force_ok"])
+            scores.append(vacuum.score(ctx, checks, np.minimum(margin[:, col], opts.margin_cap_mm)))
+        force_ok, scores = np.column_stack(force_ok), np.column_stack(scores)
+        first = checks_by_rotation[0]  # torque and payload do not depend on the rotation
+        torque_ok, payload_ok = first["torque_ok"], first["payload_ok"]
+        ok = geometry_ok & force_ok & torque_ok[:, None] & payload_ok
+        best = np.argmax(np.where(ok, np.round(scores, 9), -np.inf), axis=1)  # ties: the smallest angle
+        keep = np.flatnonzero(ok.any(axis=1))
+        geometry_any = geometry_ok.any(axis=1)
+        rejected = {
+            "obstructed": int((~peak_ok.any(axis=1)).sum()),
+            "low_coverage": int((peak_ok.any(axis=1) & ~geometry_any).sum()),
+            "torque": int((geometry_any & ~torque_ok).sum()),
+            "force": int((geometry_any & torque_ok & ~(geometry_ok & force_ok).any(axis=1)).sum()),
+            "payload": 0 if payload_ok else int(len(samples)),
+        }
+        col = best[keep]
+        pick = (keep, col)
+        x_axes = rotate_about(x0[keep], samples.normals[keep], np.radians(angles[col]))
+        quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals[keep]))
+        stacked = {name: np.column_stack([c[name] for c in checks_by_rotation])
+                   for name in ("torque_nm", "torque_ratio", "force_safety_factor")}
+        results.append(GraspSet(
+            tool=pad, positions=samples.points[keep], approach=samples.normals[keep], quaternions=quaternions,
+            torque_nm=stacked["torque_nm"][pick], score=scores[pick], face=samples.face[keep],
+            score_parts={"torque_ratio": stacked["torque_ratio"][pick],
+                         "force_safety_factor": stacked["force_safety_factor"][pick],
+                         "margin_mm": np.minimum(margin[pick], opts.margin_cap_mm)},
+            extras={"coverage": coverage[pick], "rotation_deg": angles[col].astype(float)},
+            rejected=rejected, n_samples=len(samples)))
+    return results
