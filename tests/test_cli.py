@@ -1,0 +1,96 @@
+"""The command line: output document, JSON Schema, and one-line errors with exit code 2."""
+import json
+import subprocess
+import sys
+
+import jsonschema
+import numpy as np
+import pytest
+
+from cadgrasp.cad import shapes
+from cadgrasp.export import load_schema
+
+CUPS = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5},
+        {"name": "cup 45", "type": "suction", "diameter_mm": 45, "penetration_mm": 0.5}]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture
+def tools_file(tmp_path):
+    path = tmp_path / "cups.json"
+    path.write_text(json.dumps(CUPS))
+    return path
+
+
+def test_plan_writes_a_valid_thesis_compatible_document(write_part, tools_file, tmp_path):
+    part = write_part(shapes.centred_box(80, 60, 40))
+    out = tmp_path / "grasps.json"
+    result = run("plan", part, "--tools", tools_file, "-o", out, "--density", "1.0", "--spacing", "2")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(out.read_text())
+    jsonschema.validate(doc, load_schema())
+    assert doc["meta"]["descriptions"]["units"] == {**doc["meta"]["descriptions"]["units"], "length": "mm",
+                                                    "mass": "g", "torque": "g*mm"}
+    assert doc["meta"]["mass"] == pytest.approx(80 * 60 * 40 * 1e-3)
+    small, large = doc["point_sets"]["tool_0"], doc["point_sets"]["tool_1"]
+    assert small["tool_name"] == "cup 15" and small["specifications"]["max_width"] == 15
+    assert small["specifications"]["max_torque"] == pytest.approx(0.5 * 1e6 / 9.80665)
+    assert len(small["points"]) == 6
+    assert len(large["points"]) == 2  # only the two 80 x 60 faces are wider than 45 mm
+    for point in small["points"].values():
+        n = np.array([point["normal"][k] for k in "xyz"])
+        q = np.array([point["quaternion"][k] for k in "xyzw"])
+        x, y, z, w = q
+        tool_z = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+        np.testing.assert_allclose(tool_z, n, atol=1e-9)  # the quaternion takes tool +Z onto the normal
+        if n[2] > 0.99:
+            np.testing.assert_allclose(q, [0, 0, 0, 1], atol=1e-12)
+        if n[2] < -0.99:
+            np.testing.assert_allclose(q, [1, 0, 0, 0], atol=1e-12)
+
+
+def test_default_output_path_and_catalogue(write_part):
+    part = write_part(shapes.centred_box(120, 100, 30), "plate")
+    result = run("plan", part, "--material", "aluminium", "--quiet")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(open(part[:-5] + "_grasps.json").read())
+    jsonschema.validate(doc, load_schema())
+    assert "Piab piGRIP S-50" in {s["tool_name"] for s in doc["point_sets"].values()}
+
+
+def _assert_clean_error(result, out, *words):
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr
+    for word in words:
+        assert word in lines[0]
+    assert not out.exists()
+
+
+def test_bad_inputs_exit_2_with_one_line(tmp_path, write_part, tools_file):
+    out = tmp_path / "out.json"
+    _assert_clean_error(run("plan", tmp_path / "missing.step", "-o", out), out, "missing.step", "not found")
+    (tmp_path / "empty.step").write_bytes(b"")
+    _assert_clean_error(run("plan", tmp_path / "empty.step", "-o", out), out, "empty")
+    (tmp_path / "c.stp").write_text("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n#1=JUNK(;\nENDSEC;\n")
+    _assert_clean_error(run("plan", tmp_path / "c.stp", "-o", out), out, "c.stp")
+    surface = write_part(shapes.planar_face([(0, 0), (10, 0), (0, 10)]), "surface")
+    _assert_clean_error(run("plan", surface, "-o", out), out, "no solid")
+    box = write_part(shapes.box(10, 10, 10), "box")
+    bad_tools = tmp_path / "bad.json"
+    bad_tools.write_text('[{"name": "c", "type": "suction", "diameter_mm": "big", "penetration_mm": 1}]')
+    _assert_clean_error(run("plan", box, "--tools", bad_tools, "-o", out), out, "bad.json", "$[0].diameter_mm")
+    _assert_clean_error(run("plan", box, "--tools", tmp_path / "none.json", "-o", out), out, "not found")
+    _assert_clean_error(run("plan", box, "--spacing", "-1", "-o", out), out, "spacing")
+    _assert_clean_error(run("plan", box, "-o", tmp_path / "no" / "dir" / "x.json"), tmp_path / "no", "folder")
+
+
+def test_tools_command_lists_catalogue():
+    result = run("tools", "--json")
+    assert result.returncode == 0
+    names = [t["name"] for t in json.loads(result.stdout)]
+    assert "Piab piGRIP S-15" in names
