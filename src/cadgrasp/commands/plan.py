@@ -26,8 +26,11 @@ def run(args) -> int:
     from ..pipeline import plan
     from ..tools import load_tools
 
-    tools = load_tools(args.tools)
     output = args.output or default_output(args.part)
+    folder = os.path.dirname(os.path.abspath(output))
+    if not os.path.isdir(folder):  # fail before the work, not after it
+        raise FileNotFoundError(f"output folder does not exist: {folder}")
+    tools = load_tools(args.tools)
     result = plan(args.part, tools, spacing=args.spacing, options=plan_options(args), **part_kwargs(args))
     document = to_document(result)
     write_json(document, output)
