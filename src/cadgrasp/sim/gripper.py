@@ -1,0 +1,243 @@
+"""Parallel gripper trials: two prismatic fingers close on the part with the tool's grip force, then
+lift, a lateral push and a hold.
+
+Geometry follows ``tools/gripper.py``: in the tool frame (origin midway between the contacts, +X the
+closing axis, +Z the approach, pointing away from the part) each finger is a box of thickness (X) x
+width (Y) x depth (Z) whose pad centre is at the contact, and a palm closes the fingers' far ends.
+
+Physics: the palm is a dynamic body held by a fixed constraint that the robot moves; each finger is
+a prismatic joint under velocity control whose force is capped at ``grip_force_n``, so once it
+stalls on the part it squeezes with exactly the rated force. The part's own friction is set to 1 and
+the fingers' to the tool's coefficient, because Bullet multiplies the two. While the fingers close the
+part is held where it is (on a table or in a fixture it would rest; free, the first finger to touch
+would push it away), and let go once both fingers have stalled on it.
+
+The part is lost when it no longer touches both fingers or the grasp point has slid more than
+``slip_mm`` relative to the palm; turning about the closing axis through the contacts is allowed.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics import G
+from .vacuum import Trial
+from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld, lift_profile
+
+_PALM_MM = 10.0
+_CLEARANCE_MM = 5.0
+_CLOSE_SPEED_M_S = 0.05
+_BIG_FORCE_N = 1e7
+_FINGER_KG = 0.05
+_PALM_KG = 0.5
+
+
+@dataclass
+class GripperTool:
+    name: str
+    min_opening_mm: float
+    max_opening_mm: float
+    finger_width_mm: float
+    finger_depth_mm: float
+    finger_thickness_mm: float
+    pad_mm: float
+    grip_force_n: float
+    friction: float
+
+
+def gripper_tool(tool) -> GripperTool:
+    return GripperTool(name=tool.name, min_opening_mm=tool.min_opening_mm, max_opening_mm=tool.max_opening_mm,
+                       finger_width_mm=tool.finger_width_mm, finger_depth_mm=tool.finger_depth_mm,
+                       finger_thickness_mm=tool.finger_thickness_mm, pad_mm=tool.pad_mm,
+                       grip_force_n=tool.grip_force_n, friction=tool.friction_coefficient)
+
+
+def _box_inertia(mass: float, size) -> str:
+    x, y, z = size
+    return (f'<inertia ixx="{mass * (y * y + z * z) / 12:.9g}" iyy="{mass * (x * x + z * z) / 12:.9g}" '
+            f'izz="{mass * (x * x + y * y) / 12:.9g}" ixy="0" ixz="0" iyz="0"/>')
+
+
+def gripper_urdf(tool: GripperTool) -> str:
+    """URDF (SI) of the gripper; joint value 0 = fully open, positive = closing."""
+    t, w, d = (tool.finger_thickness_mm * M_PER_MM, tool.finger_width_mm * M_PER_MM,
+               tool.finger_depth_mm * M_PER_MM)
+    z_finger = (tool.finger_depth_mm / 2 - tool.pad_mm / 2) * M_PER_MM
+    z_palm = (tool.finger_depth_mm - tool.pad_mm / 2 + _PALM_MM / 2) * M_PER_MM
+    half_open = tool.max_opening_mm / 2 * M_PER_MM
+    palm = (tool.max_opening_mm * M_PER_MM + 2 * t, w, _PALM_MM * M_PER_MM)
+    travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
+    finger = (t, w, d)
+
+    def link(name, mass, size, xyz):
+        box = f'<geometry><box size="{size[0]:.9g} {size[1]:.9g} {size[2]:.9g}"/></geometry>'
+        origin = f'<origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/>'
+        return (f'<link name="{name}"><inertial>{origin}<mass value="{mass}"/>{_box_inertia(mass, size)}'
+                f'</inertial><collision>{origin}{box}</collision></link>')
+
+    def joint(name, child, x_sign):
+        return (f'<joint name="{name}" type="prismatic"><parent link="palm"/><child link="{child}"/>'
+                f'<origin xyz="{x_sign * (half_open + t / 2):.9g} 0 {z_finger:.9g}"/>'
+                f'<axis xyz="{-x_sign} 0 0"/><limit lower="0" upper="{travel:.9g}" effort="{tool.grip_force_n}" '
+                f'velocity="1"/></joint>')
+
+    return ('<?xml version="1.0"?><robot name="parallel_gripper">'
+            + link("palm", _PALM_KG, palm, (0, 0, z_palm))
+            + link("finger_a", _FINGER_KG, finger, (0, 0, 0))
+            + link("finger_b", _FINGER_KG, finger, (0, 0, 0))
+            + joint("joint_a", "finger_a", -1) + joint("joint_b", "finger_b", +1)
+            + "</robot>")
+
+
+def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closing, jaw_mm: float,
+              slip_mm: float = 5.0) -> Trial:
+    """One gripper trial; ``midpoint_mm``, ``approach`` (+Z) and ``closing`` (+X) in the part frame."""
+    p, options = world.p, world.options
+    detail = {"jaw_mm": None if not np.isfinite(jaw_mm) else round(float(jaw_mm), 3),
+              "capacity_n": round(2 * tool.friction * tool.grip_force_n, 4),
+              "weight_n": round(world.mass_kg * G, 4)}
+    if not np.isfinite(jaw_mm) or jaw_mm <= 0:
+        return Trial("no_initial_contact", "no_initial_contact", detail)
+    if jaw_mm > tool.max_opening_mm or jaw_mm < tool.min_opening_mm:
+        detail["reason"] = "jaw width outside the stroke"
+        return Trial("no_initial_contact", "no_initial_contact", detail)
+    z = np.asarray(approach, float) / np.linalg.norm(approach)
+    x = np.asarray(closing, float) - z * (np.asarray(closing, float) @ z)
+    x /= np.linalg.norm(x)
+    r_tool = np.column_stack([x, np.cross(z, x), z])
+    world.place(np.asarray(midpoint_mm, float), r_tool)
+    anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
+
+    urdf = gripper_urdf(tool)
+    path = os.path.join(world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
+    if not os.path.exists(path):
+        with open(path, "w", encoding="utf-8") as handle:
+            handle.write(urdf)
+    gripper = p.loadURDF(path, anchor.tolist(), [0, 0, 0, 1], useFixedBase=False)
+    cid = None
+    try:
+        for j in (0, 1):
+            p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0)
+            p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
+        p.changeDynamics(gripper, -1, lateralFriction=tool.friction)
+        start_open = min(jaw_mm + 2 * _CLEARANCE_MM, tool.max_opening_mm)
+        q0 = (tool.max_opening_mm - start_open) / 2 * M_PER_MM
+        for j in (0, 1):
+            p.resetJointState(gripper, j, q0)
+        # Constraint pivots are in the inertial frame; the URDF's link origin is the tool frame.
+        inertial = -np.asarray(p.getDynamicsInfo(gripper, -1)[3])
+        cid = p.createConstraint(gripper, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], inertial.tolist(), anchor.tolist())
+        p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
+        p.performCollisionDetection()
+        overlap = [c[8] for c in p.getContactPoints(gripper, world.body)]
+        if overlap and min(overlap) < -1e-3:
+            detail["reason"] = f"fingers or palm inside the part by {-min(overlap) / M_PER_MM:.1f} mm at the start"
+            return Trial("no_initial_contact", "no_initial_contact", detail)
+
+        # The part rests (on a table, in a fixture) while the fingers close: hold it where it is.
+        r_part, t_part = world.part_pose()
+        rest = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                  world.com_world().tolist(),
+                                  childFrameOrientation=p.getBasePositionAndOrientation(world.body)[1])
+        p.changeConstraint(rest, maxForce=_BIG_FORCE_N)
+        for j in (0, 1):
+            p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=_CLOSE_SPEED_M_S,
+                                    force=tool.grip_force_n)
+        travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
+        still = 0
+        for _ in range(options.steps(1.5)):
+            p.stepSimulation()
+            speeds = [abs(p.getJointState(gripper, j)[1]) for j in (0, 1)]
+            still = still + 1 if max(speeds) < 1e-3 else 0
+            if still >= 10:
+                break
+        # From here each finger pushes with exactly the grip force (force control): a velocity motor
+        # that is not saturated pushes less, and the pair would walk the part sideways.
+        for j in (0, 1):
+            p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
+            p.setJointMotorControl2(gripper, j, p.TORQUE_CONTROL, force=tool.grip_force_n)
+        p.stepSimulation()
+        p.removeConstraint(rest)
+        touching = [bool(p.getContactPoints(gripper, world.body, j, -1)) for j in (0, 1)]
+        closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
+        if not all(touching) or max(closed) >= travel - 1e-5:
+            detail["reason"] = "fingers closed without holding the part"
+            return Trial("no_initial_contact", "no_initial_contact", detail)
+
+        def grasp_point_in_palm() -> np.ndarray:
+            r_part, t_part = world.part_pose()
+            point = r_part @ (np.asarray(midpoint_mm, float) * M_PER_MM) + t_part
+            pos, q = p.getBasePositionAndOrientation(gripper)
+            r_palm = np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
+            return r_palm.T @ (point - np.asarray(pos))
+
+        reference = grasp_point_in_palm()
+        peak_slip = [0.0]
+
+        def lost() -> bool:
+            # Along the closing axis the fingers move together with the part: that is not slip.
+            drift = grasp_point_in_palm() - reference
+            slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
+            if os.environ.get("CADGRASP_SIM_TRACE"):
+                print("slip", np.round(drift / M_PER_MM, 3), [round(p.getJointState(gripper, j)[0] / M_PER_MM, 2)
+                                                                for j in (0, 1)])
+            peak_slip[0] = max(peak_slip[0], slip)
+            held = all(p.getContactPoints(gripper, world.body, j, -1) for j in (0, 1))
+            return slip > slip_mm or not held
+
+        def step():
+            for j in (0, 1):
+                p.setJointMotorControl2(gripper, j, p.TORQUE_CONTROL, force=tool.grip_force_n)
+            p.stepSimulation()
+
+        def finish(code, lift_code):
+            detail["slip_mm"] = round(peak_slip[0], 3)
+            return Trial(code, lift_code, detail)
+
+        for _ in range(options.steps(options.settle_s)):
+            step()
+            if lost():
+                return finish("lost_during_lift", "lost_during_lift")
+        for dz in lift_profile(options):
+            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, dz]).tolist(), maxForce=_BIG_FORCE_N)
+            step()
+            if lost():
+                return finish("lost_during_lift", "lost_during_lift")
+        for _ in range(options.steps(options.hold_s)):
+            step()
+            if lost():
+                return finish("lost_during_lift", "lost_during_lift")
+        if options.perturb_s <= 0 or options.perturb_factor <= 0:
+            return finish("success", "success")
+        # Across the jaws, where only friction holds the part (along the closing axis a finger pushes back).
+        push = world.r_world_part @ r_tool[:, 1]
+        push = push - np.array([0, 0, push[2]])
+        push = (push / max(np.linalg.norm(push), 1e-12)) * options.perturb_factor * world.mass_kg * G
+        for _ in range(options.steps(options.perturb_s)):
+            p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), p.WORLD_FRAME)
+            step()
+            if lost():
+                return finish("lost_at_end", "success")
+        for _ in range(options.steps(options.hold_s)):
+            step()
+            if lost():
+                return finish("lost_at_end", "success")
+        return finish("success", "success")
+    finally:
+        if cid is not None:
+            p.removeConstraint(cid)
+        p.removeBody(gripper)
+
+
+def jaw_from_point(point: dict) -> float:
+    """Jaw width (mm) of an exported gripper point: its ``jaw_width`` or the contacts' distance."""
+    if point.get("jaw_width") is not None:
+        return float(point["jaw_width"])
+    a, b = point.get("contact_a"), point.get("contact_b")
+    if isinstance(a, dict) and isinstance(b, dict):
+        return float(math.dist([a["x"], a["y"], a["z"]], [b["x"], b["y"], b["z"]]))
+    return math.nan

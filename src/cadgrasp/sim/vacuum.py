@@ -1,0 +1,310 @@
+"""Suction cups and foam pads in the simulation: seal and effective area on the exact mesh, then a
+lift, a lateral perturbation and a hold in PyBullet (thesis section 3.8.1, Algorithms 13 and 14).
+
+Seal and area are judged on the tessellated B-rep, not on the convex hulls: hulls close holes and
+pockets, so a cup over a bore would seal on a hull. The tool comes down along its axis; rays parallel
+to the axis over the footprint give the surface under it.
+
+* Cup: the lip swivels (up to ``cup_tilt_deg``) onto the plane fitted to the surface under its rim
+  and compresses by up to d_p. It seals when every rim point lies within d_p of each other on that
+  plane, no ray through the footprint misses the part (a through-hole or an edge leaks) and nothing
+  inside stands more than d_p above the rim (the cup would bottom out before the lip touched).
+* Foam pad: the foam compresses by up to d_p below the highest point under it; it seals when the
+  share of the footprint within that band reaches the pad's ``min_coverage``.
+
+Effective area (Algorithm 13): the footprint cells that carry the seal, each weighted by |cos| of
+its surface normal to the lip normal. Holding force: the rated force, or vacuum x effective area,
+the smaller when both are known. Torque limit: the rated peel torque, or when none is rated the
+force times the footprint's inner radius (for a cup that is the thesis's vacuum x pi x r^3).
+
+Loads: the part hangs from a fixed constraint at the contact whose anchor the robot moves. Each
+step the constraint's reaction is read (PyBullet reports its force in the world frame and its moment
+about the pivot in the joint frame, which is the tool frame here) and split in the lip frame into
+pull-off force, shear, peel and twist. A grasp is lost when the pull-off force exceeds the holding
+force, or shear / twist exceed what friction mu x (holding force - pull-off force) can carry on the
+lip, and torque is exceeded when the peel moment exceeds the torque limit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..physics import G
+from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
+
+_BIG_FORCE_N = 1e7
+_RIM_POINTS_MIN = 48
+
+
+@dataclass
+class VacuumTool:
+    """What the simulation needs of a vacuum tool, in mm, N and N*m."""
+
+    name: str
+    shape: str                    # "disk" or "rect"
+    radius_mm: float = 0.0
+    width_mm: float = 0.0         # along tool +X
+    height_mm: float = 0.0        # along tool +Y
+    penetration_mm: float = 0.0
+    min_coverage: float | None = None
+    rated_force_n: float | None = None
+    rated_torque_nm: float | None = None
+    vacuum_kpa: float | None = None
+
+    @property
+    def area_mm2(self) -> float:
+        return math.pi * self.radius_mm ** 2 if self.shape == "disk" else self.width_mm * self.height_mm
+
+    @property
+    def inner_radius_mm(self) -> float:
+        return self.radius_mm if self.shape == "disk" else 0.5 * min(self.width_mm, self.height_mm)
+
+
+def vacuum_tool(tool) -> VacuumTool:
+    """The simulation's view of a suction cup or foam pad spec."""
+    common = dict(name=tool.name, penetration_mm=tool.penetration_mm, rated_force_n=tool.rated_force_n,
+                  rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=getattr(tool, "vacuum_kpa", None))
+    if tool.family == "suction":
+        return VacuumTool(shape="disk", radius_mm=tool.diameter_mm / 2.0, **common)
+    if tool.family == "sponge":
+        return VacuumTool(shape="rect", width_mm=tool.width_mm, height_mm=tool.height_mm,
+                          min_coverage=tool.min_coverage, **common)
+    raise ValueError(f"{tool.name}: not a vacuum tool (family {tool.family!r})")
+
+
+@dataclass
+class Seal:
+    contact: bool
+    sealed: bool
+    reason: str                      # why it does not seal ("" when it does)
+    area_mm2: float = 0.0            # effective area (Algorithm 13)
+    coverage: float = 0.0            # effective area / footprint area
+    centre_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))  # contact centre, part frame
+    lip: np.ndarray = field(default_factory=lambda: np.eye(3))          # lip axes (columns), part frame
+    tilt_deg: float = 0.0
+
+
+def _footprint(tool: VacuumTool, grid_mm: float):
+    """Cell centres (N, 2) of the footprint in tool (x, y), their area each (mm^2), and rim points (M, 2)."""
+    if tool.shape == "disk":
+        r = tool.radius_mm
+        step = min(grid_mm, r / 6.0)
+        ticks = np.arange(-r + step / 2, r, step)
+        xx, yy = np.meshgrid(ticks, ticks, indexing="ij")
+        cells = np.column_stack([xx.ravel(), yy.ravel()])
+        cells = cells[np.hypot(cells[:, 0], cells[:, 1]) <= r]
+        n_rim = max(_RIM_POINTS_MIN, int(math.ceil(2 * math.pi * r / step)))
+        angle = np.linspace(0, 2 * math.pi, n_rim, endpoint=False)
+        rim = (r - 1e-3) * np.column_stack([np.cos(angle), np.sin(angle)])
+    else:
+        step = min(grid_mm, min(tool.width_mm, tool.height_mm) / 6.0)
+        xs = np.arange(-tool.width_mm / 2 + step / 2, tool.width_mm / 2, step)
+        ys = np.arange(-tool.height_mm / 2 + step / 2, tool.height_mm / 2, step)
+        xx, yy = np.meshgrid(xs, ys, indexing="ij")
+        cells = np.column_stack([xx.ravel(), yy.ravel()])
+        rim = np.zeros((0, 2))
+    return cells, tool.area_mm2 / len(cells), rim
+
+
+def _heights(caster, mesh, point, x_axis, y_axis, axis, uv):
+    """Surface height (mm, along ``axis``, above the plane through ``point``) under footprint points,
+    -inf where the ray misses, and the unit normal of the triangle hit."""
+    origins = point + uv[:, :1] * x_axis + uv[:, 1:2] * y_axis
+    start = float(np.linalg.norm(point - caster.bounding_centre) + caster.bounding_radius + 1.0)
+    distance, triangle = caster.first_hit(origins + axis * start, -axis)
+    height = np.where(np.isfinite(distance), start - distance, -np.inf)
+    normals = np.zeros((len(uv), 3))
+    hit = triangle >= 0
+    normals[hit] = mesh.face_normals[triangle[hit]]
+    return height, normals
+
+
+def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) -> Seal:
+    """Where the tool lands coming down ``axis`` onto ``point`` (part frame, mm) and whether it seals."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    x_axis = np.asarray(x_axis, float)
+    x_axis = x_axis - axis * (x_axis @ axis)
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(axis, x_axis)
+    frame = np.column_stack([x_axis, y_axis, axis])
+    cells, cell_area, rim = _footprint(tool, options.grid_mm)
+    h_cells, n_cells = _heights(caster, mesh, point, x_axis, y_axis, axis, cells)
+    h_rim, _ = _heights(caster, mesh, point, x_axis, y_axis, axis, rim) if len(rim) else (np.zeros(0), None)
+    hit = np.isfinite(h_cells)
+    if not hit.any() and not np.isfinite(h_rim).any():
+        return Seal(False, False, "tool misses the part", lip=frame)
+    dp = tool.penetration_mm
+
+    if tool.shape == "rect":
+        peak = float(h_cells[hit].max())
+        covered = hit & (h_cells >= peak - dp)
+        area = float((np.abs(n_cells[covered] @ axis) * cell_area).sum())
+        coverage = area / tool.area_mm2
+        centre = point + axis * peak
+        need = tool.min_coverage or 0.0
+        sealed = coverage >= need
+        reason = "" if sealed else f"coverage {coverage:.2f} < {need:.2f}"
+        return Seal(True, sealed, reason, area, coverage, centre, frame)
+
+    # Cup: the lip swivels onto the plane fitted to the surface under the rim, if that is not too steep.
+    if not np.isfinite(h_rim).all():
+        return Seal(True, False, "rim off the part", lip=frame, centre_mm=point)
+    design = np.column_stack([rim, np.ones(len(rim))])
+    (a, b, c), *_ = np.linalg.lstsq(design, h_rim, rcond=None)
+    tilt = math.degrees(math.atan(math.hypot(a, b)))
+    if tilt <= options.cup_tilt_deg:
+        plane_cells = cells @ np.array([a, b]) + c
+        plane_rim = rim @ np.array([a, b]) + c
+        lip_normal = frame @ np.array([-a, -b, 1.0])
+        lip_normal /= np.linalg.norm(lip_normal)
+        cos_tilt = 1.0 / math.sqrt(1.0 + a * a + b * b)  # heights along the axis -> along the lip normal
+    else:
+        plane_cells = np.full(len(cells), c)
+        plane_rim = np.full(len(rim), c)
+        lip_normal = axis
+        cos_tilt = 1.0
+    res_rim = (h_rim - plane_rim) * cos_tilt
+    res_cells = (h_cells - plane_cells) * cos_tilt
+    lip_x = x_axis - lip_normal * (x_axis @ lip_normal)
+    lip_x /= np.linalg.norm(lip_x)
+    lip = np.column_stack([lip_x, np.cross(lip_normal, lip_x), lip_normal])
+    centre = point + axis * c
+    spread = float(res_rim.max() - res_rim.min())
+    if spread > dp:
+        return Seal(True, False, f"rim gap {spread:.2f} mm > d_p", lip=lip, centre_mm=centre, tilt_deg=tilt)
+    if not hit.all():
+        return Seal(True, False, "hole or edge inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
+    if float(res_cells.max()) > float(res_rim.max()) + dp:
+        return Seal(True, False, "obstruction inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
+    area = float((np.abs(n_cells @ lip_normal) * cell_area).sum())
+    return Seal(True, True, "", area, area / tool.area_mm2, centre, lip, tilt)
+
+
+def limits(tool: VacuumTool, seal: Seal) -> tuple[float, float]:
+    """Holding force (N) and peel torque limit (N*m) on this seal; inf when the spec gives no bound."""
+    forces = []
+    if tool.rated_force_n is not None:
+        forces.append(tool.rated_force_n)
+    if tool.vacuum_kpa is not None:
+        forces.append(tool.vacuum_kpa * seal.area_mm2 * 1e-3)  # kPa * mm^2 = 1e-3 N
+    force = min(forces) if forces else math.inf
+    if tool.rated_torque_nm is not None:
+        torque = tool.rated_torque_nm
+    else:
+        torque = force * tool.inner_radius_mm * M_PER_MM
+    return force, torque
+
+
+@dataclass
+class Trial:
+    code: str            # with the perturbation: success or a thesis failure code
+    lift_code: str       # the same trial judged after lift and hold only (no perturbation)
+    detail: dict = field(default_factory=dict)
+
+
+def _worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float) -> np.ndarray:
+    """The horizontal direction of the lateral push that peels the grasp hardest (unit vector)."""
+    angles = np.linspace(0, 2 * math.pi, 72, endpoint=False)
+    d = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
+    moment = np.cross(r_world, np.array([0, 0, -weight_n]))[None] + np.cross(r_world[None], lateral_n * d)
+    peel = np.hypot(moment[:, 0], moment[:, 1])
+    return d[int(np.argmax(peel))]
+
+
+def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -> Trial:
+    """One suction / foam trial of a grasp at ``point`` approached along ``axis`` (part frame, mm)."""
+    options, p = world.options, world.p
+    seal = evaluate_seal(caster, world.part.mesh, tool, np.asarray(point, float), axis, x_axis, options)
+    detail = {"seal": seal.reason or "sealed", "coverage": round(seal.coverage, 4),
+              "tilt_deg": round(seal.tilt_deg, 2)}
+    if not seal.contact:
+        return Trial("no_initial_contact", "no_initial_contact", detail)
+    force_cap, torque_cap = limits(tool, seal)
+    weight = world.mass_kg * G
+    detail.update(holding_force_n=round(force_cap, 4), torque_limit_nm=round(torque_cap, 5),
+                  weight_n=round(weight, 4))
+    if not seal.sealed or force_cap < weight:
+        return Trial("insufficient_vacuum", "insufficient_vacuum", detail)
+
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    x_tool = seal.lip[:, 0] - axis * (seal.lip[:, 0] @ axis)
+    x_tool /= np.linalg.norm(x_tool)
+    r_tool = np.column_stack([x_tool, np.cross(axis, x_tool), axis])
+    world.place(seal.centre_mm, r_tool)
+    lip_world = world.r_world_part @ seal.lip
+    anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
+    q_joint = _quaternion(world.com_frame_rotation(r_tool))
+    cid = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],
+                             world.in_com_frame(seal.centre_mm).tolist(), anchor.tolist(),
+                             q_joint.tolist(), [0, 0, 0, 1])
+    p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
+    r_com = world.com_world() - anchor
+    lateral_n = options.perturb_factor * weight
+    push = _worst_lateral(r_com, weight, lateral_n) * lateral_n
+    twist_arm = 2.0 / 3.0 * tool.inner_radius_mm * M_PER_MM
+    peaks = {"pull_n": 0.0, "shear_n": 0.0, "peel_nm": 0.0, "twist_nm": 0.0}
+
+    def check(phase: str) -> str | None:
+        state = p.getConstraintState(cid)
+        force = lip_world.T @ np.asarray(state[:3])           # on the part, world -> lip frame
+        moment = lip_world.T @ np.asarray(state[3:6])         # joint (= world) frame -> lip frame
+        pull, shear = force[2], math.hypot(force[0], force[1])
+        peel, twist = math.hypot(moment[0], moment[1]), abs(moment[2])
+        for key, value in (("pull_n", pull), ("shear_n", shear), ("peel_nm", peel), ("twist_nm", twist)):
+            peaks[key] = max(peaks[key], value)
+        pressing = max(force_cap - pull, 0.0)
+        if peel > torque_cap:
+            return "torque_exceeded_lift" if phase == "lift" else "torque_exceeded_perturb"
+        if pull > force_cap or shear > options.lip_friction * pressing or \
+                twist > options.lip_friction * pressing * twist_arm:
+            return "lost_during_lift" if phase == "lift" else "lost_at_end"
+        return None
+
+    def finish(code: str, lift_code: str) -> Trial:
+        p.removeConstraint(cid)
+        detail.update({k: round(v, 5) for k, v in peaks.items()})
+        return Trial(code, lift_code, detail)
+
+    try:
+        for _ in range(options.steps(options.settle_s)):
+            p.stepSimulation()
+            if (code := check("lift")) is not None:
+                return finish(code, code)
+        for z in _lift(options):
+            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, z]).tolist(), maxForce=_BIG_FORCE_N)
+            p.stepSimulation()
+            if (code := check("lift")) is not None:
+                return finish(code, code)
+        for _ in range(options.steps(options.hold_s)):
+            p.stepSimulation()
+            if (code := check("lift")) is not None:
+                return finish(code, code)
+        if options.perturb_s <= 0 or options.perturb_factor <= 0:
+            return finish("success", "success")
+        for _ in range(options.steps(options.perturb_s)):
+            p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), p.WORLD_FRAME)
+            p.stepSimulation()
+            if (code := check("perturb")) is not None:
+                return finish(code, "success")
+        for _ in range(options.steps(options.hold_s)):
+            p.stepSimulation()
+            if (code := check("perturb")) is not None:
+                return finish(code, "success")
+        return finish("success", "success")
+    except BaseException:
+        p.removeConstraint(cid)
+        raise
+
+
+def _lift(options):
+    from .world import lift_profile
+
+    return lift_profile(options)
+
+
+def _quaternion(matrix: np.ndarray) -> np.ndarray:
+    from ..frames import quaternions_from_matrices
+
+    return quaternions_from_matrices(matrix[None])[0]
