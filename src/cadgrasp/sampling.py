@@ -14,9 +14,11 @@ import numpy as np
 
 from .part import Part
 
-#: Spacing bounds (mm) for the default, which is the part's bounding diagonal / 60 clamped to them.
+#: Spacing bounds (mm) for the default, which is the part's bounding diagonal / 60 clamped to them,
+#: widened further on very large parts so that the default never exceeds DEFAULT_SAMPLE_BUDGET samples.
 MIN_DEFAULT_SPACING = 1.0
 MAX_DEFAULT_SPACING = 5.0
+DEFAULT_SAMPLE_BUDGET = 150_000
 _MAX_GRID_PER_FACE = 250_000
 
 
@@ -38,7 +40,8 @@ class SurfaceSamples:
 
 def default_spacing(part: Part) -> float:
     diagonal = float(np.linalg.norm(part.extent))
-    return float(np.clip(diagonal / 60.0, MIN_DEFAULT_SPACING, MAX_DEFAULT_SPACING))
+    spacing = float(np.clip(diagonal / 60.0, MIN_DEFAULT_SPACING, MAX_DEFAULT_SPACING))
+    return max(spacing, float(np.sqrt(part.area / DEFAULT_SAMPLE_BUDGET)))
 
 
 def _axis_centres(lo: float, hi: float, length_mm: float, spacing: float) -> np.ndarray:

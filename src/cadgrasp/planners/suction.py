@@ -7,8 +7,8 @@ the rays come from outside the part and see whatever stands above first). Then t
 (f4 peel torque, force with safety factor, payload).
 
 Distances instead of per-cup masks: for each sample we find the distance to the nearest "bad" cell
-(|height| > d_p). A cup of radius r fits when that distance, less the half diagonal of a cell, is
-more than r; what is left over is the grasp's positional margin. One map thus serves every cup and
+(|height| > d_p). A cup of radius r fits when that distance, less the largest gap a lattice can
+leave between a bad cell and a straight edge (sqrt(1.25) cells), is more than r; what is left over is the grasp's positional margin. One map thus serves every cup and
 gives the margin for free.
 """
 from __future__ import annotations
@@ -107,7 +107,9 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
     all_index = np.arange(len(samples))
     planar = _planar_bad_distance(ctx, all_index[samples.planar], reach, penetrations)
     curved = _curved_bad_distance(ctx, all_index[~samples.planar], reach, penetrations, r_min)
-    half_diagonal = h * np.sqrt(0.5)
+    # A bad cell centre can lie up to h beyond a straight edge and h/2 along it, so the edge itself
+    # may be sqrt(h^2 + (h/2)^2) nearer than the nearest bad cell: subtract that to stay on the safe side.
+    edge_slack = h * np.sqrt(1.25)
 
     x_axes, _ = tangent_frames(samples.normals)
     quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
@@ -115,7 +117,7 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
     for tool in tools:
         dp = tool.penetration_mm
         distance = np.where(samples.planar, planar[dp], curved[dp])
-        margin = distance - half_diagonal - tool.radius_mm
+        margin = distance - edge_slack - tool.radius_mm
         geometry_ok = margin > 0
         hold = tool.rated_force_n
         if hold is None and tool.vacuum_kpa is not None:

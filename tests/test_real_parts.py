@@ -1,0 +1,50 @@
+"""Every third-party part of ../shared/cad, planned with the catalogue's cups, each grasp re-checked
+by an independent ray test (trimesh's own ray API, not the planner's height maps)."""
+import numpy as np
+import pytest
+from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+from cadgrasp import PlanOptions, load_part, plan_part
+from cadgrasp.tools import SuctionCup, builtin_catalogue
+
+from conftest import real_parts
+
+CUPS = [t for t in builtin_catalogue() if isinstance(t, SuctionCup)]
+
+
+def independent_disk_check(intersector, mesh, position, normal, radius):
+    """Largest |height| of the topmost surface over points of the cup disk, seen from far above."""
+    helper = np.array([1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    rings = [(0.0, 1)] + [(f * radius, 24) for f in (0.25, 0.5, 0.75, 0.97)]
+    offsets = np.vstack([[(r * np.cos(a), r * np.sin(a)) for a in np.linspace(0, 2 * np.pi, k, endpoint=False)]
+                         for r, k in rings])
+    far = float(np.linalg.norm(mesh.extents)) * 2 + 10.0
+    origins = position + offsets[:, :1] * u + offsets[:, 1:] * v + far * normal
+    directions = np.repeat(-normal[None], len(origins), axis=0)
+    locations, index_ray, _ = intersector.intersects_location(origins, directions, multiple_hits=False)
+    heights = np.full(len(origins), -np.inf)
+    heights[index_ray] = (locations - position) @ normal
+    return np.abs(heights).max()
+
+
+@pytest.mark.parametrize("path", real_parts(), ids=lambda p: p.name)
+def test_real_part(path):
+    # This exporter wrote mm values under an INCH header (see MANIFEST.tsv): say what they really are.
+    unit = "mm" if "inch_quirk" in path.name else None
+    part = load_part(path, material="abs", allow_assembly=True, unit=unit)
+    result = plan_part(part, CUPS, options=PlanOptions())
+    assert len(result.samples) > 0
+    assert len(result.grasp_sets) == len(CUPS)
+    intersector = RayMeshIntersector(part.mesh)
+    for grasp_set in result.grasp_sets:
+        tool = grasp_set.tool
+        assert np.all(np.diff(-grasp_set.score) >= -1e-9)  # best first (scores compared at 1e-9)
+        for position, normal, torque in zip(grasp_set.positions, grasp_set.approach, grasp_set.torque_nm):
+            worst = independent_disk_check(intersector, part.mesh, position, normal, tool.radius_mm)
+            assert worst <= tool.penetration_mm + 1e-3, (tool.name, position, normal, worst)
+            lever = np.linalg.norm(np.cross(part.centre_of_mass - position, normal))
+            assert torque == pytest.approx(part.mass / 1000 * 9.80665 * lever / 1000, rel=1e-9, abs=1e-12)
+            assert torque <= tool.rated_torque_nm + 1e-12
