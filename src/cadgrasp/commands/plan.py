@@ -24,6 +24,7 @@ def default_output(part_path: str) -> str:
 def run(args) -> int:
     from ..export import to_document, write_json
     from ..pipeline import plan
+    from ..selection import select_tools
     from ..tools import load_tools
 
     output = args.output or default_output(args.part)
@@ -32,14 +33,15 @@ def run(args) -> int:
         raise FileNotFoundError(f"output folder does not exist: {folder}")
     tools = load_tools(args.tools)
     result = plan(args.part, tools, spacing=args.spacing, options=plan_options(args), **part_kwargs(args))
-    document = to_document(result)
+    selection = select_tools(result)
+    document = to_document(result, selection=selection)
     write_json(document, output)
     if not args.quiet:
-        print_summary(result, output)
+        print_summary(result, output, selection)
     return 0
 
 
-def print_summary(result, output: str) -> None:
+def print_summary(result, output: str, selection: dict | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -56,5 +58,29 @@ def print_summary(result, output: str) -> None:
         best = (f"{grasp_set.score[0]:.3f}", f"{grasp_set.torque_nm[0]:.4f}") if len(grasp_set) else ("-", "-")
         table.add_row(grasp_set.tool.name, grasp_set.tool.family, str(len(grasp_set)), *best, rejected)
     console.print(table)
+    if selection is not None:
+        print_selection(console, selection)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in result.timings.items())
     console.print(f"wrote {output} ({timing})")
+
+
+def _cell(value, fmt: str, none: str = "-") -> str:
+    return none if value is None else format(value, fmt)
+
+
+def print_selection(console, selection: dict) -> None:
+    """The tool-selection table: qualifying tools ranked first, then each rejected tool's reason."""
+    from rich.table import Table
+
+    table = Table("rank", "tool", "grasps", "best safety factor", "best margin mm", "verdict",
+                  title="tool selection")
+    for row in selection["tools"]:
+        if row["best_force_safety_factor"] is None and row["grasps"]:
+            sf = "not rated"
+        else:
+            sf = _cell(row["best_force_safety_factor"], ".2f")
+        verdict = row["verdict"] if row["reason"] is None else f"{row['verdict']}: {row['reason']}"
+        table.add_row(_cell(row["rank"], "d"), row["tool"], str(row["grasps"]), sf,
+                      _cell(row["best_margin_mm"], ".1f"), verdict)
+    console.print(table)
+    console.print(selection["summary"])

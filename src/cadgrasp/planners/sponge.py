@@ -19,7 +19,8 @@ window maximum (the peak) is then two 1-D running maxima over the whole lattice,
 covered cells a summed-area table per distinct peak level (peaks are rounded to 1 um, and a plane
 face has few levels: itself and whatever stands on it). Shifted windows for the margin cost a
 look-up each. On curved faces each sample gets one local lattice (after a coarse rejection) that
-serves all rotations.
+serves all rotations; its step is max(res, the pad's shorter side / 40), and margins there are
+measured only at the sample's best-covered rotation.
 
 Positional margin: the pad is shifted by k x res mm (k = 1, 2, ... up to the margin cap) in 8
 directions of its plane (along its edges and diagonals); the margin is the largest radius all of
@@ -44,6 +45,7 @@ _TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
 _MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
 _CURVED_CHUNK = 64
+_CURVED_CELLS_PER_SIDE = 40
 _COARSE_SLACK = 0.8       # curved prefilter: reject when the covered-area estimate < 0.8 x p_c x pad area
 _DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
 _DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
@@ -155,14 +157,18 @@ def _square_lattice(radius: float, h: float):
 def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift: float):
     """Per curved sample and rotation: peak, coverage, margin; samples the coarse test rejects get
     peak +inf when something stands above, else coverage 0."""
-    h, dp, opts = ctx.options.resolution_mm, pad.penetration_mm, ctx.options
+    dp, opts = pad.penetration_mm, ctx.options
+    # Rays per sample grow with the pad's area, so big pads get a coarser lattice here: the
+    # coverage error stays near 1 / _CURVED_CELLS_PER_SIDE of the pad's side.
+    h = max(opts.resolution_mm, min(pad.width_mm, pad.height_mm) / _CURVED_CELLS_PER_SIDE)
     pts, nrm = ctx.samples.points[index], ctx.samples.normals[index]
     k, r = len(index), len(angles_deg)
     peak, coverage, margin = np.full((k, r), -np.inf), np.zeros((k, r)), np.zeros((k, r))
     if k == 0:
         return peak, coverage, margin
     nw, nh = _cells(pad, h)
-    radii, rings = shift_rings(h, opts.margin_cap_mm)
+    radii, _ = shift_rings(opts.resolution_mm, opts.margin_cap_mm)
+    rings = np.rint(radii[:, None, None] * _DIRECTIONS[None] / h).astype(np.int64)
     pad_nodes = int(np.abs(rings).max()) + 1 if len(radii) else 1
     half_diag = pad.footprint_radius_mm()
     # Coarse rejection. Every rotated footprint holds the pad's inscribed disk, so a coarse point
@@ -204,22 +210,39 @@ def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shif
                 cover[~(top <= dp + _TOL_MM)] = 0.0
                 return top, cover
 
-            every = np.arange(len(chunk))
-            top, cover = window(0, 0, every)
+            top, cover = window(0, 0, np.arange(len(chunk)))
             peak[chunk, col], coverage[chunk, col] = top, cover
-            ok = (top <= dp + _TOL_MM) & (cover >= pad.min_coverage - 1e-9)
-            still = every[ok]
-            reached = np.zeros(len(chunk))
+        # Margins only at each sample's best-covered passing rotation (ties: the smallest angle): the
+        # shifted windows are most of the cost, and the other rotations are then not candidates.
+        ok = (peak[chunk] <= dp + _TOL_MM) & (coverage[chunk] >= pad.min_coverage - 1e-9)
+        best = np.argmax(np.where(ok, np.round(coverage[chunk], 9), -1.0), axis=1)
+        for col in range(r):
+            rows = np.flatnonzero(ok[np.arange(len(chunk)), best] & (best == col))
+            if len(rows) == 0:
+                continue
+            c, s = np.cos(np.radians(angles_deg[col])), np.sin(np.radians(angles_deg[col]))
+            ia = np.clip(np.rint((uu * c - vv * s) / h).astype(np.int64) + n, 0, side - 1)
+            ib = np.clip(np.rint((uu * s + vv * c) / h).astype(np.int64) + n, 0, side - 1)
+            grid = local[rows][:, ia, ib]
+            still, reached = np.arange(len(rows)), np.zeros(len(rows))
             for radius, ring in zip(radii, rings):
                 if len(still) == 0:
                     break
                 ring_ok = np.ones(len(still), dtype=bool)
                 for di, dj in ring:
-                    t, cv = window(int(di), int(dj), still)
+                    w = grid[still, pad_nodes + di: pad_nodes + di + nw, pad_nodes + dj: pad_nodes + dj + nh]
+                    t = w.max(axis=(1, 2))
+                    cv = (w >= (t - dp - _TOL_MM)[:, None, None]).sum(axis=(1, 2)) / float(nw * nh)
                     ring_ok &= (t <= dp + _TOL_MM) & (cv >= need_shift - 1e-9)
                 still = still[ring_ok]
                 reached[still] = radius
-            margin[chunk, col] = reached
+            margin[chunk[rows], col] = reached
+        # The other passing rotations get margin -1 ("not measured"): the planner skips them.
+        others = ok.copy()
+        others[np.arange(len(chunk)), best] = False
+        block = margin[chunk]
+        block[others] = -1.0
+        margin[chunk] = block
     return peak, coverage, margin
 
 
@@ -293,7 +316,7 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
         force_ok, scores = np.column_stack(force_ok), np.column_stack(scores)
         first = checks_by_rotation[0]  # torque and payload do not depend on the rotation
         torque_ok, payload_ok = first["torque_ok"], first["payload_ok"]
-        ok = geometry_ok & force_ok & torque_ok[:, None] & payload_ok
+        ok = geometry_ok & force_ok & torque_ok[:, None] & payload_ok & (margin >= 0)
         best = np.argmax(np.where(ok, np.round(scores, 9), -np.inf), axis=1)  # ties: the smallest angle
         keep = np.flatnonzero(ok.any(axis=1))
         geometry_any = geometry_ok.any(axis=1)
