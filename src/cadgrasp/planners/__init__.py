@@ -2,10 +2,11 @@
 the pipeline thins each family's candidates ("dbscan" or "thin"). A new family adds one line here."""
 from __future__ import annotations
 
-from . import sponge, suction
+from . import gripper, sponge, suction
 
 PLANNERS = {
     "suction": (suction.plan, "dbscan"),
+    "gripper": (gripper.plan, "thin"),
     "sponge": (sponge.plan, "dbscan"),
 }
 

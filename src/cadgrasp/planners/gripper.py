@@ -1,0 +1,272 @@
+"""Two-finger parallel grippers: antipodal contact pairs, free approach directions, pad overlap.
+
+Output frame of every grasp (quaternion (x, y, z, w) rotates it into the part frame):
+
+* origin: the midpoint between the two contacts (``position``);
+* tool +X: the closing axis, unit vector from ``contact_a`` to ``contact_b``; ``contact_a`` is the
+  surface sample the pair was found from, ``contact_b`` the exit point opposite it. The gripper is
+  symmetric, so the grasp rotated half a turn about +Z (X -> -X) is the same grasp;
+* tool +Z: the approach axis, pointing from the part toward the tool (the robot moves the tool
+  along -Z onto the part); it is perpendicular to +X;
+* tool +Y = Z x X, along the finger width.
+
+Steps (all vectorised, rays through Embree):
+
+1. Pairs. From each sample, a ray into the material along -n; every exit point (the mesh normal
+   points along the ray) is a partner: the first gives the wall, further ones span cavities (a tube
+   across its outside diameter). Entry points are never partners: a finger on them would have to
+   push from inside a cavity the wrong way. A pair is antipodal when the partner's normal lies in
+   the friction cone (angle <= atan(mu)) of the contact line (the sample's own normal lies on it)
+   and the jaw width is within the stroke.
+2. Approach. ``APPROACH_STEP_DEG`` apart around the closing axis, starting from the world +Z
+   projected onto the plane normal to it (world +X when the closing axis is nearly vertical), so
+   a grasp "from above" is always tried. The gripper is fingers plus palm (geometry in
+   ``tools.gripper``), each swept from beyond the part's bounding sphere along -Z: a grid of rays
+   over each cross-section must not meet the part above the fingertip (finger columns, which also
+   cover the finger opened ``PREGRASP_CLEARANCE_MM`` wider than the jaw width before closing) or
+   above the palm face (palm columns). A thin finger can therefore enter a bore from an open end,
+   and a finger that does not fit is rejected wherever it would meet the bore wall.
+3. Quality. Pad overlap: share of a grid over each pad rectangle (finger width x pad length, in
+   the contact plane) where the surface lies within the tool's ``pad_tolerance_mm`` of that plane;
+   the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
+   m (g + a), which must reach the safety factor S. Torque: m g times the lever of the centre of
+   mass from the closing line, against ``rated_torque_nm`` when the tool has one.
+4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
+   margin is the smaller of the approach clearance (how much further along -Z the gripper could
+   go before fingertip or palm meets the part) and the spare stroke (max opening - jaw width) / 2,
+   capped at ``margin_cap_mm``.
+
+Near-duplicates are thinned by the pipeline (``cluster.thin_by_distance``, the thesis's f5).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..frames import matrices_from_axes, quaternions_from_matrices
+from ..grasps import GraspSet
+from ..tools.gripper import ParallelGripper
+from . import vacuum
+from .base import PlanContext
+
+APPROACH_STEP_DEG = 30.0
+#: Each finger starts this much (mm) wider than its contact before closing, when the stroke allows.
+PREGRASP_CLEARANCE_MM = 5.0
+#: Finger columns start this far (mm) outside the contact plane: more than the mesh's chord height,
+#: so the contact's own surface does not count as a collision.
+_PLANE_GAP_MM = 0.5
+#: The pair ray starts this far (mm) inside the material, past the chord height of curved faces.
+_INSET_MM = 0.2
+_FINGER_STEP_MM = 3.0    # ray grid over a finger's cross-section, at least this fine
+_PALM_STEP_MM = 6.0      # the palm is far behind the contact; a coarser grid suffices there
+_PAD_GRID = 9            # pad overlap probes per side of the pad rectangle
+_CHUNK = 4000            # candidate poses per batch (bounds memory)
+_COARSE_STRIDE = 7       # every 7th finger ray first: most collisions show on a sparse grid
+_DIRECTION_BINS = 6      # approach components rounded to 1/6: neighbourhoods about 10 degrees wide
+_TRIES = 2               # poses tried per neighbourhood at most before it counts as blocked
+_SCORE_OVERLAP_WEIGHT = 0.25
+
+
+def _contact_pairs(ctx: PlanContext, max_width_mm: float) -> dict:
+    """Every (sample, exit point) pair up to ``max_width_mm`` apart, with the exit's mesh normal."""
+    pts, nrm = ctx.samples.points, ctx.samples.normals
+    ray, dist, tri = ctx.caster.all_hits(pts - nrm * _INSET_MM, -nrm)
+    dist = dist + _INSET_MM
+    hit_normal = ctx.part.mesh.face_normals[tri]
+    along = -nrm[ray]
+    exits = np.einsum("ij,ij->i", hit_normal, along) > 0
+    keep = exits & (dist > _INSET_MM) & (dist <= max_width_mm)
+    ray, dist, hit_normal = ray[keep], dist[keep], hit_normal[keep]
+    return {"sample": ray, "width": dist, "a": pts[ray], "b": pts[ray] - nrm[ray] * dist[:, None],
+            "axis": -nrm[ray], "cos_b": np.einsum("ij,ij->i", hit_normal, -nrm[ray])}
+
+
+def _approach_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane normal to each closing axis; the first is world +Z
+    projected onto it (world +X for nearly vertical axes)."""
+    ref = np.where((np.abs(axis[:, 2]) > 0.99)[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    e1 = ref - np.einsum("ij,ij->i", ref, axis)[:, None] * axis
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(axis, e1)
+
+
+def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, local) -> np.ndarray:
+    """Height (mm, along +Z from the contact plane) of the part's topmost surface in each column
+    through the tool-local points ``local`` (K, C, 2 as x, y); -inf where the column is empty."""
+    caster = ctx.caster
+    # Columns start beyond the bounding sphere; X and Y are normal to Z, so one start per pose.
+    start = (caster.bounding_centre - origin) @ np.eye(3)
+    start = np.einsum("kj,kj->k", start, z_axis) + caster.bounding_radius + 1.0
+    far = origin + start[:, None] * z_axis
+    cells = far[:, None, :] + local[..., :1] * x_axis[:, None, :] + local[..., 1:] * y_axis[:, None, :]
+    down = np.broadcast_to(-z_axis[:, None, :], cells.shape)
+    distance, _ = caster.first_hit(cells.reshape(-1, 3), down.reshape(-1, 3))
+    return start[:, None] - distance.reshape(cells.shape[:2])
+
+
+def _grid(lo: float, hi: float, step: float) -> np.ndarray:
+    return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / step)) + 1))
+
+
+def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
+    """Tool-local (x, y) ray points over both fingers' cross-sections, (K, C, 2)."""
+    clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PREGRASP_CLEARANCE_MM)
+    frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PREGRASP_CLEARANCE_MM))
+    ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
+    reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
+    offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)
+    x = np.concatenate([-offset, offset], axis=1)                                    # (K, 2nx)
+    xx = np.repeat(x, len(ys), axis=1)
+    yy = np.broadcast_to(np.tile(ys, x.shape[1]), xx.shape)
+    return np.stack([xx, yy], axis=2)
+
+
+def _palm_local(tool: ParallelGripper, step: float) -> np.ndarray:
+    half = tool.max_opening_mm / 2.0 + tool.finger_thickness_mm
+    xs = _grid(-half, half, step)
+    ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
+    xx, yy = np.meshgrid(xs, ys, indexing="ij")
+    return np.column_stack([xx.ravel(), yy.ravel()])
+
+
+def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axis, z_axis) -> np.ndarray:
+    """Share of the pad rectangle at ``contact`` (finger pressing along ``inward``) that touches."""
+    tol = tool.pad_tolerance_mm
+    ys = np.linspace(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, _PAD_GRID)
+    zs = np.linspace(-tool.pad_mm / 2.0, tool.pad_mm / 2.0, _PAD_GRID)
+    yy, zz = (g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
+    probe = 2.0 * tol
+    points = (contact[:, None, :] + yy[None, :, None] * y_axis[:, None, :] + zz[None, :, None] * z_axis[:, None, :]
+              - probe * inward[:, None, :])
+    direction = np.broadcast_to(inward[:, None, :], points.shape)
+    distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction.reshape(-1, 3))
+    touching = np.abs(distance.reshape(len(contact), -1) - probe) <= tol
+    return touching.mean(axis=1)
+
+
+def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis, z_axis, width):
+    """Mask of poses whose fingers and palm sweep in freely, and their approach clearance (mm).
+
+    Coarse to fine: a sparse subset of the finger rays rejects most colliding poses cheaply, then the
+    full finger grid and the palm grid run on the rest only."""
+    step_f = max(ctx.options.resolution_mm, _FINGER_STEP_MM)
+    local = _finger_local(tool, width, step_f)
+    free = np.ones(len(mid), dtype=bool)
+    clearance = np.full(len(mid), np.inf)
+    tip = -tool.tip_past_contact_mm
+    palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
+    palm = np.broadcast_to(palm[None], (len(mid),) + palm.shape)
+    behind = tool.palm_behind_contact_mm
+    stages = [(local[:, ::_COARSE_STRIDE], tip), (palm[:, ::_COARSE_STRIDE], behind),
+              (local, tip), (palm, behind)]
+    for cells, floor in stages:
+        idx = np.flatnonzero(free)
+        if len(idx) == 0:
+            break
+        tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], cells[idx])
+        room = floor - tops.max(axis=1)
+        clearance[idx] = np.minimum(clearance[idx], room)
+        free[idx] = room > 0
+    return free, clearance
+
+
+def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
+    """Group label per pose: same midpoint cell and approach direction within about 10 degrees.
+    The pipeline keeps at most one grasp per such neighbourhood anyway."""
+    key = np.column_stack([np.floor(mid / cell_mm), np.round(z_axis * _DIRECTION_BINS)]).astype(np.int64)
+    _, label = np.unique(key, axis=0, return_inverse=True)
+    return label.ravel()
+
+
+def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet:
+    samples, opts = ctx.samples, ctx.options
+    n = len(samples)
+    capacity_n = 2.0 * tool.friction_coefficient * tool.grip_force_n
+    probe = vacuum.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), capacity_n,
+                               tool.rated_torque_nm, tool.max_payload_kg)
+    if not probe["payload_ok"]:
+        return GraspSet.empty(tool, {"payload": n}, n)
+    if not probe["force_ok"][0]:
+        return GraspSet.empty(tool, {"force": n}, n)
+
+    cone = np.cos(np.arctan(tool.friction_coefficient))
+    ok = ((pairs["cos_b"] >= cone) & (pairs["width"] >= tool.min_opening_mm)
+          & (pairs["width"] <= tool.max_opening_mm))
+    sel = np.flatnonzero(ok)
+    paired_samples = np.unique(pairs["sample"][sel])
+    rejected = {"no_pair": int(n - len(paired_samples)), "collision": 0, "torque": 0}
+    if len(sel) == 0:
+        return GraspSet.empty(tool, rejected, n)
+
+    a, b, axis, width = pairs["a"][sel], pairs["b"][sel], pairs["axis"][sel], pairs["width"][sel]
+    sample = pairs["sample"][sel]
+    mid = 0.5 * (a + b)
+    e1, e2 = _approach_basis(axis)
+    angles = np.radians(np.arange(0.0, 360.0, APPROACH_STEP_DEG))
+    # Every pair x every approach angle, pair-major.
+    pair_of = np.repeat(np.arange(len(sel)), len(angles))
+    ang = np.tile(angles, len(sel))
+    z_all = np.cos(ang)[:, None] * e1[pair_of] + np.sin(ang)[:, None] * e2[pair_of]
+
+    # Torque needs no rays: a pose that fails it is never cast, and within a neighbourhood the
+    # lowest-torque pose is tried first. Poses of a neighbourhood whose first try collided get
+    # further tries (random order, so they spread over it) up to _TRIES.
+    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], capacity_n, tool.rated_torque_nm,
+                                    tool.max_payload_kg)
+    torque_ok = checks_all["torque_ok"]
+    rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
+    live = np.flatnonzero(torque_ok)
+    radius = max(opts.position_eps_mm or 1.5 * samples.spacing, tool.footprint_radius_mm())
+    group = _pose_groups(mid[pair_of[live]], z_all[live], radius / 2.0)
+    # try_rank: 0 for the lowest-torque pose of each neighbourhood, then 1, 2, ... in random order.
+    order = np.lexsort((np.random.default_rng(0).random(len(live)), group))
+    starts = np.r_[True, group[order][1:] != group[order][:-1]]
+    try_rank = np.empty(len(live), dtype=np.int64)
+    try_rank[order] = np.arange(len(order)) - np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0)) + 1
+    best = np.lexsort((np.round(checks_all["torque_nm"][live], 12), group))
+    try_rank[best[np.r_[True, group[best][1:] != group[best][:-1]]]] = 0
+
+    free = np.zeros(len(pair_of), dtype=bool)
+    evaluated = np.zeros(len(pair_of), dtype=bool)
+    clearance = np.zeros(len(pair_of))
+    resolved = np.zeros(group.max() + 1 if len(group) else 0, dtype=bool)
+    for attempt in range(_TRIES):
+        mask = (try_rank == attempt) & ~resolved[group]
+        todo = live[mask]
+        for start in range(0, len(todo), _CHUNK):
+            t = todo[start:start + _CHUNK]
+            p = pair_of[t]
+            y_t = np.cross(z_all[t], axis[p])
+            free[t], clearance[t] = _collision_free(ctx, tool, mid[p], axis[p], y_t, z_all[t], width[p])
+        evaluated[todo] = True
+        resolved[group[mask][free[todo]]] = True
+    keep = np.flatnonzero(free)
+    rejected["collision"] = int(len(np.setdiff1d(sample[pair_of[evaluated]], sample[pair_of[keep]])))
+
+    p = pair_of[keep]
+    x_axis, z_axis, clearance = axis[p], z_all[keep], clearance[keep]
+    y_axis = np.cross(z_axis, x_axis)
+    overlap = np.minimum(_pad_overlap(ctx, tool, a[p], x_axis, y_axis, z_axis),
+                         _pad_overlap(ctx, tool, b[p], -x_axis, y_axis, z_axis)) if len(p) else np.zeros(0)
+    checks = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in checks_all.items()}
+    spare = (tool.max_opening_mm - width[p]) / 2.0
+    margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
+    score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * vacuum.score(ctx, checks, margin)
+             + _SCORE_OVERLAP_WEIGHT * overlap)
+    quaternions = quaternions_from_matrices(matrices_from_axes(x_axis, z_axis))
+    return GraspSet(
+        tool=tool, positions=mid[p], approach=z_axis, quaternions=quaternions,
+        torque_nm=checks["torque_nm"], score=score, face=samples.face[sample[p]],
+        score_parts={"torque_ratio": checks["torque_ratio"],
+                     "force_safety_factor": checks["force_safety_factor"],
+                     "margin_mm": margin, "overlap": overlap},
+        extras={"jaw_width": width[p], "contact_a": a[p], "contact_b": b[p], "pad_overlap": overlap},
+        rejected=rejected, n_samples=n)
+
+
+def plan(ctx: PlanContext, tools: list[ParallelGripper]) -> list[GraspSet]:
+    """Candidate grasps (before thinning) of every gripper in ``tools``."""
+    n = len(ctx.samples)
+    if n == 0:
+        return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
+    pairs = _contact_pairs(ctx, max(t.max_opening_mm for t in tools))
+    return [_plan_tool(ctx, tool, pairs) for tool in tools]

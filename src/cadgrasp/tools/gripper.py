@@ -1,0 +1,118 @@
+"""Two-finger parallel gripper spec.
+
+Geometry, in the tool frame the planner exports (origin at the midpoint between the two contacts,
++X the closing axis, +Z the approach axis pointing from the part toward the tool, +Y = Z x X):
+
+* each finger is a box ``finger_thickness_mm`` (X) x ``finger_width_mm`` (Y) x ``finger_depth_mm``
+  (Z), standing outside its contact; its inner face is the pad;
+* ``finger_depth_mm`` is the finger's length from the palm to the fingertip, so the part may reach at
+  most that far between the fingers before it meets the palm;
+* the pad is the last ``pad_length_mm`` of the finger (default: ``finger_width_mm``, at most the
+  finger depth) and the contact is planned at its centre, so the fingertip reaches
+  ``pad_length_mm / 2`` past the contact and the palm sits ``finger_depth_mm - pad_length_mm / 2``
+  behind it;
+* the palm spans ``max_opening_mm + 2 * finger_thickness_mm`` along X and ``finger_width_mm`` along Y
+  whatever the jaw width (the fingers slide along it), and everything behind it (flange, robot) is
+  treated as a prism of the same cross-section.
+
+Thesis template mapping (``type: "gripper"``): ``max_distances.min_stroke`` / ``max_stroke`` ->
+min / max opening, ``end_effector.dimensions.y`` -> finger width, ``.z`` -> finger depth (the
+Robotiq 2F-140 example's 65.5 mm is its finger length), ``.x`` (optional) -> finger thickness,
+``max_load.max_force`` -> grip force, ``max_payload`` / ``max_torque`` as for suction cups, and an
+optional ``specification.friction_coefficient``.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from ..physics import NM_TO_GMM
+from .base import ToolSpec
+from .template import need
+
+#: Rubber-like pads on machined metal; the thesis does not give a value. Documented in the README.
+DEFAULT_FRICTION = 0.5
+#: Finger thickness when a template does not give ``dimensions.x``: a typical aluminium finger.
+DEFAULT_FINGER_THICKNESS_MM = 10.0
+
+
+class ParallelGripper(ToolSpec):
+    """A two-finger parallel gripper (see the module docstring for the geometry)."""
+
+    family = "gripper"
+    type: Literal["gripper"] = "gripper"
+    min_opening_mm: float = Field(default=0.0, ge=0, le=2000, description="smallest jaw width, mm")
+    max_opening_mm: float = Field(gt=0, le=2000, description="largest jaw width (stroke), mm")
+    finger_width_mm: float = Field(gt=0, le=500, description="pad width across the closing axis, mm")
+    finger_depth_mm: float = Field(gt=0, le=1000, description="finger length, palm to fingertip, mm")
+    finger_thickness_mm: float = Field(default=DEFAULT_FINGER_THICKNESS_MM, gt=0, le=500,
+                                       description="finger size along the closing axis, mm")
+    pad_length_mm: float | None = Field(default=None, gt=0, le=1000,
+                                        description="pad length at the fingertip along the approach, mm")
+    grip_force_n: float = Field(gt=0, le=1e5, description="closing force of the jaws, N")
+    friction_coefficient: float = Field(default=DEFAULT_FRICTION, gt=0, le=5)
+    max_payload_kg: float | None = Field(default=None, gt=0)
+    rated_torque_nm: float | None = Field(default=None, gt=0,
+                                          description="torque about the closing axis the grasp may carry, N*m")
+    pad_tolerance_mm: float = Field(default=1.0, gt=0, le=20,
+                                    description="surface within this of the pad plane counts as touching, mm")
+    reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.min_opening_mm >= self.max_opening_mm:
+            raise ValueError(f"min_opening_mm ({self.min_opening_mm}) must be below max_opening_mm "
+                             f"({self.max_opening_mm})")
+        if self.pad_length_mm is not None and self.pad_length_mm > self.finger_depth_mm:
+            raise ValueError(f"pad_length_mm ({self.pad_length_mm}) cannot exceed finger_depth_mm "
+                             f"({self.finger_depth_mm})")
+        return self
+
+    @property
+    def pad_mm(self) -> float:
+        """Pad length along the approach, mm."""
+        if self.pad_length_mm is not None:
+            return self.pad_length_mm
+        return min(self.finger_width_mm, self.finger_depth_mm)
+
+    @property
+    def tip_past_contact_mm(self) -> float:
+        return self.pad_mm / 2.0
+
+    @property
+    def palm_behind_contact_mm(self) -> float:
+        return self.finger_depth_mm - self.tip_past_contact_mm
+
+    def footprint_radius_mm(self) -> float:
+        return self.finger_width_mm / 2.0
+
+    def thesis_specifications(self) -> dict:
+        return {"name": self.name, "type": "gripper", "max_width": self.max_opening_mm,
+                "min_width": self.min_opening_mm, "finger_width": self.finger_width_mm,
+                "finger_depth": self.finger_depth_mm,
+                "max_torque": None if self.rated_torque_nm is None else self.rated_torque_nm * NM_TO_GMM}
+
+    @classmethod
+    def from_template(cls, entry: dict) -> dict:
+        """Native fields from a thesis-template entry already checked by the template model."""
+        what = "a parallel gripper"
+        spec = entry["specification"]
+        dims = spec["end_effector"]["dimensions"]
+        load, dist = spec.get("max_load") or {}, spec.get("max_distances") or {}
+        fields = {
+            "name": entry["name"], "type": "gripper",
+            "min_opening_mm": dist.get("min_stroke") or 0.0,
+            "max_opening_mm": need(entry, "specification.max_distances.max_stroke", what),
+            "finger_width_mm": need(entry, "specification.end_effector.dimensions.y", what),
+            "finger_depth_mm": need(entry, "specification.end_effector.dimensions.z", what),
+            "grip_force_n": need(entry, "specification.max_load.max_force", what),
+            "max_payload_kg": load.get("max_payload") or None,
+            "rated_torque_nm": load.get("max_torque") or None,
+            "reach_mm": dist.get("max_reach") or None,
+        }
+        if dims.get("x"):
+            fields["finger_thickness_mm"] = dims["x"]
+        if spec.get("friction_coefficient") is not None:
+            fields["friction_coefficient"] = spec["friction_coefficient"]
+        return fields

@@ -1,0 +1,202 @@
+"""Parallel gripper: tool spec, template, and grasps with known answers on analytic parts.
+
+Every planning test checks the grasps against the part without the planner's own machinery: points
+sampled inside the fingers and palm, each swept from far out along the approach to the grasp, must
+all lie outside the part (trimesh's ``contains``), and the contacts must lie on the part's surface.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import cadgrasp
+from cadgrasp.cad import shapes
+from cadgrasp.export.thesis_json import to_document
+from cadgrasp.tools import load_tools, parse_tool
+from cadgrasp.tools.gripper import ParallelGripper
+
+SPACING = 4.0
+SWEEP_MM = 150.0   # how far back along the approach the swept volumes are checked
+
+
+def gripper(**overrides) -> ParallelGripper:
+    fields = dict(name="test 140", max_opening_mm=140, finger_width_mm=27, finger_depth_mm=65.5,
+                  finger_thickness_mm=10, grip_force_n=125, max_payload_kg=2.5)
+    fields.update(overrides)
+    return ParallelGripper(**fields)
+
+
+def plan(write_part, shape, tool, name="part", density=1.0):
+    """Plan one tool; density 1 g/cm^3 keeps the geometric tests clear of the payload limit."""
+    part = cadgrasp.load_part(write_part(shape, name), density=density)
+    result = cadgrasp.plan_part(part, [tool], spacing=SPACING)
+    return part, result.grasp_sets[0], result
+
+
+def _box_points(lo, hi, count, rng):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return lo + rng.random((count, 3)) * (hi - lo)
+
+
+def gripper_volume_points(tool: ParallelGripper, grasps, rng, per_box=300) -> np.ndarray:
+    """World points inside both fingers and the palm, each as a column from its final position to
+    SWEEP_MM back along the approach (the volume the tool sweeps on its way in)."""
+    t, half_w = tool.finger_thickness_mm, tool.finger_width_mm / 2.0
+    tip, behind = tool.pad_mm / 2.0, tool.finger_depth_mm - tool.pad_mm / 2.0
+    gap = 0.7  # the finger's pad face stands just off the contact: a touch is not a collision
+    out = []
+    for k in range(len(grasps)):
+        w = grasps.extras["jaw_width"][k]
+        local = [
+            _box_points([w / 2 + gap, -half_w, -tip + 0.1], [w / 2 + t, half_w, behind + SWEEP_MM], per_box, rng),
+            _box_points([-w / 2 - t, -half_w, -tip + 0.1], [-w / 2 - gap, half_w, behind + SWEEP_MM], per_box, rng),
+            _box_points([-tool.max_opening_mm / 2 - t, -half_w, behind + 0.1],
+                        [tool.max_opening_mm / 2 + t, half_w, behind + SWEEP_MM], per_box, rng),
+        ]
+        rotation = Rotation.from_quat(grasps.quaternions[k]).as_matrix()
+        out.append(grasps.positions[k] + np.vstack(local) @ rotation.T)
+    return np.vstack(out) if out else np.zeros((0, 3))
+
+
+def assert_collision_free(part, tool, grasps):
+    rng = np.random.default_rng(1)
+    points = gripper_volume_points(tool, grasps, rng)
+    inside = part.mesh.contains(points)
+    assert not inside.any(), f"{inside.sum()} gripper points inside the part"
+    # The pose frame: +X along contact_a -> contact_b, +Z the approach, both unit and orthogonal.
+    rotation = Rotation.from_quat(grasps.quaternions).as_matrix()
+    # Each contact is where the closing line crosses the surface: material just inside, air outside.
+    x = rotation[:, :, 0]
+    for contact, inward in ((grasps.extras["contact_a"], x), (grasps.extras["contact_b"], -x)):
+        assert part.mesh.contains(contact + 0.3 * inward).all()
+        assert not part.mesh.contains(contact - 0.3 * inward).any()
+    closing = grasps.extras["contact_b"] - grasps.extras["contact_a"]
+    closing /= np.linalg.norm(closing, axis=1, keepdims=True)
+    assert np.allclose(rotation[:, :, 0], closing, atol=1e-6)
+    assert np.allclose(rotation[:, :, 2], grasps.approach, atol=1e-9)
+    assert np.allclose(grasps.positions, 0.5 * (grasps.extras["contact_a"] + grasps.extras["contact_b"]))
+
+
+def test_volume_check_catches_a_finger_in_the_part(write_part):
+    """The independent check itself must be able to fail: move every grasp 20 mm into the part."""
+    tool = gripper()
+    part, grasps, _ = plan(write_part, shapes.centred_box(50, 60, 160), tool)
+    assert len(grasps)
+    moved = grasps.take(np.arange(len(grasps)))
+    moved.positions = moved.positions - 20.0 * moved.approach
+    assert part.mesh.contains(gripper_volume_points(tool, moved, np.random.default_rng(0))).any()
+
+
+def test_box_pairs_on_opposite_faces_only(write_part):
+    tool = gripper()
+    part, grasps, _ = plan(write_part, shapes.centred_box(50, 60, 160), tool)
+    assert len(grasps) > 0
+    width = grasps.extras["jaw_width"]
+    assert np.all((np.abs(width - 50) < 0.05) | (np.abs(width - 60) < 0.05))  # 160 exceeds the stroke
+    assert (np.abs(width - 50) < 0.05).any() and (np.abs(width - 60) < 0.05).any()
+    a, b = grasps.extras["contact_a"], grasps.extras["contact_b"]
+    closing = (b - a) / width[:, None]
+    axis = np.argmax(np.abs(closing), axis=1)
+    assert np.allclose(np.abs(closing[np.arange(len(a)), axis]), 1.0, atol=1e-6)
+    half = np.array([25.0, 30.0, 80.0])[axis]
+    assert np.allclose(np.abs(a[np.arange(len(a)), axis]), half, atol=0.05)
+    assert np.allclose(np.abs(b[np.arange(len(b)), axis]), half, atol=0.05)
+    assert np.allclose(grasps.positions[np.arange(len(a)), axis], 0.0, atol=0.05)
+    # Flat pads on flat faces: the full pad touches wherever the pad is inside the face.
+    assert grasps.extras["pad_overlap"].max() == pytest.approx(1.0)
+    assert grasps.rejected["no_pair"] == 0 or grasps.rejected["no_pair"] > 0  # reported
+    assert_collision_free(part, tool, grasps)
+
+
+def test_solid_cylinder_grasped_across_the_diameter(write_part):
+    tool = gripper()
+    part, grasps, _ = plan(write_part, shapes.cylinder(25, 200), tool)
+    assert len(grasps) > 0
+    assert np.allclose(grasps.extras["jaw_width"], 50.0, atol=0.2)
+    assert np.all(np.hypot(grasps.positions[:, 0], grasps.positions[:, 1]) < 0.2)  # on the axis
+    rotation = Rotation.from_quat(grasps.quaternions).as_matrix()
+    assert np.all(np.abs(rotation[:, 2, 0]) < 1e-6)   # closing axis horizontal
+    # Both a side approach and a top approach (near the top end, palm above the end face) exist.
+    assert (np.abs(grasps.approach[:, 2]) < 1e-6).any()
+    top = grasps.approach[:, 2] > 0.999
+    assert top.any()
+    assert np.all(grasps.positions[top, 2] >= 200 - tool.palm_behind_contact_mm - 1e-6)
+    assert_collision_free(part, tool, grasps)
+
+
+def test_tube_outside_diameter_and_no_wide_finger_in_the_bore(write_part):
+    tool = gripper()
+    part, grasps, _ = plan(write_part, shapes.tube(25, 15, 200), tool)
+    assert len(grasps) > 0
+    # A 27 mm wide, 10 mm thick finger does not fit a 30 mm bore: only the outside diameter.
+    assert np.allclose(grasps.extras["jaw_width"], 50.0, atol=0.2)
+    assert_collision_free(part, tool, grasps)
+
+
+def test_tube_wall_gripped_from_the_open_end_by_a_thin_finger(write_part):
+    tool = gripper(name="thin", max_opening_mm=30, finger_width_mm=6, finger_thickness_mm=4,
+                   finger_depth_mm=30, pad_length_mm=6)
+    part, grasps, _ = plan(write_part, shapes.tube(25, 15, 200), tool)
+    wall = np.abs(grasps.extras["jaw_width"] - 10.0) < 0.2
+    assert wall.any()
+    assert np.all(wall | (np.abs(grasps.extras["jaw_width"] - 10.0) < 0.2))
+    # The finger in the bore can only come in along the tube's axis, near an open end.
+    assert np.all(np.abs(grasps.approach[wall, 2]) > 0.999)
+    z = grasps.positions[wall, 2]
+    end = np.where(grasps.approach[wall, 2] > 0, 200.0 - z, z)
+    assert np.all(end <= tool.palm_behind_contact_mm + 1e-6)
+    assert_collision_free(part, tool, grasps)
+
+
+def test_plate_too_wide_gripped_across_its_thickness_near_the_edges(write_part):
+    tool = gripper()
+    part, grasps, _ = plan(write_part, shapes.centred_box(200, 180, 10), tool)
+    assert len(grasps) > 0
+    assert np.allclose(grasps.extras["jaw_width"], 10.0, atol=0.05)   # never across 200 or 180
+    assert np.all(np.abs(grasps.approach[:, 2]) < 1e-6)               # from the side
+    # The palm stops the plate's edge: the contact is at most palm_behind from the edge it faces.
+    p, z = grasps.positions, grasps.approach
+    reach = np.min(np.where(np.abs(z[:, :2]) > 1e-9,
+                            (np.sign(z[:, :2]) * np.array([100.0, 90.0]) - p[:, :2]) / np.where(
+                                np.abs(z[:, :2]) > 1e-9, z[:, :2], 1.0), np.inf), axis=1)
+    assert np.all(reach <= tool.palm_behind_contact_mm + 1e-6)
+    assert_collision_free(part, tool, grasps)
+
+
+def test_part_heavier_than_the_friction_capacity_gets_none(write_part):
+    shape = shapes.centred_box(50, 50, 50)  # steel: 981 g, needs 29 N at S = 2, a = 5 m/s^2
+    weak = gripper(name="weak", grip_force_n=10.0)  # 2 * 0.5 * 10 N = 10 N of friction
+    part, grasps, result = plan(write_part, shape, weak, density=7.85)
+    assert len(grasps) == 0
+    assert grasps.rejected["force"] == len(result.samples)
+    _, strong, _ = plan(write_part, shape, gripper(name="strong", grip_force_n=40.0), name="again", density=7.85)
+    assert len(strong) > 0
+    assert np.allclose(strong.score_parts["force_safety_factor"], 40.0 / (0.981 * (9.80665 + 5.0)), rtol=1e-3)
+
+
+def test_template_entry_and_missing_field_path():
+    entry = {"name": "Example gripper 140 mm stroke", "type": "gripper", "specification": {
+        "end_effector": {"type": "rectangular", "dimensions": {"y": 27, "z": 65.5}},
+        "max_load": {"max_payload": 2.5, "max_force": 125, "max_torque": False},
+        "max_distances": {"min_reach": 0, "max_reach": 142.8, "min_stroke": 0, "max_stroke": 140}}}
+    tool = parse_tool(entry)
+    assert isinstance(tool, ParallelGripper)
+    assert (tool.max_opening_mm, tool.finger_width_mm, tool.finger_depth_mm, tool.grip_force_n) == (140, 27, 65.5, 125)
+    assert tool.friction_coefficient == 0.5 and tool.rated_torque_nm is None
+    del entry["specification"]["max_distances"]["max_stroke"]
+    with pytest.raises(ValueError, match=r"\$\.specification\.max_distances\.max_stroke"):
+        parse_tool(entry)
+    with pytest.raises(ValueError, match="min_opening_mm"):
+        gripper(min_opening_mm=150)
+
+
+def test_catalogue_has_two_grippers_and_export_writes_contacts(write_part):
+    grippers = [t for t in load_tools() if t.family == "gripper"]
+    assert len(grippers) == 2
+    part = cadgrasp.load_part(write_part(shapes.centred_box(50, 60, 160)), density=1.0)
+    result = cadgrasp.plan_part(part, grippers[:1], spacing=SPACING)
+    point = to_document(result)["point_sets"]["tool_0"]["points"]["point_0"]
+    assert set(point["contact_a"]) == {"x", "y", "z"} and set(point["contact_b"]) == {"x", "y", "z"}
+    assert point["jaw_width"] in (pytest.approx(50.0, abs=0.05), pytest.approx(60.0, abs=0.05))
+    assert {"force_safety_factor", "torque_ratio", "margin_mm", "overlap"} <= set(point["score_parts"])

@@ -1,0 +1,94 @@
+"""Physics check of grasps (cadgrasp.sim): known-answer trials on analytic boxes."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from cadgrasp import load_part  # noqa: E402
+from cadgrasp.cad import shapes  # noqa: E402
+from cadgrasp.raycast import RayCaster  # noqa: E402
+from cadgrasp.sim import baseline, vacuum  # noqa: E402
+from cadgrasp.sim.world import PartWorld, SimOptions  # noqa: E402
+from cadgrasp.tools import SuctionCup  # noqa: E402
+
+FAST = SimOptions(lift_mm=30.0, settle_s=0.05, hold_s=0.1, perturb_s=0.2)
+
+
+def _cup(**fields):
+    base = {"name": "cup", "diameter_mm": 30.0, "penetration_mm": 0.5}
+    return vacuum.vacuum_tool(SuctionCup(**{**base, **fields}))
+
+
+def _trial(path, cup, point, density=None):
+    part = load_part(path, density=density)
+    with PartWorld(part, FAST) as world:
+        return part, vacuum.run_trial(world, RayCaster(part.mesh), cup, np.array(point, float), [0, 0, 1], [1, 0, 0])
+
+
+def test_cup_at_face_centre_holds_box(write_part):
+    path = write_part(shapes.centred_box(100, 60, 20), "box")      # 942 g of steel: 9.2 N
+    _, trial = _trial(path, _cup(rated_force_n=60.0, rated_torque_nm=1.0), [0, 0, 10])
+    assert trial.code == "success" and trial.lift_code == "success", trial.detail
+    # The lift accelerates at 5 m/s^2: the cup must have felt more than the weight.
+    assert trial.detail["pull_n"] > 1.2 * trial.detail["weight_n"]
+
+
+def test_cup_rated_below_weight_fails_insufficient_vacuum(write_part):
+    path = write_part(shapes.centred_box(100, 60, 20), "box")
+    _, trial = _trial(path, _cup(rated_force_n=5.0, rated_torque_nm=1.0), [0, 0, 10])
+    assert trial.code == "insufficient_vacuum"
+
+
+def test_cup_over_the_edge_does_not_seal(write_part):
+    path = write_part(shapes.centred_box(100, 60, 20), "box")
+    _, trial = _trial(path, _cup(rated_force_n=60.0, rated_torque_nm=1.0), [45, 0, 10])
+    assert trial.code == "insufficient_vacuum" and trial.detail["seal"] == "rim off the part"
+
+
+def test_grasp_far_from_centre_of_mass_exceeds_low_torque_limit(write_part):
+    path = write_part(shapes.centred_box(200, 40, 10), "bar")       # 628 g; lever 80 mm -> 0.49 N*m
+    _, far = _trial(path, _cup(rated_force_n=60.0, rated_torque_nm=0.1), [80, 0, 5])
+    assert far.code == "torque_exceeded_lift", far.detail
+    _, centre = _trial(path, _cup(rated_force_n=60.0, rated_torque_nm=0.1), [0, 0, 5])
+    assert centre.lift_code == "success", centre.detail
+
+
+def test_perturbation_peels_a_tall_part(write_part):
+    # A tall block held on top: the weight has no lever, the lateral push m*g has the COM's depth.
+    path = write_part(shapes.centred_box(40, 40, 120), "tall")      # 1.5 kg, push 14.8 N x 60 mm = 0.89 N*m
+    _, trial = _trial(path, _cup(diameter_mm=35.0, rated_force_n=200.0, rated_torque_nm=0.5), [0, 0, 60])
+    assert trial.lift_code == "success" and trial.code == "torque_exceeded_perturb", trial.detail
+
+
+def test_random_baseline_is_seeded_and_tilted_at_most_five_degrees(write_part):
+    part = load_part(write_part(shapes.centred_box(100, 60, 20), "box"))
+    a = baseline.random_surface_points(part.mesh, 20, np.random.default_rng(3))
+    b = baseline.random_surface_points(part.mesh, 20, np.random.default_rng(3))
+    assert np.array_equal(a[0], b[0])
+    _, axes, _ = baseline.random_vacuum_grasps(a[0], a[1], np.random.default_rng(4))
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", axes, a[1]), -1, 1)))
+    assert angle.max() <= 5.0 + 1e-9 and angle.max() > 0.5
+
+
+def _gripper_trial(write_part, density):
+    gripper_tools = pytest.importorskip("cadgrasp.tools.gripper", reason="gripper tool family not present yet")
+    from cadgrasp.sim import gripper
+
+    tool = gripper.gripper_tool(gripper_tools.ParallelGripper(
+        name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
+        friction_coefficient=0.5))                                   # holds 2 * 0.5 * 100 N = 100 N
+    part = load_part(write_part(shapes.centred_box(40, 60, 30), "gbox"), density=density)
+    with PartWorld(part, FAST, friction=1.0) as world:
+        return gripper.run_trial(world, tool, [0, 0, 5], [0, 0, 1], [1, 0, 0], 40.0)
+
+
+def test_gripper_across_box_holds_it(write_part):
+    trial = _gripper_trial(write_part, 7.85)                         # 565 g
+    assert trial.code == "success", trial.detail
+
+
+def test_gripper_drops_box_heavier_than_friction_capacity(write_part):
+    trial = _gripper_trial(write_part, 300.0)                        # 21.6 kg: 212 N > 100 N
+    assert trial.code == "lost_during_lift", trial.detail
