@@ -2,8 +2,9 @@
 
     python bench/bench_gripper.py [part.stp ...]
 
-Prints, per part and catalogue gripper: samples, grasps kept, gripper evaluation time and the whole
-plan_part time (sampling + evaluation + thinning), in seconds. Loading is timed separately.
+Prints, per part: load time, samples, and per catalogue gripper the grasps kept and the planner's
+own evaluation time (that gripper alone, ``timings["evaluate"]``), then the whole ``plan_part`` time
+with both grippers (sampling + evaluation + thinning), all in seconds.
 """
 from __future__ import annotations
 
@@ -40,9 +41,8 @@ def main(paths: list[str]) -> int:
         cells = []
         for grasp_set in result.grasp_sets:
             # plan_part evaluates all grippers together; report the share by re-running one alone.
-            t1 = time.perf_counter()
-            cadgrasp.plan_part(part, [grasp_set.tool])
-            cells.append(f"{'':>22} {len(grasp_set):6d} {time.perf_counter() - t1:6.2f}")
+            alone = cadgrasp.plan_part(part, [grasp_set.tool]).timings["evaluate"]
+            cells.append(f"{'':>22} {len(grasp_set):6d} {alone:6.2f}")
         print(f"{Path(path).name:34} {load_s:7.2f} {len(result.samples):8d}  " + "  ".join(cells)
               + f"  {total:7.2f}", flush=True)
     if totals:

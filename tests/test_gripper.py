@@ -200,3 +200,19 @@ def test_catalogue_has_two_grippers_and_export_writes_contacts(write_part):
     assert set(point["contact_a"]) == {"x", "y", "z"} and set(point["contact_b"]) == {"x", "y", "z"}
     assert point["jaw_width"] in (pytest.approx(50.0, abs=0.05), pytest.approx(60.0, abs=0.05))
     assert {"force_safety_factor", "torque_ratio", "margin_mm", "overlap"} <= set(point["score_parts"])
+
+
+def test_hits_within_matches_all_hits():
+    import trimesh
+
+    from cadgrasp.raycast import RayCaster
+
+    caster = RayCaster(trimesh.creation.annulus(15, 25, 200))
+    rng = np.random.default_rng(3)
+    origins = np.column_stack([np.full(500, 40.0), rng.uniform(-30, 30, 500), rng.uniform(-110, 110, 500)])
+    ray, distance, tri = caster.all_hits(origins, [-1.0, 0.0, 0.0])
+    near = distance < 40.0
+    ray_w, distance_w, tri_w = caster.hits_within(origins, [-1.0, 0.0, 0.0], 40.0)
+    assert np.array_equal(ray_w, ray[near]) and np.array_equal(tri_w, tri[near])
+    assert np.allclose(distance_w, distance[near], atol=1e-3)
+    assert len(caster.hits_within(origins, [-1.0, 0.0, 0.0], 40.0, max_hits=1)[0]) == len(np.unique(ray[near]))

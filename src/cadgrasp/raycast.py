@@ -61,6 +61,42 @@ class RayCaster:
         order = np.lexsort((distance, index_ray))
         return index_ray[order], distance[order], index_tri[order]
 
+    def hits_within(self, origins: np.ndarray, directions: np.ndarray, max_distance: float,
+                    max_hits: int = 16):
+        """Hits of each ray closer than ``max_distance`` mm, at most ``max_hits`` per ray: (ray index,
+        distance, triangle), sorted by ray then distance. Unlike ``all_hits`` the cost grows with the
+        hits found, not with the ray's whole length: Embree first hits, re-cast from just past each."""
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        directions = np.broadcast_to(np.asarray(directions, dtype=np.float64), origins.shape)
+        if self._scene is None:  # pragma: no cover - embreex missing
+            ray, distance, tri = self.all_hits(origins, directions)
+            keep = distance < max_distance
+            ray, distance, tri = ray[keep], distance[keep], tri[keep]
+            rank = np.arange(len(ray)) - np.searchsorted(ray, ray)
+            keep = rank < max_hits
+            return ray[keep], distance[keep], tri[keep]
+        # The step past a hit must beat float32 rounding of the re-cast origin.
+        step = 1e-3 + 4e-7 * (float(np.abs(self.bounding_centre).max()) + self.bounding_radius)
+        alive = np.arange(len(origins))
+        travelled = np.zeros(len(origins))
+        rays, dists, tris = [], [], []
+        for _ in range(max_hits):
+            if len(alive) == 0:
+                break
+            d, tri = self.first_hit(origins[alive] + directions[alive] * travelled[alive, None], directions[alive])
+            total = travelled[alive] + d
+            ok = (tri >= 0) & (total < max_distance)
+            alive, total, tri = alive[ok], total[ok], tri[ok]
+            rays.append(alive)
+            dists.append(total)
+            tris.append(tri)
+            travelled[alive] = total + step
+        if not rays:
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
+        ray, distance, tri = np.concatenate(rays), np.concatenate(dists), np.concatenate(tris)
+        order = np.lexsort((distance, ray))
+        return ray[order], distance[order], tri[order]
+
     def clearance_above(self, points: np.ndarray, axes: np.ndarray) -> np.ndarray:
         """Distance (mm) from each point along its axis to a start point safely outside the part."""
         return np.linalg.norm(points - self.bounding_centre, axis=1) + self.bounding_radius + 1.0

@@ -69,7 +69,7 @@ _SCORE_OVERLAP_WEIGHT = 0.25
 def _contact_pairs(ctx: PlanContext, max_width_mm: float) -> dict:
     """Every (sample, exit point) pair up to ``max_width_mm`` apart, with the exit's mesh normal."""
     pts, nrm = ctx.samples.points, ctx.samples.normals
-    ray, dist, tri = ctx.caster.all_hits(pts - nrm * _INSET_MM, -nrm)
+    ray, dist, tri = ctx.caster.hits_within(pts - nrm * _INSET_MM, -nrm, max_width_mm + _INSET_MM)
     dist = dist + _INSET_MM
     hit_normal = ctx.part.mesh.face_normals[tri]
     along = -nrm[ray]
@@ -177,17 +177,28 @@ def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
     return label.ravel()
 
 
+def _part_check(ctx: PlanContext, tool: ParallelGripper) -> dict | None:
+    """The checks that do not depend on the grasp (payload, friction capacity): the rejection
+    counts when the part fails them, else None."""
+    n = len(ctx.samples)
+    probe = vacuum.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), _capacity_n(tool),
+                               tool.rated_torque_nm, tool.max_payload_kg)
+    if not probe["payload_ok"]:
+        return {"payload": n}
+    if not probe["force_ok"][0]:
+        return {"force": n}
+    return None
+
+
+def _capacity_n(tool: ParallelGripper) -> float:
+    """Friction capacity of the two contacts against a pull along the pads, N."""
+    return 2.0 * tool.friction_coefficient * tool.grip_force_n
+
+
 def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet:
     samples, opts = ctx.samples, ctx.options
     n = len(samples)
-    capacity_n = 2.0 * tool.friction_coefficient * tool.grip_force_n
-    probe = vacuum.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), capacity_n,
-                               tool.rated_torque_nm, tool.max_payload_kg)
-    if not probe["payload_ok"]:
-        return GraspSet.empty(tool, {"payload": n}, n)
-    if not probe["force_ok"][0]:
-        return GraspSet.empty(tool, {"force": n}, n)
-
+    capacity_n = _capacity_n(tool)
     cone = np.cos(np.arctan(tool.friction_coefficient))
     ok = ((pairs["cos_b"] >= cone) & (pairs["width"] >= tool.min_opening_mm)
           & (pairs["width"] <= tool.max_opening_mm))
@@ -218,12 +229,14 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     radius = max(opts.position_eps_mm or 1.5 * samples.spacing, tool.footprint_radius_mm())
     group = _pose_groups(mid[pair_of[live]], z_all[live], radius / 2.0)
     # try_rank: 0 for the lowest-torque pose of each neighbourhood, then 1, 2, ... in random order.
-    order = np.lexsort((np.random.default_rng(0).random(len(live)), group))
-    starts = np.r_[True, group[order][1:] != group[order][:-1]]
-    try_rank = np.empty(len(live), dtype=np.int64)
-    try_rank[order] = np.arange(len(order)) - np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0)) + 1
     best = np.lexsort((np.round(checks_all["torque_nm"][live], 12), group))
-    try_rank[best[np.r_[True, group[best][1:] != group[best][:-1]]]] = 0
+    jitter = np.random.default_rng(0).random(len(live))
+    jitter[best[np.r_[True, group[best][1:] != group[best][:-1]]]] = -1.0
+    order = np.lexsort((jitter, group))
+    starts = np.r_[True, group[order][1:] != group[order][:-1]]
+    position = np.arange(len(order))
+    try_rank = np.empty(len(live), dtype=np.int64)
+    try_rank[order] = position - np.maximum.accumulate(np.where(starts, position, 0))
 
     free = np.zeros(len(pair_of), dtype=bool)
     evaluated = np.zeros(len(pair_of), dtype=bool)
@@ -268,5 +281,9 @@ def plan(ctx: PlanContext, tools: list[ParallelGripper]) -> list[GraspSet]:
     n = len(ctx.samples)
     if n == 0:
         return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
-    pairs = _contact_pairs(ctx, max(t.max_opening_mm for t in tools))
-    return [_plan_tool(ctx, tool, pairs) for tool in tools]
+    verdicts = [_part_check(ctx, t) for t in tools]
+    able = [t for t, v in zip(tools, verdicts) if v is None]
+    # Pairs are shared by all grippers; a part too heavy for every one of them needs no rays at all.
+    pairs = _contact_pairs(ctx, max(t.max_opening_mm for t in able)) if able else None
+    return [GraspSet.empty(t, v, n) if v is not None else _plan_tool(ctx, t, pairs)
+            for t, v in zip(tools, verdicts)]
