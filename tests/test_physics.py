@@ -55,8 +55,8 @@ def test_load_checks_pass_and_fail_at_the_limits():
     required = physics.required_force_n(1000.0)
     c = vacuum.load_checks(ctx, points, axes, required, 0.5, 1.0)
     assert c["force_safety_factor"] == pytest.approx([2.0, 2.0]) and c["force_ok"].all()
-    assert list(c["torque_ok"]) == [True, False]  # 0.98 N*m at 100 mm > 0.5 N*m
-    assert c["torque_ratio"][1] == pytest.approx(0.980665 / 0.5)
+    assert list(c["torque_ok"]) == [True, False]  # 1 kg (g + 5) at 100 mm = 1.48 N*m > 0.5 N*m
+    assert c["torque_ratio"][1] == pytest.approx(1.480665 / 0.5)
     assert c["payload_ok"]  # 1.0 kg <= 1.0 kg
     c = vacuum.load_checks(ctx, points, axes, required * 0.999, None, 0.999)
     assert not c["force_ok"].any() and not c["payload_ok"] and c["torque_ok"].all()

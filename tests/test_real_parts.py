@@ -46,5 +46,5 @@ def test_real_part(path):
             worst = independent_disk_check(intersector, part.mesh, position, normal, tool.radius_mm)
             assert worst <= tool.penetration_mm + 1e-3, (tool.name, position, normal, worst)
             lever = np.linalg.norm(np.cross(part.centre_of_mass - position, normal))
-            assert torque == pytest.approx(part.mass / 1000 * 9.80665 * lever / 1000, rel=1e-9, abs=1e-12)
+            assert torque == pytest.approx(part.mass / 1000 * (9.80665 + 5.0) * lever / 1000, rel=1e-9, abs=1e-12)
             assert torque <= tool.rated_torque_nm + 1e-12

@@ -43,8 +43,8 @@ def test_torque_limit_keeps_only_grasps_near_the_axis(write_part):
     # A 200 x 40 x 10 bar: on the big faces the lever grows with the distance from the centre.
     path = write_part(shapes.centred_box(200, 40, 10))
     part = load_part(path)
-    m_g = part.mass / 1000 * 9.80665
-    limit = m_g * 0.030  # N*m: grasps with a lever up to 30 mm pass
+    lift_n = part.mass / 1000 * (9.80665 + 5.0)  # the peel torque is checked during the 5 m/s^2 lift
+    limit = lift_n * 0.030  # N*m: grasps with a lever up to 30 mm pass
     plan = plan_part(part, [cup(15, rated_torque_nm=limit)], spacing=2.0, options=PlanOptions(cluster=False))
     g = plan.grasp_sets[0]
     lever = np.linalg.norm(np.cross(part.centre_of_mass - g.positions, g.approach), axis=1)

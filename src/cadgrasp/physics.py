@@ -33,9 +33,10 @@ def lever_mm(points: np.ndarray, axes: np.ndarray, centre_of_mass: np.ndarray) -
     return np.linalg.norm(np.cross(centre_of_mass - points, axes), axis=-1)
 
 
-def peel_torque_nm(mass_g: float, lever: np.ndarray) -> np.ndarray:
-    """m * g * lever, in N*m, for lever in mm."""
-    return weight_n(mass_g) * np.asarray(lever) / 1000.0
+def peel_torque_nm(mass_g: float, lever: np.ndarray, acceleration: float = 0.0) -> np.ndarray:
+    """m * (g + a) * lever, in N*m, for lever in mm: the static peel torque when a = 0, the torque
+    during a vertical lift accelerating at a m/s^2 otherwise (the planner checks the latter)."""
+    return lift_load_n(mass_g, acceleration) * np.asarray(lever) / 1000.0
 
 
 def vacuum_force_n(vacuum_kpa: float, area_mm2) -> np.ndarray:

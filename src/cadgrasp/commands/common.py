@@ -29,6 +29,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                        help=f"force safety factor S (default {DEFAULT_SAFETY_FACTOR})")
     group.add_argument("--accel", type=float, default=DEFAULT_ACCELERATION,
                        help=f"lift acceleration in m/s^2 (default {DEFAULT_ACCELERATION})")
+    group.add_argument("--min-margin", type=float, default=0.5,
+                       help="mm a grasp must survive sliding in its plane (default 0.5)")
     group.add_argument("--no-cluster", action="store_true", help="export every valid sample, unclustered")
 
 
@@ -39,4 +41,5 @@ def part_kwargs(args) -> dict:
 
 def plan_options(args) -> PlanOptions:
     return PlanOptions(resolution_mm=args.resolution, safety_factor=args.safety, acceleration=args.accel,
+                       min_margin_mm=args.min_margin,
                        cluster=not args.no_cluster)

@@ -94,7 +94,7 @@ def to_document(result, selection: dict | None = None) -> dict:
                 "quaternion": "(x, y, z, w), rotates the tool frame into the part frame; tool +Z is the "
                               "normal, so a grasp on a face whose outward normal is +Z has the identity "
                               "(suction) or a rotation about Z only.",
-                "max_torque": "Peel torque m * g * lever at this grasp, g*mm (gram-force times mm).",
+                "max_torque": "Peel torque m * (g + a) * lever at this grasp during the lift, g*mm (gram-force times mm).",
                 "score": "0..1, higher is better; see score_parts and the README.",
             },
             "run": {

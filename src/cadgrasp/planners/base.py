@@ -17,6 +17,8 @@ class PlanOptions:
 
     resolution_mm: height-map cell size. A feature wider than one cell is always seen.
     margin_cap_mm: positional margins are measured up to this far (and the score saturates there).
+    min_margin_mm: a grasp must survive a slide of this much in its plane (robot placement error;
+        also keeps a cup rim clear of the mesh's 0.05 mm chord error at an edge).
     safety_factor: holding force must reach S x m (g + a).
     acceleration: vertical acceleration a of the lift, m/s^2.
     normal_angle_deg / position_eps_mm: the two DBSCAN radii (position default: 1.5 x sample spacing).
@@ -24,6 +26,7 @@ class PlanOptions:
 
     resolution_mm: float = 1.0
     margin_cap_mm: float = 5.0
+    min_margin_mm: float = 0.5
     safety_factor: float = DEFAULT_SAFETY_FACTOR
     acceleration: float = DEFAULT_ACCELERATION
     normal_angle_deg: float = 10.0
@@ -35,6 +38,8 @@ class PlanOptions:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a positive number, got {value}")
+        if not np.isfinite(self.min_margin_mm) or not 0 <= self.min_margin_mm < self.margin_cap_mm:
+            raise ValueError(f"min_margin_mm must be in [0, margin_cap_mm), got {self.min_margin_mm}")
         if not np.isfinite(self.acceleration) or self.acceleration < 0:
             raise ValueError(f"acceleration must be >= 0 m/s^2, got {self.acceleration}")
         if self.safety_factor < 1:

@@ -118,7 +118,10 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
         dp = tool.penetration_mm
         distance = np.where(samples.planar, planar[dp], curved[dp])
         margin = distance - edge_slack - tool.radius_mm
-        geometry_ok = margin > 0
+        # On curved faces the margin is measured in the sample's fixed tangent plane, where the
+        # surface's own curvature reads as a failing height although a slid cup would follow it;
+        # there the fit alone (margin > 0) is required, on planes the full minimum margin.
+        geometry_ok = np.where(samples.planar, margin >= opts.min_margin_mm, margin > 0)
         hold = tool.rated_force_n
         if hold is None and tool.vacuum_kpa is not None:
             hold = float(vacuum_force_n(tool.vacuum_kpa, np.pi * tool.radius_mm ** 2))
