@@ -37,7 +37,7 @@ def brute_force_heights(triangles: np.ndarray, point, normal, x_axis, offsets) -
         with np.errstate(divide="ignore", invalid="ignore"):
             s = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / den
             t = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / den
-        inside = ok & (s >= -1e-9) & (t >= -1e-9) & (s + t <= 1 + 1e-9)
+            inside = ok & (s >= -1e-9) & (t >= -1e-9) & (s + t <= 1 + 1e-9)
         if inside.any():
             z = a[inside, 2] + s[inside] * (b[inside, 2] - a[inside, 2]) + t[inside] * (c[inside, 2] - a[inside, 2])
             best[k] = z.max()
@@ -46,7 +46,9 @@ def brute_force_heights(triangles: np.ndarray, point, normal, x_axis, offsets) -
 
 def reference_check(part, samples, radius: float, h: float, count: int):
     caster = RayCaster(part.mesh)
-    offsets = disk_offsets(radius, h)
+    # A tiny off-lattice shift keeps cells off walls that lie exactly on the integer mm lattice: a ray
+    # grazing a vertical face is a tie that the two methods may break differently.
+    offsets = disk_offsets(radius, h) + np.array([1.3e-3, 0.7e-3])
     rng = np.random.default_rng(0)
     pick = rng.choice(len(samples), size=min(count, len(samples)), replace=False)
     pts, nrm = samples.points[pick], samples.normals[pick]
