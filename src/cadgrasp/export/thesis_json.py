@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from importlib import resources
 
 import numpy as np
 
 from .. import __version__
+from ..atomic import write_text_atomic
 from ..physics import NM_TO_GMM, required_force_n
 
 SCHEMA_VERSION = "1.0"
@@ -121,18 +120,5 @@ def load_schema() -> dict:
 
 
 def write_json(document: dict, path: str) -> str:
-    """Write atomically: a reader never sees a half-written file, a failure leaves none behind."""
-    directory = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(directory):
-        raise FileNotFoundError(f"output folder does not exist: {directory}")
-    fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(document, handle, indent=1, allow_nan=False)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write the document atomically (see ``atomic.write_text_atomic``)."""
+    return write_text_atomic(path, json.dumps(document, indent=1, allow_nan=False) + "\n", suffix=".json")

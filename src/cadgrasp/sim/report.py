@@ -7,12 +7,12 @@ import io
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomic import write_text_atomic
 from ..errors import InputError
 from ..raycast import RayCaster
 from ..tools import parse_tool
@@ -220,19 +220,7 @@ def summary_csv(summary: list[dict]) -> str:
 
 
 def write_atomic(path: str, text: str) -> str:
-    directory = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(directory):
-        raise FileNotFoundError(f"output folder does not exist: {directory}")
-    fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, text)
 
 
 def print_table(summary: list[dict], console=None) -> None:
