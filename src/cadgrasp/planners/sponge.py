@@ -19,7 +19,7 @@ window maximum (the peak) is then two 1-D running maxima over the whole lattice,
 covered cells a summed-area table per distinct peak level (peaks are rounded to 1 um, and a plane
 face has few levels: itself and whatever stands on it). Shifted windows for the margin cost a
 look-up each. On curved faces each sample gets one local lattice (after a coarse rejection) that
-serves all rotations; its step is max(res, the pad's shorter side / 40), and margins there are
+serves all rotations; its step is max(res, the pad's shorter side / 30), and margins there are
 measured only at the sample's best-covered rotation.
 
 Positional margin: the pad is shifted by k x res mm (k = 1, 2, ... up to the margin cap) in 8
@@ -45,7 +45,7 @@ _TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
 _MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
 _CURVED_CHUNK = 64
-_CURVED_CELLS_PER_SIDE = 40
+_CURVED_CELLS_PER_SIDE = 30
 _COARSE_SLACK = 0.8       # curved prefilter: reject when the covered-area estimate < 0.8 x p_c x pad area
 _DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
 _DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
@@ -297,12 +297,22 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
     samples, opts = ctx.samples, ctx.options
     if len(samples) == 0:
         return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
-    # One set of plane maps, wide enough for the largest pad, serves every pad.
-    groups = _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools))
+    # One set of plane maps, wide enough for the largest pad, serves every pad (built on first need).
+    groups = None
     x0, _ = tangent_frames(samples.normals)
     results = []
+    required = lift_load_n(ctx.part.mass, opts.acceleration) * opts.safety_factor
     for pad in tools:
         dp = pad.penetration_mm
+        # A part over the payload, or over a fixed force rating, fails at every sample: skip the maps.
+        if pad.max_payload_kg is not None and ctx.part.mass_kg > pad.max_payload_kg:
+            results.append(GraspSet.empty(pad, {"payload": len(samples)}, len(samples)))
+            continue
+        if pad.rated_force_n is not None and pad.rated_force_n < required:
+            results.append(GraspSet.empty(pad, {"force": len(samples)}, len(samples)))
+            continue
+        if groups is None:
+            groups = _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools))
         angles, peak, coverage, margin = evaluate(ctx, pad, groups)
         peak_ok = peak <= dp + _TOL_MM
         geometry_ok = peak_ok & (coverage >= pad.min_coverage - 1e-9)
