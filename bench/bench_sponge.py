@@ -1,7 +1,7 @@
 """Foam-pad benchmark: per part of ../shared/cad, the foam catalogue's evaluation time (plane and
 curved samples), samples x rotations per second, and grasps found; then a 120 mm cube for scale.
 
-    python bench/bench_sponge.py [--parts DIR] [--only NAME_SUBSTRING]
+    python bench/bench_sponge.py [--parts DIR] [--only NAME_SUBSTRING] [--density G_PER_CM3]
 """
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from cadgrasp.tools import builtin_catalogue
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def bench_part(path: Path, pads) -> dict:
+def bench_part(path: Path, pads, density: float | None = None) -> dict:
     t0 = time.perf_counter()
     try:
-        part = load_part(path, allow_assembly=True)
+        part = load_part(path, allow_assembly=True, density=density)
     except Exception as error:  # noqa: BLE001 - a bench reports and moves on
         return {"name": path.name, "error": str(error)}
     load = time.perf_counter() - t0
@@ -36,6 +36,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--parts", default=str(ROOT.parent / "shared" / "cad"))
     parser.add_argument("--only", default="")
+    parser.add_argument("--density", type=float, help="g/cm^3 (default steel, which most pads cannot lift; "
+                                                      "pass e.g. 0.05 to time the geometry on every part)")
     args = parser.parse_args()
     pads = [t for t in builtin_catalogue() if t.family == "sponge"]
     print("pads:", ", ".join(f"{p.name} ({p.width_mm:g}x{p.height_mm:g}, {len(p.rotations_deg())} rotations)"
@@ -47,7 +49,7 @@ def main() -> None:
     for path in files:
         if args.only not in path.name:
             continue
-        row = bench_part(path, pads)
+        row = bench_part(path, pads, args.density)
         if "error" in row:
             print(f"{row['name']:36s} skipped: {row['error'][:60]}")
             continue
