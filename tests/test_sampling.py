@@ -58,3 +58,19 @@ def test_deterministic(write_part):
     a, b = sample_surface(part, 2.0), sample_surface(part, 2.0)
     np.testing.assert_array_equal(a.points, b.points)
     np.testing.assert_array_equal(a.normals, b.normals)
+
+
+def test_flat_bspline_faces_count_as_planes(write_part):
+    from cadgrasp import PlanOptions, plan_part
+    from cadgrasp.tools import SuctionCup
+
+    box = shapes.centred_box(80, 60, 40)
+    analytic = load_part(write_part(box, "analytic"), density=1.0)
+    nurbs = load_part(write_part(shapes.as_nurbs(box), "nurbs"), density=1.0)
+    samples = sample_surface(nurbs, 4.0)
+    assert samples.planar.all()
+    cup = [SuctionCup(name="c", diameter_mm=15, penetration_mm=0.5)]
+    a = plan_part(analytic, cup, spacing=4.0, options=PlanOptions()).grasp_sets[0]
+    b = plan_part(nurbs, cup, spacing=4.0, options=PlanOptions()).grasp_sets[0]
+    assert len(a) == len(b) == 6
+    np.testing.assert_allclose(np.sort(b.positions, axis=0), np.sort(a.positions, axis=0), atol=1e-6)

@@ -3,7 +3,7 @@
 Each face gets a grid in its UV parameters whose steps are ``spacing`` mm long on the surface
 (from the face's mean iso-line lengths), cell-centred, so a face of area A gets about A / spacing^2
 points. Points outside the face's trimmed boundary (holes, cut-outs) are dropped by OpenCASCADE's
-classifier. On each plane face the foot of the centre of mass is added when it lies on the face: that
+classifier. On each flat face the foot of the centre of mass is added when it lies on the face: that
 is where suction torque is least, so the best grasp is never lost between grid points.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ class SurfaceSamples:
     points: np.ndarray    # (N, 3) mm, on the exact surface
     normals: np.ndarray   # (N, 3) unit, out of the material
     face: np.ndarray      # (N,) B-rep face index
-    planar: np.ndarray    # (N,) True where the face is a plane
+    planar: np.ndarray    # (N,) True where the face lies in a plane (analytic or a flat B-spline)
     spacing: float        # mm
 
     def __len__(self) -> int:
@@ -73,6 +73,8 @@ def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
         if geometry.is_plane:
             foot = part.centre_of_mass - geometry.plane_origin
             uv = np.vstack([uv, [[foot @ geometry.plane_u, foot @ geometry.plane_v]]])
+        elif geometry.is_flat:
+            uv = np.vstack([uv, evaluator.uv_of(index, part.centre_of_mass)[None]])
         uv = uv[evaluator.inside(index, uv)]
         if len(uv) == 0:
             continue
@@ -82,7 +84,9 @@ def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
         else:
             points, normals, ok = evaluator.points_normals(index, uv)
             points, normals = points[ok], normals[ok]  # singular points (cone apex, pole) have no normal
-        blocks.append((points, normals, np.full(len(points), index), geometry.is_plane))
+            if geometry.is_flat:
+                normals = np.broadcast_to(geometry.flat_normal, points.shape).copy()
+        blocks.append((points, normals, np.full(len(points), index), geometry.is_flat))
     if not blocks:
         empty = np.zeros((0, 3))
         return SurfaceSamples(empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), spacing)

@@ -10,6 +10,8 @@ from OCP.BRepGProp import BRepGProp, BRepGProp_Face
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
 from OCP.GeomAbs import GeomAbs_Plane
+from OCP.GeomLib import GeomLib_IsPlanarSurface
+from OCP.ShapeAnalysis import ShapeAnalysis_Surface
 from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
 from OCP.GProp import GProp_GProps
 from OCP.IntTools import IntTools_FClass2d
@@ -94,6 +96,11 @@ class FaceGeometry:
     plane_u: np.ndarray | None = None       # plane faces: unit vector of +u
     plane_v: np.ndarray | None = None       # plane faces: unit vector of +v
     plane_normal: np.ndarray | None = None  # plane faces: outward unit normal
+    flat_normal: np.ndarray | None = None   # any face lying in a plane (also a planar B-spline): outward normal
+
+    @property
+    def is_flat(self) -> bool:
+        return self.flat_normal is not None
 
 
 class FaceEvaluator:
@@ -121,7 +128,24 @@ class FaceEvaluator:
             geometry.plane_origin = to_np(origin)
             geometry.plane_u, geometry.plane_v = to_np(x_dir), to_np(y_dir)
             geometry.plane_normal = sign * to_np(normal)
+            geometry.flat_normal = geometry.plane_normal
+        else:
+            # Exporters often write flat faces as B-spline patches; they are planes all the same, and
+            # the planners treat planes much better (shared height maps, exact margins).
+            check = GeomLib_IsPlanarSurface(BRep_Tool.Surface_s(face), 1e-7)
+            if check.IsPlanar():
+                u_mid, v_mid = (u0 + u1) / 2, (v0 + v1) / 2
+                _, evaluated, ok = self.points_normals(index, np.array([[u_mid, v_mid]]))
+                axis = check.Plan().Axis().Direction()
+                normal = np.array([axis.X(), axis.Y(), axis.Z()])
+                if ok[0]:
+                    geometry.flat_normal = normal if normal @ evaluated[0] >= 0 else -normal
         return geometry
+
+    def uv_of(self, index: int, point: np.ndarray) -> np.ndarray:
+        """UV parameters of the surface point nearest to ``point``."""
+        uv = ShapeAnalysis_Surface(BRep_Tool.Surface_s(self._faces[index])).ValueOfUV(gp_Pnt(*map(float, point)), 1e-6)
+        return np.array([uv.X(), uv.Y()])
 
     def inside(self, index: int, uv: np.ndarray) -> np.ndarray:
         """True where a UV point lies inside the face's trimmed boundary (holes excluded)."""

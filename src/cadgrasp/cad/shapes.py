@@ -10,7 +10,8 @@ import os
 import tempfile
 
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakePolygon, BRepBuilderAPI_MakeFace, BRepBuilderAPI_Transform
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakePolygon, BRepBuilderAPI_NurbsConvert, \
+    BRepBuilderAPI_Transform
 from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder, BRepPrimAPI_MakePrism, \
     BRepPrimAPI_MakeSphere
 from OCP.IFSelect import IFSelect_RetDone
@@ -61,6 +62,11 @@ def planar_face(polygon_xy, z: float = 0.0):
         maker.Add(gp_Pnt(x, y, z))
     maker.Close()
     return BRepBuilderAPI_MakeFace(maker.Wire()).Face()
+
+
+def as_nurbs(shape):
+    """The same solid with every face a B-spline, as some exporters write even plane faces."""
+    return BRepBuilderAPI_NurbsConvert(shape, True).Shape()
 
 
 def cut(a, b):
