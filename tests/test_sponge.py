@@ -135,7 +135,10 @@ def test_plate_with_holes_higher_coverage_gives_a_subset(write_part):
     points = np.array([[100.0, 75.0, 10.0]])
     ctx = context(path, SurfaceSamples(points, np.array([[0.0, 0, 1]]), np.zeros(1, np.int64), np.ones(1, bool), 3))
     _, _, coverage, _ = sponge.evaluate(ctx, loose)
-    assert np.abs(coverage[0] - (1 - np.pi * 12 ** 2 / 80 ** 2)).max() < 0.01
+    exact = 1 - np.pi * 12 ** 2 / 80 ** 2
+    slack = sponge.coverage_slack(loose, ctx.options.resolution_mm)
+    assert np.all(coverage[0] <= exact + 1e-3)  # never overstated...
+    assert np.all(coverage[0] >= exact - slack - 0.012)  # ...and understated by at most the slack
 
 
 def test_part_too_small_for_the_pad(write_part):
@@ -214,7 +217,9 @@ def test_curved_face_coverage_matches_the_sag(write_part):
     angles, peak, coverage, margin = sponge.evaluate(ctx, pad(60, 60, 10, 0.5))
     expected = np.sqrt(40 ** 2 - 30 ** 2) / 30
     # The tangent frame's x axis on this cylinder is its axis (+X), so rotation 0 lies the pad along it.
-    assert np.abs(coverage[:, 0] - expected).max() < 0.04
+    slack = sponge.coverage_slack(pad(60, 60, 10, 0.5), sponge._curved_step(pad(60, 60, 10, 0.5), 1.0))
+    assert np.all(coverage[:, 0] <= expected + 0.005)
+    assert np.all(coverage[:, 0] >= expected - slack - 0.04)
     assert np.all(np.abs(peak[:, 0]) < 0.05)
 
 
@@ -230,3 +235,23 @@ def test_template_foam_pad_reads_the_thesis_fields():
     del broken["min_coverage"]
     with pytest.raises(ValueError, match=r"\$\.min_coverage: required for a foam pad"):
         parse_tool(broken)
+
+
+def test_coverage_never_overstated_at_the_threshold(write_part):
+    """100 x 60 face under a 110 x 110 pad at the centre: exact coverage 6000 / 12100 = 0.496 < 0.5."""
+    from cadgrasp.tools.sponge import FoamPad
+
+    part = load_part(write_part(shapes.centred_box(100, 60, 20)), density=0.1)
+    pad = FoamPad(name="f", width_mm=110, height_mm=110, penetration_mm=20, min_coverage=0.5)
+    result = plan_part(part, [pad], spacing=2.0, options=PlanOptions(cluster=False))
+    g = result.grasp_sets[0]
+    on_top = g.approach[:, 2] > 0.99
+    assert np.all(g.extras["coverage"] >= 0.5)
+    centre = np.linalg.norm(g.positions[:, :2], axis=1) < 1e-6
+    assert not (centre & on_top).any()
+    looser = pad.model_copy(update={"min_coverage": 0.48})
+    g = plan_part(part, [looser], spacing=2.0, options=PlanOptions(cluster=False)).grasp_sets[0]
+    assert (np.linalg.norm(g.positions[:, :2], axis=1)[g.approach[:, 2] > 0.99] < 1e-6).any()
+    exact = 6000 / 12100
+    top_centre = (np.linalg.norm(g.positions[:, :2], axis=1) < 1e-6) & (g.approach[:, 2] > 0.99)
+    assert g.extras["coverage"][top_centre][0] <= exact + 1e-9

@@ -8,7 +8,8 @@ w/res x h/res cells, res = the height-map resolution):
   pad (or the pad would not reach the sample) and the grasp fails: the free-approach filter, since
   the rays come from outside the part and see first whatever stands above;
 * coverage = share of footprint cells whose height lies within d_p below the peak (a miss, -inf,
-  is never covered); the grasp holds when coverage >= p_c.
+  is never covered), less a row and a column of cells when the footprint is only partly covered
+  (the most a lattice count can overstate it: ``coverage_slack``); the grasp holds when coverage >= p_c.
 
 Every sample is tried at each pad rotation (``FoamPad.rotations_deg``); the best-scoring rotation
 is kept, so the exported quaternion carries it (tool +X along the pad's width).
@@ -158,9 +159,7 @@ def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shif
     """Per curved sample and rotation: peak, coverage, margin; samples the coarse test rejects get
     peak +inf when something stands above, else coverage 0."""
     dp, opts = pad.penetration_mm, ctx.options
-    # Rays per sample grow with the pad's area, so big pads get a coarser lattice here: the
-    # coverage error stays near 1 / _CURVED_CELLS_PER_SIDE of the pad's side.
-    h = max(opts.resolution_mm, min(pad.width_mm, pad.height_mm) / _CURVED_CELLS_PER_SIDE)
+    h = _curved_step(pad, opts.resolution_mm)
     pts, nrm = ctx.samples.points[index], ctx.samples.normals[index]
     k, r = len(index), len(angles_deg)
     peak, coverage, margin = np.full((k, r), -np.inf), np.zeros((k, r)), np.zeros((k, r))
@@ -273,13 +272,37 @@ def evaluate(ctx: PlanContext, pad: FoamPad, groups=None):
     need_shift = max(pad.min_coverage, _force_coverage(ctx, pad))
     if groups is None:
         groups = _plane_maps(ctx, pad.footprint_radius_mm())
+    plane_slack = coverage_slack(pad, h)
     for members, pmap in groups:
-        p, c, m = _evaluate_plane(ctx, pad, pmap, pmap.coords(samples.points[members]), angles, need_shift)
-        peak[members], coverage[members], margin[members] = p, c, m
+        p, c, m = _evaluate_plane(ctx, pad, pmap, pmap.coords(samples.points[members]), angles,
+                                  need_shift + plane_slack)
+        peak[members], coverage[members], margin[members] = p, _safe(c, plane_slack), m
     curved = np.flatnonzero(~samples.planar)
-    p, c, m = _evaluate_curved(ctx, pad, curved, angles, need_shift)
-    peak[curved], coverage[curved], margin[curved] = p, c, m
+    curved_slack = coverage_slack(pad, _curved_step(pad, h))
+    p, c, m = _evaluate_curved(ctx, pad, curved, angles, need_shift + curved_slack)
+    peak[curved], coverage[curved], margin[curved] = p, _safe(c, curved_slack), m
     return angles, peak, coverage, margin
+
+
+def coverage_slack(pad: FoamPad, step: float) -> float:
+    """How far a lattice count of covered cells can overstate the covered share: the footprint is
+    placed to the nearest node and resampled to the nearest cell, and a face's edges may fall on
+    nodes (both boundary rows count), so the covered region can gain up to one row of cells along
+    each of the pad's axes: 1 / nw + 1 / nh."""
+    nw, nh = _cells(pad, step)
+    return 1.0 / nw + 1.0 / nh
+
+
+def _safe(coverage: np.ndarray, slack: float) -> np.ndarray:
+    """Coverage stated on the safe side: a footprint with every cell covered is exact; a partial one
+    is reduced by the lattice's possible overstatement."""
+    return np.where(coverage < 1.0, np.maximum(coverage - slack, 0.0), coverage)
+
+
+def _curved_step(pad: FoamPad, resolution: float) -> float:
+    # Rays per sample grow with the pad's area, so big pads get a coarser lattice on curved faces:
+    # the coverage error stays near 1 / _CURVED_CELLS_PER_SIDE of the pad's side.
+    return max(resolution, min(pad.width_mm, pad.height_mm) / _CURVED_CELLS_PER_SIDE)
 
 
 def _plane_maps(ctx: PlanContext, half_diag: float):
