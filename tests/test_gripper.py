@@ -105,7 +105,6 @@ def test_box_pairs_on_opposite_faces_only(write_part):
     assert np.allclose(grasps.positions[np.arange(len(a)), axis], 0.0, atol=0.05)
     # Flat pads on flat faces: the full pad touches wherever the pad is inside the face.
     assert grasps.extras["pad_overlap"].max() == pytest.approx(1.0)
-    assert grasps.rejected["no_pair"] == 0 or grasps.rejected["no_pair"] > 0  # reported
     assert_collision_free(part, tool, grasps)
 
 
@@ -216,3 +215,21 @@ def test_hits_within_matches_all_hits():
     assert np.array_equal(ray_w, ray[near]) and np.array_equal(tri_w, tri[near])
     assert np.allclose(distance_w, distance[near], atol=1e-3)
     assert len(caster.hits_within(origins, [-1.0, 0.0, 0.0], 40.0, max_hits=1)[0]) == len(np.unique(ray[near]))
+
+
+@pytest.mark.parametrize("name", ["caxif_as1_lbracket.stp", "occt_cast_arm_m.stp", "soarm_mounting_plate.step",
+                                  "caxif_as1_plate.stp"])
+def test_real_parts_grasps_are_collision_free(name):
+    from conftest import SHARED_CAD
+
+    path = SHARED_CAD / name
+    if not path.exists():
+        pytest.skip("shared parts absent")
+    part = cadgrasp.load_part(path, material="abs")
+    assert part.mesh.is_watertight  # the independent check needs inside/outside
+    tools = [t for t in load_tools() if isinstance(t, ParallelGripper)]
+    result = cadgrasp.plan_part(part, tools)
+    assert sum(map(len, result.grasp_sets)) > 0
+    for tool, grasps in zip(tools, result.grasp_sets):
+        if len(grasps):
+            assert_collision_free(part, tool, grasps)

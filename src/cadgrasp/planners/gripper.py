@@ -29,7 +29,7 @@ Steps (all vectorised, rays through Embree):
 3. Quality. Pad overlap: share of a grid over each pad rectangle (finger width x pad length, in
    the contact plane) where the surface lies within the tool's ``pad_tolerance_mm`` of that plane;
    the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
-   m (g + a), which must reach the safety factor S. Torque: m g times the lever of the centre of
+   m (g + a), which must reach the safety factor S. Torque: m (g + a) times the lever of the centre of
    mass from the closing line, against ``rated_torque_nm`` when the tool has one.
 4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
    margin is the smaller of the approach clearance (how much further along -Z the gripper could
@@ -57,7 +57,10 @@ _PLANE_GAP_MM = 0.5
 #: The pair ray starts this far (mm) inside the material, past the chord height of curved faces.
 _INSET_MM = 0.2
 _FINGER_STEP_MM = 3.0    # ray grid over a finger's cross-section, at least this fine
-_PALM_STEP_MM = 6.0      # the palm is far behind the contact; a coarser grid suffices there
+_PALM_STEP_MM = 4.0      # the palm is far behind the contact; a coarser grid suffices there
+#: Fingertips and palm must stay this far (mm) above what their rays see: a sloped edge between two
+#: rays can rise that much higher than at the rays (a 0.8 mm palm graze on caxif_as1_lbracket).
+_SWEEP_SAFETY_MM = 1.0
 _PAD_GRID = 9            # pad overlap probes per side of the pad rectangle
 _CHUNK = 4000            # candidate poses per batch (bounds memory)
 _COARSE_STRIDE = 7       # every 7th finger ray first: most collisions show on a sparse grid
@@ -163,7 +166,7 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
         if len(idx) == 0:
             break
         tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], cells[idx])
-        room = floor - tops.max(axis=1)
+        room = floor - tops.max(axis=1) - _SWEEP_SAFETY_MM
         clearance[idx] = np.minimum(clearance[idx], room)
         free[idx] = room > 0
     return free, clearance
