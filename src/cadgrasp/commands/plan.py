@@ -55,7 +55,7 @@ def print_summary(result, output: str, selection: dict | None = None) -> None:
     table = Table("tool", "family", "grasps", "best score", "best torque N*m", "rejected (samples)")
     for grasp_set in result.grasp_sets:
         rejected = ", ".join(f"{k} {v}" for k, v in sorted(grasp_set.rejected.items()) if v)
-        best = (f"{grasp_set.score[0]:.3f}", f"{grasp_set.torque_nm[0]:.4f}") if len(grasp_set) else ("-", "-")
+        best = (f"{grasp_set.score[0]:.3f}", f"{grasp_set.torque_nm[0]:.3g}") if len(grasp_set) else ("-", "-")
         table.add_row(grasp_set.tool.name, grasp_set.tool.family, str(len(grasp_set)), *best, rejected)
     console.print(table)
     if selection is not None:
