@@ -55,7 +55,8 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
             if clustering == "dbscan":
                 grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
             else:
-                grasp_set = cluster.thin_by_distance(grasp_set, max(eps, tool.footprint_radius_mm()))
+                # Grasps closer than one footprint width overlap on the part: keep the better one.
+                grasp_set = cluster.thin_by_distance(grasp_set, max(eps, 2.0 * tool.footprint_radius_mm()))
         final.append(rank.rank(grasp_set))
     timings["cluster_rank"] = time.perf_counter() - t0
     return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings)
