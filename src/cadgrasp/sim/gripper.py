@@ -26,7 +26,7 @@ import numpy as np
 
 from ..physics import G
 from .vacuum import Trial
-from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld, lift_profile
+from .world import ANCHOR_HEIGHT_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
 
 _PALM_MM = 10.0
 _CLEARANCE_MM = 5.0
@@ -34,6 +34,11 @@ _CLOSE_SPEED_M_S = 0.05
 _BIG_FORCE_N = 1e7
 _FINGER_KG = 0.05
 _PALM_KG = 0.5
+#: Solver iterations during a gripper trial. Friction grasps couple a heavy part (kg) to 50 g fingers,
+#: and Bullet's sequential-impulse solver converges slowly at such mass ratios: at the world's 100
+#: iterations a box held at half the friction capacity creeps 1-2 mm under the lateral push and one at
+#: 0.8 x capacity slides out, where 500 iterations hold both with < 0.05 mm slip (tests/test_sim.py).
+_SOLVER_ITERATIONS = 500
 
 
 @dataclass
@@ -119,6 +124,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             handle.write(urdf)
     gripper = p.loadURDF(path, anchor.tolist(), [0, 0, 0, 1], useFixedBase=False)
     cid = None
+    p.setPhysicsEngineParameter(numSolverIterations=_SOLVER_ITERATIONS)
     try:
         for j in (0, 1):
             p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0)
@@ -228,6 +234,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
                 return finish("lost_at_end", "success")
         return finish("success", "success")
     finally:
+        p.setPhysicsEngineParameter(numSolverIterations=WORLD_SOLVER_ITERATIONS)
         if cid is not None:
             p.removeConstraint(cid)
         p.removeBody(gripper)

@@ -5,10 +5,10 @@ Seal and area are judged on the tessellated B-rep, not on the convex hulls: hull
 pockets, so a cup over a bore would seal on a hull. The tool comes down along its axis; rays parallel
 to the axis over the footprint give the surface under it.
 
-* Cup: the lip swivels (up to ``cup_tilt_deg``) onto the plane fitted to the surface under its rim
-  and compresses by up to d_p. It seals when every rim point lies within d_p of each other on that
-  plane, no ray through the footprint misses the part (a through-hole or an edge leaks) and nothing
-  inside stands more than d_p above the rim (the cup would bottom out before the lip touched).
+* Cup: the lip swivels (up to ``cup_tilt_deg``) onto the plane under its rim that needs the least
+  compression (a minimax fit, not least squares) and compresses by up to d_p. It seals when every rim
+  point lies within d_p of each other about that plane, no ray through the footprint misses the part
+  (a through-hole or an edge leaks) and nothing inside stands more than d_p above the rim (the cup would bottom out before the lip touched).
 * Foam pad: the foam compresses by up to d_p below the highest point under it; it seals when the
   share of the footprint within that band reaches the pad's ``min_coverage``.
 
@@ -36,6 +36,11 @@ from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 
 _BIG_FORCE_N = 1e7
 _RIM_POINTS_MIN = 48
+# Embree casts in float32: over the ~100 mm rays used here a height carries a few 1e-6 mm of noise, so a
+# surface exactly d_p below the rim (a 0.5 mm step under a 0.5 mm cup) must not fail by 2e-6 mm.
+_RAY_TOL_MM = 1e-3
+# The tilt limit is imposed as a polygon inscribed in the circle |grad| <= tan(limit), with this many sides.
+_TILT_SIDES = 24
 
 
 @dataclass
@@ -148,23 +153,15 @@ def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) 
         reason = "" if sealed else f"coverage {coverage:.2f} < {need:.2f}"
         return Seal(True, sealed, reason, area, coverage, centre, frame)
 
-    # Cup: the lip swivels onto the plane fitted to the surface under the rim, if that is not too steep.
+    # Cup: the lip swivels (within ``cup_tilt_deg``) onto the plane that needs the least compression.
     if not np.isfinite(h_rim).all():
         return Seal(True, False, "rim off the part", lip=frame, centre_mm=point)
-    design = np.column_stack([rim, np.ones(len(rim))])
-    (a, b, c), *_ = np.linalg.lstsq(design, h_rim, rcond=None)
-    tilt = math.degrees(math.atan(math.hypot(a, b)))
-    if tilt <= options.cup_tilt_deg:
-        plane_cells = cells @ np.array([a, b]) + c
-        plane_rim = rim @ np.array([a, b]) + c
-        lip_normal = frame @ np.array([-a, -b, 1.0])
-        lip_normal /= np.linalg.norm(lip_normal)
-        cos_tilt = 1.0 / math.sqrt(1.0 + a * a + b * b)  # heights along the axis -> along the lip normal
-    else:
-        plane_cells = np.full(len(cells), c)
-        plane_rim = np.full(len(rim), c)
-        lip_normal = axis
-        cos_tilt = 1.0
+    a, b, c, tilt = _rim_plane(rim, h_rim, options.cup_tilt_deg)
+    plane_cells = cells @ np.array([a, b]) + c
+    plane_rim = rim @ np.array([a, b]) + c
+    lip_normal = frame @ np.array([-a, -b, 1.0])
+    lip_normal /= np.linalg.norm(lip_normal)
+    cos_tilt = 1.0 / math.sqrt(1.0 + a * a + b * b)  # heights along the axis -> along the lip normal
     res_rim = (h_rim - plane_rim) * cos_tilt
     res_cells = (h_cells - plane_cells) * cos_tilt
     lip_x = x_axis - lip_normal * (x_axis @ lip_normal)
@@ -172,14 +169,47 @@ def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) 
     lip = np.column_stack([lip_x, np.cross(lip_normal, lip_x), lip_normal])
     centre = point + axis * c
     spread = float(res_rim.max() - res_rim.min())
-    if spread > dp:
+    if spread > dp + _RAY_TOL_MM:
         return Seal(True, False, f"rim gap {spread:.2f} mm > d_p", lip=lip, centre_mm=centre, tilt_deg=tilt)
     if not hit.all():
         return Seal(True, False, "hole or edge inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
-    if float(res_cells.max()) > float(res_rim.max()) + dp:
+    if float(res_cells.max()) > float(res_rim.max()) + dp + _RAY_TOL_MM:
         return Seal(True, False, "obstruction inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
     area = float((np.abs(n_cells @ lip_normal) * cell_area).sum())
     return Seal(True, True, "", area, area / tool.area_mm2, centre, lip, tilt)
+
+
+def _rim_plane(rim: np.ndarray, heights: np.ndarray, max_tilt_deg: float):
+    """The plane z = a x + b y + c (tool frame, mm) under the rim that minimises the spread of the rim
+    heights about it (a Chebyshev fit, a small linear programme), with a tilt of at most ``max_tilt_deg``.
+    Returns (a, b, c, tilt_deg); c puts the plane midway in the band.
+
+    Why not least squares: a compliant lip settles on whatever plane it can reach with the least
+    compression, and on a stepped surface (half the rim on a face 0.5 mm lower) least squares tilts the
+    plane to split the step and so spreads the residuals wider than the step itself (0.88 mm for a
+    0.5 mm step on prusa_psu_cover), failing cups that seal untilted.
+    """
+    flat = (0.0, 0.0, 0.5 * float(heights.max() + heights.min()), 0.0)
+    if max_tilt_deg <= 0 or len(rim) < 3 or float(heights.max() - heights.min()) <= _RAY_TOL_MM:
+        return flat  # flat rims (most trials) need no programme
+    from scipy.optimize import linprog
+
+    # Variables (a, b, top, t): every rim point lies in [plane_top - t, plane_top]; minimise t.
+    x, y = rim[:, 0], rim[:, 1]
+    ones, zeros = np.ones(len(rim)), np.zeros(len(rim))
+    below_top = np.column_stack([-x, -y, -ones, zeros])          # h <= a x + b y + top
+    above_low = np.column_stack([x, y, ones, -ones])              # a x + b y + top - t <= h
+    angle = np.linspace(0, 2 * math.pi, _TILT_SIDES, endpoint=False)
+    limit = math.tan(math.radians(max_tilt_deg)) * math.cos(math.pi / _TILT_SIDES)
+    tilt_rows = np.column_stack([np.cos(angle), np.sin(angle), np.zeros((_TILT_SIDES, 2))])
+    a_ub = np.vstack([below_top, above_low, tilt_rows])
+    b_ub = np.concatenate([-heights, heights, np.full(_TILT_SIDES, limit)])
+    result = linprog([0, 0, 0, 1], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 3 + [(0, None)],
+                     method="highs")
+    if not result.success or result.x[3] >= float(heights.max() - heights.min()):  # untilted is as good
+        return flat
+    a, b, top, t = result.x
+    return float(a), float(b), float(top - 0.5 * t), math.degrees(math.atan(math.hypot(a, b)))
 
 
 def limits(tool: VacuumTool, seal: Seal) -> tuple[float, float]:

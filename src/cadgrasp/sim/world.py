@@ -31,6 +31,9 @@ M_PER_MM = 1e-3
 KG_PER_G = 1e-3
 KGM2_PER_GMM2 = KG_PER_G * M_PER_MM ** 2
 
+#: Solver iterations of the world (vacuum trials: one fixed constraint, no contacts to converge).
+WORLD_SOLVER_ITERATIONS = 100
+
 #: Height (m) of the tool frame's origin in the world; nothing else is in the world, so any value works.
 ANCHOR_HEIGHT_M = 1.0
 
@@ -227,7 +230,7 @@ class PartWorld:
         self.options = (options or SimOptions()).validate()
         self.part = part
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
-        self.p.setPhysicsEngineParameter(fixedTimeStep=self.options.timestep_s, numSolverIterations=100)
+        self.p.setPhysicsEngineParameter(fixedTimeStep=self.options.timestep_s, numSolverIterations=WORLD_SOLVER_ITERATIONS)
         self.p.setGravity(0, 0, -G)
         self.mass_kg = part.mass * KG_PER_G
         self.com_m = np.asarray(part.centre_of_mass, dtype=float) * M_PER_MM
