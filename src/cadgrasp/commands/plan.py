@@ -22,9 +22,8 @@ def default_output(part_path: str) -> str:
 
 
 def run(args) -> int:
-    from ..export import to_document, write_json
-    from ..pipeline import plan
-    from ..selection import select_tools
+    from ..batch import plan_document
+    from ..export import write_json
     from ..tools import load_tools
 
     output = args.output or default_output(args.part)
@@ -32,9 +31,8 @@ def run(args) -> int:
     if not os.path.isdir(folder):  # fail before the work, not after it
         raise FileNotFoundError(f"output folder does not exist: {folder}")
     tools = load_tools(args.tools)
-    result = plan(args.part, tools, spacing=args.spacing, options=plan_options(args), **part_kwargs(args))
-    selection = select_tools(result)
-    document = to_document(result, selection=selection)
+    result, selection, document = plan_document(args.part, tools, spacing=args.spacing,
+                                                options=plan_options(args), **part_kwargs(args))
     write_json(document, output)
     if not args.quiet:
         print_summary(result, output, selection)
