@@ -170,7 +170,7 @@ class FaceEvaluator:
         normals[ok] /= length[ok, None]
         return points, normals, ok
 
-    def iso_lengths(self, index: int, lines: int = 9, points: int = 17):
+    def iso_lengths(self, index: int, lines: int = 5, points: int = 9):
         """Mean 3D lengths (mm) of the face's u and v iso-lines, taken at the centres of ``lines``
         equal bands of its UV box (centres, not edges: a sphere's edge iso-lines shrink to its poles)."""
         u0, u1, v0, v1 = BRepTools.UVBounds_s(self._faces[index])
