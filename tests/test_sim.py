@@ -92,3 +92,33 @@ def test_gripper_across_box_holds_it(write_part):
 def test_gripper_drops_box_heavier_than_friction_capacity(write_part):
     trial = _gripper_trial(write_part, 300.0)                        # 21.6 kg: 212 N > 100 N
     assert trial.code == "lost_during_lift", trial.detail
+
+
+def test_cup_over_a_step_of_exactly_d_p_seals(write_part):
+    # Half the rim 0.5 mm lower: the lip compresses 0.5 mm = d_p on the untilted plane. A least-squares
+    # plane would tilt to split the step and spread the rim 0.88 mm (prusa_psu_cover, S-15).
+    step = shapes.fuse(shapes.box(50, 40, 10, x=-50, y=-20, z=0), shapes.box(50, 40, 10.5, x=0, y=-20, z=0))
+    part = load_part(write_part(step, "step"))
+    seal = vacuum.evaluate_seal(RayCaster(part.mesh), part.mesh, _cup(diameter_mm=15.0), np.array([0, 0, 10.5]),
+                                np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), SimOptions())
+    # Any tilt up to atan(0.5 / 7.5) keeps the rim within 0.5 mm; more would lift the low side clear.
+    assert seal.sealed and seal.tilt_deg < 3.9, (seal.reason, seal.tilt_deg)
+
+
+def test_rim_plane_follows_an_incline_within_the_tilt_limit():
+    angle = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    rim = 10 * np.column_stack([np.cos(angle), np.sin(angle)])
+    a, b, _, tilt = vacuum._rim_plane(rim, np.tan(np.radians(5)) * rim[:, 0], 10.0)
+    assert abs(tilt - 5.0) < 1e-3
+    *_, tilt = vacuum._rim_plane(rim, np.tan(np.radians(30)) * rim[:, 0], 10.0)
+    assert tilt <= 10.0 + 1e-6
+
+
+def test_gripper_holds_half_capacity_through_the_push_without_creep(write_part):
+    # m (g + a) = half of 2 mu F (the planner's S = 2): the push adds m g sideways, still inside the
+    # friction cone, so the part must not creep (it did, 1-2 mm, at 100 solver iterations).
+    capacity = 100.0
+    part0 = load_part(write_part(shapes.centred_box(40, 60, 30), "gbox"), density=1.0)
+    density = 0.5 * capacity / (9.81 + 5.0) * 1000.0 / part0.mass
+    trial = _gripper_trial(write_part, density)
+    assert trial.code == "success" and trial.detail["slip_mm"] < 0.5, trial.detail

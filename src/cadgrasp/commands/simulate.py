@@ -95,7 +95,8 @@ def run(args) -> int:
             density = args.density
             if density is None and args.material is None and meta.get("density"):
                 density = float(meta["density"])  # simulate the part the grasps were planned for
-            part = load_part(part_path, density=density, material=args.material, unit=args.unit,
+            unit = args.unit or _planned_unit(meta)
+            part = load_part(part_path, density=density, material=args.material, unit=unit,
                              allow_assembly=args.allow_assembly)
             planned = meta.get("mass")
             if planned and abs(part.mass - planned) > 0.01 * planned:
@@ -136,6 +137,15 @@ def run(args) -> int:
             print(f"note: {note}")
         print(f"wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv ({document['seconds']} s)")
     return 0
+
+
+def _planned_unit(meta: dict) -> str | None:
+    """The --unit the grasp file was planned with ("mm (override of inch)" -> "mm"), so a folder run
+    loads every part as it was planned without one --unit for all of them."""
+    text = str(meta.get("file_unit") or "")
+    if "override" not in text:
+        return None
+    return text.split("(", 1)[0].strip() or None
 
 
 def _trials_csv(rows: list[dict]) -> str:

@@ -194,21 +194,25 @@ def _rim_plane(rim: np.ndarray, heights: np.ndarray, max_tilt_deg: float):
         return flat  # flat rims (most trials) need no programme
     from scipy.optimize import linprog
 
-    # Variables (a, b, top, t): every rim point lies in [plane_top - t, plane_top]; minimise t.
+    # Variables (a, b, top, t, s): every rim point lies in [plane_top - t, plane_top]; s bounds the
+    # gradient (polygon). Minimise t, and by a hair s: on a step every tilt up to the one that lifts the
+    # low side to the high side gives the same spread, and the lip then stays as it came down.
     x, y = rim[:, 0], rim[:, 1]
     ones, zeros = np.ones(len(rim)), np.zeros(len(rim))
-    below_top = np.column_stack([-x, -y, -ones, zeros])          # h <= a x + b y + top
-    above_low = np.column_stack([x, y, ones, -ones])              # a x + b y + top - t <= h
+    below_top = np.column_stack([-x, -y, -ones, zeros, zeros])    # h <= a x + b y + top
+    above_low = np.column_stack([x, y, ones, -ones, zeros])        # a x + b y + top - t <= h
     angle = np.linspace(0, 2 * math.pi, _TILT_SIDES, endpoint=False)
     limit = math.tan(math.radians(max_tilt_deg)) * math.cos(math.pi / _TILT_SIDES)
-    tilt_rows = np.column_stack([np.cos(angle), np.sin(angle), np.zeros((_TILT_SIDES, 2))])
+    tilt_rows = np.column_stack([np.cos(angle), np.sin(angle), np.zeros((_TILT_SIDES, 2)),
+                                 -np.ones(_TILT_SIDES)])
     a_ub = np.vstack([below_top, above_low, tilt_rows])
-    b_ub = np.concatenate([-heights, heights, np.full(_TILT_SIDES, limit)])
-    result = linprog([0, 0, 0, 1], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 3 + [(0, None)],
-                     method="highs")
+    b_ub = np.concatenate([-heights, heights, np.zeros(_TILT_SIDES)])
+    radius = float(np.hypot(x, y).max())
+    result = linprog([0, 0, 0, 1, 1e-3 * radius], A_ub=a_ub, b_ub=b_ub,
+                     bounds=[(None, None)] * 3 + [(0, None), (0, limit)], method="highs")
     if not result.success or result.x[3] >= float(heights.max() - heights.min()):  # untilted is as good
         return flat
-    a, b, top, t = result.x
+    a, b, top, t, _ = result.x
     return float(a), float(b), float(top - 0.5 * t), math.degrees(math.atan(math.hypot(a, b)))
 
 
