@@ -1,0 +1,194 @@
+"""What both viewers need: a checked grasp document, its grasps in pose form, and a lighter mesh.
+
+The PNG renderer and the HTML viewer read the same things: the grasp file (validated against the
+published schema, so a viewer never draws half a file), each tool's grasps best first with their
+rotation matrices, and the part's mesh cut down to a triangle budget.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+
+@dataclass
+class Grasp:
+    key: str                 # point_J in the file
+    rank: int
+    score: float
+    position: np.ndarray     # (3,) mm
+    rotation: np.ndarray     # (3, 3) columns = tool x, y, z in the part frame
+    raw: dict = field(repr=False)  # the point as stored: score_parts, extras, ...
+
+    @property
+    def approach(self) -> np.ndarray:
+        return self.rotation[:, 2]
+
+
+@dataclass
+class ToolGrasps:
+    key: str                 # tool_K in the file
+    name: str
+    family: str
+    spec: dict               # native tool spec (sizes in mm), possibly rebuilt from the thesis block
+    grasps: list             # Grasp, best first
+
+    def top(self, k: int | None) -> list:
+        return self.grasps if k is None else self.grasps[:k]
+
+
+def _index(key: str) -> int:
+    try:
+        return int(key.rsplit("_", 1)[1])
+    except (IndexError, ValueError):
+        return 1 << 30
+
+
+def read_document(path: str) -> dict:
+    """The grasp file as a dict; InputError (one line, naming the file) unless it is valid JSON that
+    matches the grasp-file schema."""
+    import jsonschema
+
+    from ..export import load_schema
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            document = json.load(handle)
+    except FileNotFoundError:
+        raise InputError("grasp file not found", subject=path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a grasp file", subject=path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(f"is not valid JSON ({error})", subject=path) from None
+    error = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(load_schema()).iter_errors(document))
+    if error is not None:
+        where = "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
+        message = " ".join(str(error.message).split())  # one line even for long reprs
+        if len(message) > 160:
+            message = message[:157] + "..."
+        raise InputError(f"not a cadgrasp grasp file: {where}: {message}", subject=path)
+    return document
+
+
+def mismatch_warnings(document: dict, part, grasp_path: str) -> list[str]:
+    """Signs that the grasps were planned for another part. Warnings only: a renamed or moved file is
+    common and harmless, and the picture itself shows a real mismatch."""
+    warnings = []
+    planned = os.path.basename(str(document.get("cad_file_path", "")))
+    if planned and planned != os.path.basename(part.path):
+        warnings.append(f"{grasp_path}: planned for {planned}, drawn on {os.path.basename(part.path)}")
+    box = (document.get("meta") or {}).get("bounding_box")
+    if box:
+        lo = np.array([box["min"][k] for k in "xyz"])
+        hi = np.array([box["max"][k] for k in "xyz"])
+        low, high = part.mesh.bounds
+        diagonal = float(np.linalg.norm(high - low)) or 1.0
+        # 1 % of the diagonal: far above tessellation noise, far below a different part or unit.
+        if max(np.abs(lo - low).max(), np.abs(hi - high).max()) > 0.01 * diagonal:
+            warnings.append(f"{grasp_path}: its bounding box ({_box(lo, hi)}) differs from the part's "
+                            f"({_box(low, high)}): another part, unit or version?")
+    return warnings
+
+
+def _box(lo, hi) -> str:
+    return " x ".join(f"{v:.1f}" for v in np.asarray(hi) - np.asarray(lo)) + " mm"
+
+
+def rotation_from_quaternion(q) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w); normalised first, as files round their numbers."""
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _spec(entry: dict) -> dict:
+    """The native tool spec; files without one (older or thesis-made) still give the cup width."""
+    spec = entry.get("tool")
+    if isinstance(spec, dict):
+        return spec
+    specs = entry.get("specifications") or {}
+    width = specs.get("max_width")
+    return {"name": entry.get("tool_name"), "type": entry.get("family"),
+            **({"diameter_mm": width} if width else {})}
+
+
+def tool_grasps(document: dict) -> list[ToolGrasps]:
+    """Every point set of the document in file order, each tool's grasps sorted by rank."""
+    out = []
+    for key, entry in sorted(document["point_sets"].items(), key=lambda kv: _index(kv[0])):
+        grasps = []
+        for point_key, point in (entry.get("points") or {}).items():
+            position = np.array([point["position"][k] for k in "xyz"], dtype=float)
+            quaternion = [point["quaternion"][k] for k in "xyzw"]
+            grasps.append(Grasp(key=point_key, rank=int(point["rank"]), score=float(point["score"]),
+                                position=position, rotation=rotation_from_quaternion(quaternion), raw=point))
+        grasps.sort(key=lambda g: (g.rank, _index(g.key)))
+        out.append(ToolGrasps(key=key, name=str(entry["tool_name"]), family=str(entry["family"]),
+                              spec=_spec(entry), grasps=grasps))
+    return out
+
+
+def select_tools(sets: list[ToolGrasps], names: list[str] | None) -> list[ToolGrasps]:
+    """The sets named by ``--tool`` (name, case-insensitive, or tool_K key), in the order given."""
+    if not names:
+        return sets
+    chosen = []
+    for name in names:
+        match = [s for s in sets if name.lower() in (s.name.lower(), s.key.lower())]
+        if not match:
+            known = ", ".join(s.name for s in sets)
+            raise InputError(f"no tool named {name!r} in the grasp file; it has: {known}")
+        chosen.extend(s for s in match if s not in chosen)
+    return chosen
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``max_faces`` triangles by vertex clustering: vertices snap to a grid and triangles that
+    collapse are dropped. Unlike sampling faces it leaves no holes in a shaded surface, it is
+    deterministic, and numpy does it in milliseconds. The grid is refined by bisection on the cell size
+    so the budget is used rather than undercut."""
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) <= max_faces:
+        return vertices, faces
+    low, high = vertices.min(axis=0), vertices.max(axis=0)
+    diagonal = float(np.linalg.norm(high - low)) or 1.0
+    best = None
+    small, large = diagonal * 1e-4, diagonal / 4  # cell sizes: too fine (over budget) .. surely under
+    for _ in range(18):
+        cell = np.sqrt(small * large)
+        reduced = _cluster(vertices, faces, low, cell)
+        if len(reduced[1]) <= max_faces:
+            best, large = reduced, cell
+        else:
+            small = cell
+        if best is not None and len(best[1]) > 0.9 * max_faces:
+            break
+    if best is None:  # pragma: no cover - a quarter-diagonal grid leaves a handful of triangles
+        best = _cluster(vertices, faces, low, large)
+    return best
+
+
+def _cluster(vertices, faces, origin, cell):
+    keys = np.floor((vertices - origin) / cell).astype(np.int64)
+    _, label = np.unique(keys, axis=0, return_inverse=True)
+    label = label.reshape(-1)
+    # Each cluster is represented by the mean of its vertices: keeps flat faces flat within one cell.
+    counts = np.bincount(label)
+    merged = np.column_stack([np.bincount(label, weights=vertices[:, i]) for i in range(3)]) / counts[:, None]
+    new_faces = label[faces]
+    keep = ((new_faces[:, 0] != new_faces[:, 1]) & (new_faces[:, 1] != new_faces[:, 2])
+            & (new_faces[:, 0] != new_faces[:, 2]))
+    new_faces = new_faces[keep]
+    # Two triangles on the same three clusters (both sides of a thin wall) are kept: they face apart.
+    used = np.unique(new_faces)
+    remap = np.full(len(merged), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return merged[used], remap[new_faces]

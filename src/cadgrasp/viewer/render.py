@@ -1,0 +1,465 @@
+"""``cadgrasp render``: a PNG of a part with each tool's best grasps drawn in their poses.
+
+The part is projected orthographically onto the view plane here rather than through mplot3d:
+mplot3d depth-sorts whole artists, not triangles, so a cup outline would be drawn through the part or
+vanish behind it depending on the angle, and its layout hides where a point lands on the image. A
+plain 2-D axes with a painter-sorted ``PolyCollection`` of the front faces gives correct shading
+order, an exact and testable projection (``Panel`` records it) and is deterministic.
+
+Occlusion of the overlay (tool outlines, edges) is decided by casting rays from each item toward the
+viewer: an item with the part in between is drawn faded and dashed instead of being hidden, because
+an engineer wants to see that a grasp on the far side exists.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .data import ToolGrasps, decimate
+
+#: Colours. The marker colour is a saturated vermilion that no shade of the grey-blue part takes.
+MARKER_COLOR = "#e4572e"
+BEST_COLOR = "#b8321a"
+MESH_COLOR = np.array([0.70, 0.75, 0.82])
+EDGE_COLOR = "#27303b"
+HIDDEN_ALPHA = 0.4
+#: Triangles drawn per panel at most; more add render time but nothing visible at this size.
+MESH_BUDGET = 30_000
+PANEL_PX = (640, 560)
+HEADER_PX = 44
+FOOTER_PX = 40
+TITLE_PX = 50
+DPI = 100
+#: Edges sharper than this (degrees) are drawn as lines; tessellated curves stay below it.
+FEATURE_ANGLE_DEG = 30.0
+
+
+@dataclass(frozen=True)
+class View:
+    """An orthographic view: screen x = p . right, screen y = p . up, depth = p . toward (camera side)."""
+
+    name: str
+    right: np.ndarray
+    up: np.ndarray
+    toward: np.ndarray
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=float)
+        return np.stack([points @ self.right, points @ self.up], axis=-1)
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        return np.asarray(points, dtype=float) @ self.toward
+
+
+def _view(name: str, toward, right) -> View:
+    toward = np.asarray(toward, dtype=float)
+    toward /= np.linalg.norm(toward)
+    right = np.asarray(right, dtype=float)
+    right -= (right @ toward) * toward
+    right /= np.linalg.norm(right)
+    return View(name, right, np.cross(toward, right), toward)
+
+
+#: The camera sits on ``toward``. iso looks from front-right-top, the usual CAD isometric; front looks
+#: along +Y (the camera at -Y), side along -X (the camera at +X); top has +X right and +Y up.
+VIEWS = {
+    "iso": _view("iso", (1, -1, 1), (1, 1, 0)),
+    "top": _view("top", (0, 0, 1), (1, 0, 0)),
+    "front": _view("front", (0, -1, 0), (1, 0, 0)),
+    "side": _view("side", (1, 0, 0), (0, 1, 0)),
+}
+
+
+@dataclass
+class Panel:
+    """Where one tool's panel is on the image: axes box in pixels (x0, y0, x1, y1 from the top-left)
+    and the screen-coordinate limits it shows, so a caller can find any projected point."""
+
+    tool: str | None
+    bbox_px: tuple
+    xlim: tuple
+    ylim: tuple
+    n_drawn: int = 0
+    n_hidden: int = 0
+
+    def pixel(self, screen_xy) -> tuple[float, float]:
+        x0, y0, x1, y1 = self.bbox_px
+        sx, sy = screen_xy
+        return (x0 + (sx - self.xlim[0]) / (self.xlim[1] - self.xlim[0]) * (x1 - x0),
+                y0 + (self.ylim[1] - sy) / (self.ylim[1] - self.ylim[0]) * (y1 - y0))
+
+
+@dataclass
+class RenderResult:
+    path: str
+    size: tuple
+    view: View
+    panels: list = field(default_factory=list)
+    seconds: float = 0.0
+    n_triangles: int = 0
+
+
+# --- geometry of the overlay -------------------------------------------------------------------------
+
+def _circle(centre, x, y, radius, n=48):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return centre + radius * (np.cos(t)[:, None] * x + np.sin(t)[:, None] * y)
+
+
+def _rect(centre, u, v, u_lo, u_hi, v_lo, v_hi):
+    return np.array([centre + u * a + v * b for a, b in ((u_lo, v_lo), (u_hi, v_lo), (u_hi, v_hi), (u_lo, v_hi))])
+
+
+def _xyz(value, fallback):
+    if isinstance(value, dict) and all(k in value for k in "xyz"):
+        return np.array([value[k] for k in "xyz"], dtype=float)
+    return fallback
+
+
+@dataclass
+class Marker:
+    """One grasp's overlay in 3-D: filled outlines, an optional open line, contact dots and the arrow."""
+
+    outlines: list        # (N, 3) closed polygons, filled lightly
+    pads: list            # (N, 3) closed polygons filled solid (gripper pads)
+    lines: list           # (N, 3) open polylines (gripper palm)
+    dots: np.ndarray      # (K, 3) where the tool touches
+    arrow: tuple          # (tail, head) 3-D, head at the tool's contact side
+    probes: np.ndarray    # (K, 3) points just outside the surface whose visibility decides the marker's
+    default_size: float = 10.0
+
+
+def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float) -> Marker:
+    """The tool's footprint at a grasp, from its native spec: a circle of the cup diameter, the pad
+    rectangle (tool +X along its width), or the two finger rectangles at the contacts."""
+    spec, family = tool.spec, tool.family
+    p = grasp.position
+    x, y, z = grasp.rotation.T
+    eps = 0.05 + 2e-4 * arrow_mm
+    if family == "gripper":
+        width = float(spec.get("finger_width_mm") or 20.0)
+        depth = float(spec.get("finger_depth_mm") or 2 * width)
+        pad = float(spec.get("pad_length_mm") or min(width, depth))
+        jaw = float(grasp.raw.get("jaw_width") or 0.0)
+        a = _xyz(grasp.raw.get("contact_a"), p - x * jaw / 2)
+        b = _xyz(grasp.raw.get("contact_b"), p + x * jaw / 2)
+        tip, palm = -pad / 2, depth - pad / 2  # along +Z from the contact, as tools.gripper plans them
+        fingers = [_rect(c, y, z, -width / 2, width / 2, tip, palm) for c in (a, b)]
+        pads = [_rect(c, y, z, -width / 2, width / 2, -pad / 2, pad / 2) for c in (a, b)]
+        palm_line = np.array([a + z * palm, b + z * palm])
+        head = (a + b) / 2 + z * palm
+        return Marker(fingers, pads, [palm_line], np.array([a, b]), (head + z * arrow_mm, head),
+                      np.array([a - x * eps, b + x * eps]))
+    if family == "sponge" and spec.get("width_mm") and spec.get("height_mm"):
+        w, h = float(spec["width_mm"]), float(spec["height_mm"])
+        outline = _rect(p, x, y, -w / 2, w / 2, -h / 2, h / 2)
+    else:
+        diameter = float(spec.get("diameter_mm") or spec.get("width_mm") or arrow_mm / 2)
+        outline = _circle(p, x, y, diameter / 2)
+    return Marker([outline], [], [], p[None, :], (p + z * arrow_mm, p), (p + z * eps)[None, :])
+
+
+def tool_caption(tool: ToolGrasps) -> str:
+    spec = tool.spec
+
+    def mm(key):
+        value = spec.get(key)
+        return None if value is None else f"{float(value):g}"
+
+    if tool.family == "suction" and mm("diameter_mm"):
+        return f"suction cup \u00d8{mm('diameter_mm')} mm"
+    if tool.family == "sponge" and mm("width_mm"):
+        return f"foam pad {mm('width_mm')} x {mm('height_mm')} mm"
+    if tool.family == "gripper" and mm("max_opening_mm"):
+        return (f"gripper, stroke {mm('min_opening_mm') or '0'}\u2013{mm('max_opening_mm')} mm, "
+                f"fingers {mm('finger_width_mm')} mm")
+    return tool.family
+
+
+# --- the part ----------------------------------------------------------------------------------------
+
+class _PartScene:
+    """What every panel shares: the projected, sorted, shaded front faces and the visible edges."""
+
+    def __init__(self, part, view: View, budget: int = MESH_BUDGET):
+        from ..raycast import RayCaster
+
+        mesh = part.mesh
+        self.view = view
+        self.caster = RayCaster(mesh)
+        low, high = mesh.bounds
+        self.diagonal = float(np.linalg.norm(high - low)) or 1.0
+        self.eps = max(0.05, 2e-4 * self.diagonal)
+
+        vertices, faces = decimate(mesh.vertices, mesh.faces, budget)
+        triangles = vertices[faces]
+        normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+        length = np.linalg.norm(normals, axis=1)
+        ok = length > 0
+        triangles, normals = triangles[ok], normals[ok] / length[ok, None]
+        facing = normals @ view.toward
+        # A closed mesh's back faces are always covered by front ones: skipping them halves the work.
+        keep = facing > 0 if mesh.is_watertight else np.ones(len(triangles), bool)
+        triangles, normals = self._split_large(triangles[keep], normals[keep])
+        # Painter's order is wrong wherever a triangle far behind pokes out past a large near one (a
+        # bore's wall behind a plate's top face): drop every triangle whose centre and corners are all
+        # covered, then sort what is left. Large triangles were split first so their centres are local.
+        shrunk = triangles * 0.9 + triangles.mean(axis=1, keepdims=True) * 0.1
+        probes = np.concatenate([triangles.mean(axis=1)[:, None], shrunk], axis=1)
+        probes = probes + normals[:, None, :] * self.eps
+        seen = self.visible(probes.reshape(-1, 3)).reshape(-1, 4).any(axis=1)
+        triangles, normals = triangles[seen], normals[seen]
+        facing = np.abs(normals @ view.toward)
+        order = np.argsort(view.depth(triangles.mean(axis=1)), kind="stable")  # far first (painter)
+        triangles, normals, facing = triangles[order], normals[order], facing[order]
+        light = 0.9 * view.toward + 0.55 * view.up - 0.35 * view.right  # key light above-left of the eye
+        light /= np.linalg.norm(light)
+        lambert = np.abs(normals @ light) if not mesh.is_watertight else np.clip(normals @ light, 0, 1)
+        shade = 0.34 + 0.52 * lambert + 0.14 * facing  # ambient + key + a little headlight
+        self.polygons = view.project(triangles)
+        self.colors = np.column_stack([np.clip(MESH_COLOR[None, :] * shade[:, None], 0, 1), np.ones(len(shade))])
+        self.n_triangles = len(triangles)
+        self.screen_points = view.project(vertices)
+        self.edges = self._visible_edges(mesh, view)
+
+    def _split_large(self, triangles: np.ndarray, normals: np.ndarray, parts: int = 16):
+        """Cut triangles longer than diagonal / ``parts`` into four, repeatedly (midpoint subdivision)."""
+        limit = self.diagonal / parts
+        for _ in range(6):
+            edge = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
+            big = edge > limit
+            if not big.any() or len(triangles) + 3 * big.sum() > 1.5 * MESH_BUDGET:
+                break
+            t = triangles[big]
+            a, b, c = t[:, 0], t[:, 1], t[:, 2]
+            ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+            pieces = np.concatenate([np.stack(v, axis=1) for v in
+                                     ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+            triangles = np.concatenate([triangles[~big], pieces])
+            normals = np.concatenate([normals[~big], np.tile(normals[big], (4, 1))])
+        return triangles, normals
+
+    def visible(self, points: np.ndarray) -> np.ndarray:
+        """True where a ray from the point toward the camera meets no part of the mesh."""
+        if len(points) == 0:
+            return np.zeros(0, bool)
+        origins = np.asarray(points, dtype=float) + self.view.toward * self.eps
+        distance, _ = self.caster.first_hit(origins, self.view.toward)
+        return ~np.isfinite(distance)
+
+    def _visible_edges(self, mesh, view: View) -> np.ndarray:
+        """Screen segments of the visible sharp edges and silhouettes, from the full-resolution mesh."""
+        normals = mesh.face_normals
+        pairs = mesh.face_adjacency
+        facing = normals @ view.toward > 0
+        sharp = mesh.face_adjacency_angles > np.radians(FEATURE_ANGLE_DEG)
+        silhouette = facing[pairs[:, 0]] != facing[pairs[:, 1]]
+        front = facing[pairs[:, 0]] | facing[pairs[:, 1]]
+        pick = (sharp | silhouette) & front
+        edges = mesh.face_adjacency_edges[pick]
+        bisector = normals[pairs[pick, 0]] + normals[pairs[pick, 1]]
+        bisector /= np.maximum(np.linalg.norm(bisector, axis=1, keepdims=True), 1e-12)
+        start, end = mesh.vertices[edges[:, 0]], mesh.vertices[edges[:, 1]]
+        # Long edges are cut into pieces so that a partly covered edge shows its visible part.
+        piece = self.diagonal / 120
+        counts = np.maximum(1, np.ceil(np.linalg.norm(end - start, axis=1) / piece).astype(int))
+        index = np.repeat(np.arange(len(edges)), counts)
+        step = np.concatenate([np.arange(c) for c in counts]) if len(counts) else np.zeros(0, int)
+        t0 = step / counts[index]
+        t1 = (step + 1) / counts[index]
+        a = start[index] + (end - start)[index] * t0[:, None]
+        b = start[index] + (end - start)[index] * t1[:, None]
+        probe = (a + b) / 2 + bisector[index] * self.eps
+        seen = self.visible(probe)
+        return np.stack([view.project(a[seen]), view.project(b[seen])], axis=1)
+
+
+# --- drawing -----------------------------------------------------------------------------------------
+
+def _parse_size(size, n_panels: int) -> tuple[int, int, int, int]:
+    cols = max(1, math.ceil(math.sqrt(n_panels)))
+    rows = max(1, math.ceil(n_panels / cols))
+    if size is None:
+        return cols, rows, cols * PANEL_PX[0], HEADER_PX + rows * PANEL_PX[1] + FOOTER_PX
+    return cols, rows, int(size[0]), int(size[1])
+
+
+def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: int | None = 10,
+           size: tuple[int, int] | None = None, notes: list[str] | None = None) -> RenderResult:
+    """Draw each tool of ``sets`` in its own panel and write the PNG atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)  # no display on a cell's PC or in CI
+    from matplotlib import patheffects
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import FancyArrowPatch, Patch
+    from matplotlib.path import Path
+
+    started = time.perf_counter()
+    chosen = VIEWS[view]
+    scene = _PartScene(part, chosen)
+    arrow_mm = max(8.0, 0.12 * scene.diagonal)
+    panels_sets = [s for s in sets if s.grasps] or sets[:1] or [None]
+    empty = [s.name for s in sets if not s.grasps and s not in panels_sets]
+    cols, rows, width_px, height_px = _parse_size(size, len(panels_sets))
+    if width_px < 200 or height_px < 200:
+        raise ValueError(f"--size {width_px}x{height_px}: at least 200 x 200 pixels")
+    fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI, facecolor="white")
+    header = HEADER_PX if size is None else max(24, int(HEADER_PX * height_px / 1000))
+    footer = FOOTER_PX if size is None else max(24, int(FOOTER_PX * height_px / 1000))
+    cell_w = width_px / cols
+    cell_h = (height_px - header - footer) / rows
+    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
+    com = np.asarray(part.centre_of_mass, dtype=float)
+    com_xy = chosen.project(com)
+
+    result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
+    for i, tool in enumerate(panels_sets):
+        row, col = divmod(i, cols)
+        title_h = min(TITLE_PX, 0.2 * cell_h)
+        margin = 10
+        x0 = col * cell_w + margin
+        x1 = (col + 1) * cell_w - margin
+        y0 = header + row * cell_h + title_h
+        y1 = header + (row + 1) * cell_h - margin
+        ax = fig.add_axes((x0 / width_px, 1 - y1 / height_px, (x1 - x0) / width_px, (y1 - y0) / height_px))
+        ax.set_axis_off()
+
+        grasps = tool.top(top) if tool is not None else []
+        markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
+        shown = np.array([scene.visible(m.probes).any() for m in markers], dtype=bool)
+
+        # Limits: the part and everything drawn, equal scale on both axes, a little air around.
+        extent = [scene.screen_points, com_xy[None, :]]
+        for m in markers:
+            extent += [chosen.project(np.vstack(m.outlines + m.lines + [m.dots, np.array(m.arrow)]))]
+        pts = np.vstack(extent)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre, span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
+        aspect = (x1 - x0) / (y1 - y0)
+        span = np.array([max(span[0], span[1] * aspect), max(span[1], span[0] / aspect)])
+        xlim = (centre[0] - span[0] / 2, centre[0] + span[0] / 2)
+        ylim = (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+
+        # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
+        ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
+                                         linewidths=0.4, antialiased=True, zorder=1))
+        ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2,
+                                         capstyle="round"))
+
+        # Hidden grasps first so the visible ones and the best one land on top.
+        order = sorted(range(len(markers)), key=lambda k: (bool(shown[k]), -grasps[k].rank))
+        for k in order:
+            m, g, visible = markers[k], grasps[k], bool(shown[k])
+            best = g.rank == grasps[0].rank and k == 0
+            color = BEST_COLOR if best else MARKER_COLOR
+            alpha = 1.0 if visible else HIDDEN_ALPHA
+            style = "solid" if visible else (0, (3, 2))
+            z = 4 if visible else 3
+            lw = 2.2 if best else 1.5
+            polys = [chosen.project(o) for o in m.outlines]
+            if visible:  # a light fill under a full-strength outline; far-side ones get the outline only
+                ax.add_collection(PolyCollection(polys, facecolors=color, edgecolors="none", alpha=0.22,
+                                                 zorder=z))
+            ax.add_collection(PolyCollection(polys, facecolors="none", edgecolors=color, linewidths=lw,
+                                             linestyles=style, alpha=alpha, zorder=z))
+            if m.pads:
+                ax.add_collection(PolyCollection([chosen.project(o) for o in m.pads], facecolors=color,
+                                                 edgecolors=color, linewidths=0.8, alpha=0.75 * alpha,
+                                                 zorder=z))
+            for line in m.lines:
+                xy = chosen.project(line)
+                ax.plot(xy[:, 0], xy[:, 1], color=color, lw=lw, ls=style, alpha=alpha, zorder=z,
+                        solid_capstyle="round")
+            tail, head = chosen.project(np.array(m.arrow))
+            if np.linalg.norm(tail - head) > 0.04 * np.linalg.norm(span):
+                ax.add_patch(FancyArrowPatch(tail, head, arrowstyle="-|>", mutation_scale=12, color=color,
+                                             lw=1.3, alpha=alpha, linestyle=style, zorder=z + 0.5,
+                                             shrinkA=0, shrinkB=2))
+                label_at, align = tail, ("center", "center")
+            else:  # approach straight at the camera: the arrow is a point, label beside the outline
+                corner = np.vstack(polys).max(axis=0)
+                label_at, align = corner, ("left", "bottom")
+            dots = chosen.project(m.dots)
+            ax.scatter(dots[:, 0], dots[:, 1], s=22 if best else 16, color=color, alpha=alpha,
+                       edgecolors="white", linewidths=0.6, zorder=z + 0.6)
+            ax.text(label_at[0], label_at[1], str(g.rank), ha=align[0], va=align[1],
+                    fontsize=9 if best else 8, fontweight="bold" if best else "normal",
+                    color=("#1a1a1a" if visible else "#777777"), path_effects=halo, zorder=6)
+
+        # Centre of mass: the usual quartered-circle symbol, always on top (it is inside the part).
+        ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker="o", facecolor="white", edgecolor="black",
+                   linewidths=1.1, zorder=7)
+        for start in (0, 180):
+            ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker=Path.wedge(start, start + 90), color="black",
+                       linewidths=0, zorder=7.1)
+
+        n_hidden = int((~shown).sum()) if len(shown) else 0
+        if tool is None:
+            fig.text((x0 + x1) / 2 / width_px, 1 - (y0 - title_h + 8) / height_px, "no tools in the grasp file",
+                     ha="center", va="top", fontsize=12, fontweight="bold")
+        else:
+            title_y = 1 - (header + row * cell_h + 6) / height_px
+            fig.text((x0 + 4) / width_px, title_y, tool.name, ha="left", va="top", fontsize=12.5,
+                     fontweight="bold", color="#111111")
+            if tool.grasps:
+                count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
+                         else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
+                hidden = f", {n_hidden} on the far side" if n_hidden else ""
+                line = f"{tool_caption(tool)}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
+            else:
+                line = f"{tool_caption(tool)}  \u00b7  no grasps"
+            fig.text((x0 + 4) / width_px, title_y - 20 / height_px, line, ha="left", va="top", fontsize=9.5,
+                     color="#444444")
+        result.panels.append(Panel(tool=None if tool is None else tool.name, bbox_px=(x0, y0, x1, y1),
+                                   xlim=xlim, ylim=ylim, n_drawn=len(grasps), n_hidden=n_hidden))
+
+    # Header: what part, which view; footer: the legend and the tools that have nothing to show.
+    size_text = " x ".join(f"{v:.1f}" for v in part.extent)
+    fig.text(12 / width_px, 1 - 10 / height_px,
+             f"{os.path.basename(part.path)}   {size_text} mm   \u00b7   {view} view", ha="left", va="top",
+             fontsize=13, fontweight="bold", color="#111111")
+    if notes:
+        fig.text(1 - 12 / width_px, 1 - 13 / height_px, "; ".join(notes), ha="right", va="top",
+                 fontsize=8.5, color="#a33")
+    handles = [
+        Patch(facecolor=(*matplotlib.colors.to_rgb(MARKER_COLOR), 0.22), edgecolor=MARKER_COLOR, lw=1.5,
+              label="tool footprint (label: rank, 0 = best)"),
+        Line2D([], [], color=MARKER_COLOR, lw=1.3, marker=">", markersize=6, label="approach (tool moves along)"),
+        Line2D([], [], color=MARKER_COLOR, lw=1.5, ls=(0, (3, 2)), alpha=HIDDEN_ALPHA, label="on the far side"),
+        Line2D([], [], ls="none", marker="o", markerfacecolor="white", markeredgecolor="black", markersize=9,
+               label="centre of mass"),
+    ]
+    fig.legend(handles=handles, loc="lower left", ncol=4, frameon=False, fontsize=9,
+               bbox_to_anchor=(6 / width_px, 4 / height_px), handlelength=2.2, columnspacing=1.6)
+    if empty:
+        fig.text(1 - 12 / width_px, 12 / height_px, "no grasps: " + ", ".join(empty), ha="right", va="bottom",
+                 fontsize=8.5, color="#666666")
+
+    _save_atomic(fig, output)
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+def _save_atomic(fig, path: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"output folder does not exist: {directory}")
+    fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=".png", dir=directory)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png", facecolor="white")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
