@@ -312,17 +312,23 @@ def _process_context():
 
     # Not fork: the caller may have threads running (rich's progress refresh, Embree's pool),
     # and a forked child can inherit a lock one of them held.
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    # The fork server imports OpenCASCADE and the planners once (seconds); every worker forked from
+    # it starts with them loaded, which matters for the one-part pools that isolate a crash.
+    context.set_forkserver_preload(["cadgrasp.pipeline", "cadgrasp.selection", "cadgrasp.export",
+                                    "cadgrasp.cad.handle"])
+    return context
 
 
-def _run_local(tasks: list[dict], jobs: int, deliver) -> None:
+def _run_local(tasks: list[dict], jobs: int, deliver, worker=plan_task) -> None:
     """Plan ``tasks`` on ``jobs`` processes; ``deliver(task, outcome)`` as each finishes.
 
     At most 2 x jobs parts are in flight, so a crash (OpenCASCADE can segfault on a malformed
     file, which kills the worker and breaks the whole pool) only loses those. They are then
     re-planned one per fresh process, which pins the crash on the part that caused it; the rest
-    of the batch continues on a new pool.
+    of the batch continues on a new pool. ``worker`` is replaceable for tests only.
     """
     context = _process_context()
     pending = deque(tasks)
@@ -333,7 +339,7 @@ def _run_local(tasks: list[dict], jobs: int, deliver) -> None:
             while (pending or in_flight) and not suspects:
                 while pending and len(in_flight) < 2 * jobs:
                     task = pending.popleft()
-                    in_flight[pool.submit(plan_task, task)] = task
+                    in_flight[pool.submit(worker, task)] = task
                 done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for future in done:
                     task = in_flight.pop(future)
@@ -350,7 +356,7 @@ def _run_local(tasks: list[dict], jobs: int, deliver) -> None:
         for task in sorted(suspects, key=lambda t: t["index"]):
             with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
                 try:
-                    deliver(task, solo.submit(plan_task, task).result())
+                    deliver(task, solo.submit(worker, task).result())
                 except BrokenProcessPool:
                     deliver(task, {"error": "the worker process crashed while planning this part "
                                             "(OpenCASCADE or a native library aborted)", "seconds": None})
