@@ -41,6 +41,10 @@ def register(subparsers) -> None:
                       help="how far a cup's lip swivels onto a tilted surface, deg (default 10)")
     phys.add_argument("--decomposition", choices=("vhacd", "coacd"), default="vhacd",
                       help="convex decomposition of the part's collision shape (default vhacd)")
+    phys.add_argument("--vhacd-resolution", type=int, default=1_000_000,
+                      help="V-HACD voxels (default 1e6; 1e5 overfills inside corners by > 1 mm)")
+    phys.add_argument("--vhacd-concavity", type=float, default=0.0005,
+                      help="V-HACD concavity (default 0.0005; PyBullet's own default is 0.0025)")
     add_part_options(parser)
     parser.set_defaults(run=run)
 
@@ -106,7 +110,9 @@ def run(args) -> int:
             accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
             sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
                              lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
-                             decomposition=args.decomposition).validate()
+                             decomposition=args.decomposition,
+                             vhacd_resolution=args.vhacd_resolution,
+                             vhacd_concavity=args.vhacd_concavity).validate()
             options = report.RunOptions(n_random=args.random, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
                                         noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
                                         sim=sim)

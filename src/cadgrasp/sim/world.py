@@ -62,6 +62,11 @@ class SimOptions:
     cup_tilt_deg: float = 10.0
     grid_mm: float = 0.5
     decomposition: str = "vhacd"
+    #: V-HACD voxels. At 1e5 the hulls overfill inside corners by > 1 mm (caxif_as1_lbracket: a 2F-85
+    #: finger the planner clears by 5 mm on the exact mesh starts 1.3 mm inside a hull); 1e6 with a low
+    #: concavity follows the mesh closely, at ~10x the (cached, once per part) decomposition time.
+    vhacd_resolution: int = 1_000_000
+    vhacd_concavity: float = 0.0005
     shake_amplitude_mm: float = 10.0
     shake_hz: float = 2.0
 
@@ -75,6 +80,8 @@ class SimOptions:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise InputError(f"simulation option {name} must be >= 0, got {value}")
+        if not 10_000 <= self.vhacd_resolution <= 64_000_000 or not 0 < self.vhacd_concavity <= 1:
+            raise InputError("V-HACD resolution must be 1e4..6.4e7 voxels and concavity in (0, 1]")
         if self.decomposition not in ("vhacd", "coacd"):
             raise InputError(f"unknown convex decomposition {self.decomposition!r} (vhacd or coacd)")
         return self
@@ -147,7 +154,8 @@ def _mesh_key(vertices: np.ndarray, faces: np.ndarray, method: str) -> str:
     return digest.hexdigest()
 
 
-def _vhacd(vertices_m: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+def _vhacd(vertices_m: np.ndarray, faces: np.ndarray, resolution: int = 1_000_000,
+           concavity: float = 0.0005) -> list[np.ndarray]:
     import trimesh
 
     with tempfile.TemporaryDirectory(prefix="cadgrasp-vhacd-") as folder:
@@ -156,8 +164,8 @@ def _vhacd(vertices_m: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
         import pybullet
 
         with _quiet_stdout():
-            pybullet.vhacd(source, target, os.path.join(folder, "log.txt"), resolution=100000,
-                         maxNumVerticesPerCH=64)
+            pybullet.vhacd(source, target, os.path.join(folder, "log.txt"), resolution=int(resolution),
+                           concavity=float(concavity), maxNumVerticesPerCH=64)
         if not os.path.exists(target):
             return []
         return _obj_hulls(target)
@@ -191,12 +199,17 @@ def _coacd(vertices_m: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
     return [np.asarray(v, dtype=float) for v, _ in parts if len(v) >= 4]
 
 
-def convex_hulls(mesh, method: str = "vhacd") -> tuple[list[np.ndarray], list[str]]:
-    """Convex pieces (vertex arrays in m, part frame) of a mesh in mm; cached on disk by mesh and method."""
+def convex_hulls(mesh, method: str = "vhacd", resolution: int = 1_000_000,
+                 concavity: float = 0.0005) -> tuple[list[np.ndarray], list[str]]:
+    """Convex pieces (vertex arrays in m, part frame) of a mesh in mm; cached on disk by mesh, method
+    and V-HACD settings."""
     warnings = []
     vertices_m = np.asarray(mesh.vertices, dtype=float) * M_PER_MM
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    key = _mesh_key(vertices_m, faces, method)
+    # The first release's settings (1e5, PyBullet's 0.0025) keep their old key, so those caches stay valid.
+    old = method == "coacd" or (resolution == 100000 and concavity == 0.0025)
+    tag = method if old else f"{method}-{int(resolution)}-{concavity:g}"
+    key = _mesh_key(vertices_m, faces, tag)
     cache = os.path.join(_cache_dir(), key + ".npz")
     if os.path.exists(cache):
         try:
@@ -204,7 +217,7 @@ def convex_hulls(mesh, method: str = "vhacd") -> tuple[list[np.ndarray], list[st
                 return [data[k] for k in sorted(data.files, key=lambda s: int(s[1:]))], warnings
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is recomputed
-    hulls = _coacd(vertices_m, faces) if method == "coacd" else _vhacd(vertices_m, faces)
+    hulls = _coacd(vertices_m, faces) if method == "coacd" else _vhacd(vertices_m, faces, resolution, concavity)
     if not hulls:
         warnings.append(f"{method} gave no convex pieces; the part collides as its convex hull")
         hulls = [vertices_m]
@@ -236,7 +249,8 @@ class PartWorld:
         self.com_m = np.asarray(part.centre_of_mass, dtype=float) * M_PER_MM
         moments, self.principal = principal_frame(part.inertia)
         self.inertia_kgm2 = moments * KGM2_PER_GMM2
-        self.hulls, self.warnings = convex_hulls(part.mesh, self.options.decomposition)
+        self.hulls, self.warnings = convex_hulls(part.mesh, self.options.decomposition,
+                                                 self.options.vhacd_resolution, self.options.vhacd_concavity)
         # Each piece goes to PyBullet as its own OBJ: a GEOM_MESH is always used as its convex hull.
         self._folder = tempfile.TemporaryDirectory(prefix="cadgrasp-sim-")
         files = []
