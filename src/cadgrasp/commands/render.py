@@ -52,6 +52,7 @@ def load_inputs(args):
     document = read_document(args.grasps)  # before the part: a bad grasp file fails fast
     if not os.path.exists(args.part):
         raise InputError("part file not found", subject=args.part)
+    sets = select_tools(tool_grasps(document), args.tool)  # an unknown --tool fails before the slow part
     density = args.density
     if density is None and args.material is None:
         density = (document.get("meta") or {}).get("density")
@@ -60,7 +61,6 @@ def load_inputs(args):
     warnings = mismatch_warnings(document, part, args.grasps)
     for warning in part.warnings + warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    sets = select_tools(tool_grasps(document), args.tool)
     return part, document, sets, warnings
 
 

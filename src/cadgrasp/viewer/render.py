@@ -125,13 +125,13 @@ def _xyz(value, fallback):
 class Marker:
     """One grasp's overlay in 3-D: filled outlines, an optional open line, contact dots and the arrow."""
 
-    outlines: list        # (N, 3) closed polygons, filled lightly
-    pads: list            # (N, 3) closed polygons filled solid (gripper pads)
+    outlines: list        # (N, 3) closed polygons: piece i (the cup or pad, or finger i)
+    pads: list            # (N, 3) closed polygons filled solid (gripper pads), piece i
     lines: list           # (N, 3) open polylines (gripper palm)
-    dots: np.ndarray      # (K, 3) where the tool touches
+    dots: np.ndarray      # (K, 3) where the tool touches, piece i
     arrow: tuple          # (tail, head) 3-D, head at the tool's contact side
-    probes: np.ndarray    # (K, 3) points just outside the surface whose visibility decides the marker's
-    default_size: float = 10.0
+    probes: np.ndarray    # (K, 3) just outside the surface; probe i decides whether piece i is visible
+    fill: bool = True     # fill the outlines lightly (a finger's outline stays open: they overlap a lot)
 
 
 def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float) -> Marker:
@@ -154,7 +154,7 @@ def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float) -> Marker:
         palm_line = np.array([a + z * palm, b + z * palm])
         head = (a + b) / 2 + z * palm
         return Marker(fingers, pads, [palm_line], np.array([a, b]), (head + z * arrow_mm, head),
-                      np.array([a - x * eps, b + x * eps]))
+                      np.array([a - x * eps, b + x * eps]), fill=False)
     if family == "sponge" and spec.get("width_mm") and spec.get("height_mm"):
         w, h = float(spec["width_mm"]), float(spec["height_mm"])
         outline = _rect(p, x, y, -w / 2, w / 2, -h / 2, h / 2)
@@ -299,7 +299,7 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
     from matplotlib.collections import LineCollection, PolyCollection
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
-    from matplotlib.patches import FancyArrowPatch, Patch
+    from matplotlib.patches import FancyArrowPatch, Patch, Polygon
     from matplotlib.path import Path
 
     started = time.perf_counter()
@@ -334,7 +334,8 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
 
         grasps = tool.top(top) if tool is not None else []
         markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
-        shown = np.array([scene.visible(m.probes).any() for m in markers], dtype=bool)
+        seen = [scene.visible(m.probes) for m in markers]  # per piece (cup, or each finger)
+        shown = np.array([v.any() for v in seen], dtype=bool)
 
         # Limits: the part and everything drawn, equal scale on both axes, a little air around.
         extent = [scene.screen_points, com_xy[None, :]]
@@ -352,30 +353,35 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
 
         # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
         ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
-                                         linewidths=0.4, antialiased=True, zorder=1))
+                                         linewidths=1.0, antialiased=True, zorder=1))
         ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2,
                                          capstyle="round"))
 
-        # Hidden grasps first so the visible ones and the best one land on top.
-        order = sorted(range(len(markers)), key=lambda k: (bool(shown[k]), -grasps[k].rank))
-        for k in order:
-            m, g, visible = markers[k], grasps[k], bool(shown[k])
-            best = g.rank == grasps[0].rank and k == 0
+        # Far-side pieces are drawn below visible ones (zorder), the best grasp above the others.
+        for k in range(len(markers) - 1, -1, -1):
+            m, g = markers[k], grasps[k]
+            best = k == 0
             color = BEST_COLOR if best else MARKER_COLOR
-            alpha = 1.0 if visible else HIDDEN_ALPHA
-            style = "solid" if visible else (0, (3, 2))
-            z = 4 if visible else 3
             lw = 2.2 if best else 1.5
-            polys = [chosen.project(o) for o in m.outlines]
-            if visible:  # a light fill under a full-strength outline; far-side ones get the outline only
-                ax.add_collection(PolyCollection(polys, facecolors=color, edgecolors="none", alpha=0.22,
-                                                 zorder=z))
-            ax.add_collection(PolyCollection(polys, facecolors="none", edgecolors=color, linewidths=lw,
-                                             linestyles=style, alpha=alpha, zorder=z))
-            if m.pads:
-                ax.add_collection(PolyCollection([chosen.project(o) for o in m.pads], facecolors=color,
-                                                 edgecolors=color, linewidths=0.8, alpha=0.75 * alpha,
-                                                 zorder=z))
+            lift = 0.2 if best else 0.0
+
+            def look(visible):
+                return (1.0 if visible else HIDDEN_ALPHA, "solid" if visible else (0, (3, 2)),
+                        (4 if visible else 3) + lift)
+
+            for i, outline in enumerate(m.outlines):
+                alpha, style, z = look(seen[k][i])
+                xy = chosen.project(outline)
+                if seen[k][i] and m.fill:  # light fill under a full-strength outline
+                    ax.add_patch(Polygon(xy, closed=True, facecolor=color, edgecolor="none", alpha=0.22,
+                                         zorder=z))
+                ax.add_patch(Polygon(xy, closed=True, facecolor="none", edgecolor=color, lw=lw,
+                                     ls=style, alpha=alpha, zorder=z))
+            for i, pad in enumerate(m.pads):
+                alpha, style, z = look(seen[k][i])
+                ax.add_patch(Polygon(chosen.project(pad), closed=True, facecolor=color, edgecolor=color,
+                                     lw=0.8, ls=style, alpha=0.7 * alpha, zorder=z))
+            alpha, style, z = look(shown[k])
             for line in m.lines:
                 xy = chosen.project(line)
                 ax.plot(xy[:, 0], xy[:, 1], color=color, lw=lw, ls=style, alpha=alpha, zorder=z,
@@ -387,14 +393,14 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
                                              shrinkA=0, shrinkB=2))
                 label_at, align = tail, ("center", "center")
             else:  # approach straight at the camera: the arrow is a point, label beside the outline
-                corner = np.vstack(polys).max(axis=0)
-                label_at, align = corner, ("left", "bottom")
-            dots = chosen.project(m.dots)
-            ax.scatter(dots[:, 0], dots[:, 1], s=22 if best else 16, color=color, alpha=alpha,
-                       edgecolors="white", linewidths=0.6, zorder=z + 0.6)
+                label_at, align = chosen.project(np.vstack(m.outlines)).max(axis=0), ("left", "bottom")
+            for i, dot in enumerate(chosen.project(m.dots)):
+                d_alpha, _, d_z = look(seen[k][i])
+                ax.scatter([dot[0]], [dot[1]], s=24 if best else 16, color=color, alpha=d_alpha,
+                           edgecolors="white", linewidths=0.6, zorder=d_z + 0.6)
             ax.text(label_at[0], label_at[1], str(g.rank), ha=align[0], va=align[1],
-                    fontsize=9 if best else 8, fontweight="bold" if best else "normal",
-                    color=("#1a1a1a" if visible else "#777777"), path_effects=halo, zorder=6)
+                    fontsize=9.5 if best else 8, fontweight="bold" if best else "normal",
+                    color=("#1a1a1a" if shown[k] else "#777777"), path_effects=halo, zorder=6 + lift)
 
         # Centre of mass: the usual quartered-circle symbol, always on top (it is inside the part).
         ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker="o", facecolor="white", edgecolor="black",

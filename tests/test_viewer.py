@@ -1,0 +1,174 @@
+"""The viewers: the PNG shows each grasp where it projects, the HTML page carries the data, bad files exit 2."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+from matplotlib.colors import to_rgb
+from PIL import Image
+
+from cadgrasp.cad import shapes
+from cadgrasp.part import load_part
+from cadgrasp.viewer import render as render_module
+from cadgrasp.viewer.data import decimate, read_document, tool_grasps
+from cadgrasp.viewer.html import decode_mesh, read_page_data
+
+CUP = {"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """A 80 x 60 x 40 box centred on the origin and its grasps: one cup at the middle of each face."""
+    folder = tmp_path_factory.mktemp("viewer")
+    part = shapes.write_step(shapes.centred_box(80, 60, 40), str(folder / "box.step"), "MM")
+    tools = folder / "cup.json"
+    tools.write_text(json.dumps([CUP]))
+    grasps = folder / "box_grasps.json"
+    result = run("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "2", "--quiet")
+    assert result.returncode == 0, result.stderr
+    return folder, part, grasps
+
+
+def _iso_screen(point):
+    """The iso view worked out by hand: camera on (1, -1, 1), +X+Y to the right, so
+    right = (1, 1, 0) / sqrt 2 and up = toward x right = (-1, 1, 2) / sqrt 6."""
+    right = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    up = np.array([-1.0, 1.0, 2.0]) / np.sqrt(6)
+    return float(point @ right), float(point @ up)
+
+
+def _has_colour_near(pixels, xy, colours, radius=3, tolerance=12):
+    col, row = int(round(xy[0])), int(round(xy[1]))
+    patch = pixels[row - radius:row + radius + 1, col - radius:col + radius + 1, :3].astype(int)
+    return any((np.abs(patch - np.array(c)).max(axis=2) <= tolerance).any() for c in colours)
+
+
+def test_render_draws_each_grasp_where_it_projects(planned, tmp_path):
+    _, part_path, grasps = planned
+    part = load_part(part_path)
+    sets = tool_grasps(read_document(str(grasps)))
+    out = tmp_path / "box.png"
+    result = render_module.render(part, sets, str(out), view="iso", size=(900, 760))
+    image = Image.open(out)
+    assert image.size == (900, 760) and result.size == (900, 760)
+    pixels = np.asarray(image.convert("RGB"))
+    colours = [tuple(round(255 * v) for v in to_rgb(c)) for c in (render_module.MARKER_COLOR,
+                                                                   render_module.BEST_COLOR)]
+    (panel,) = result.panels
+    grasp_list = sets[0].grasps
+    assert len(grasp_list) == 6
+    toward = np.array([1.0, -1.0, 1.0]) / np.sqrt(3)
+    seen = hidden = 0
+    for grasp in grasp_list:
+        xy = panel.pixel(_iso_screen(grasp.position))
+        if grasp.approach @ toward > 0:  # +X, -Y and +Z faces face the camera: solid marker colour
+            assert _has_colour_near(pixels, xy, colours), (grasp.position, xy)
+            seen += 1
+        else:  # the far faces' markers are drawn faded: never the full marker colour there
+            assert not _has_colour_near(pixels, xy, colours, radius=2), (grasp.position, xy)
+            hidden += 1
+    assert (seen, hidden) == (3, 3) and panel.n_hidden == 3
+    # and the part itself is there: the grey-blue of the mesh at the projected centre of the top face
+    col, row = panel.pixel(_iso_screen(np.array([30.0, -20.0, 20.0])))  # clear of every marker
+    top = pixels[int(row), int(col)].astype(int)
+    assert top[2] > top[0] + 10  # bluish grey, not white background or the marker
+
+
+def test_render_command_views_and_tool_choice(planned, tmp_path):
+    _, part_path, grasps = planned
+    out = tmp_path / "top.png"
+    result = run("render", part_path, grasps, "-o", out, "--view", "top", "--tool", "cup 15", "--top", "3")
+    assert result.returncode == 0, result.stderr
+    width, height = Image.open(out).size
+    assert (width, height) == (render_module.PANEL_PX[0], render_module.HEADER_PX + render_module.PANEL_PX[1]
+                               + render_module.FOOTER_PX)
+    assert "cup 15 3" in result.stdout  # three grasps drawn
+    bad = run("render", part_path, grasps, "-o", tmp_path / "x.png", "--tool", "no such tool")
+    assert bad.returncode == 2 and "no such tool" in bad.stderr and not (tmp_path / "x.png").exists()
+
+
+def test_view_embeds_mesh_and_grasps(planned, tmp_path):
+    _, part_path, grasps = planned
+    out = tmp_path / "box.html"
+    result = run("view", part_path, grasps, "-o", out)
+    assert result.returncode == 0, result.stderr
+    html = out.read_text(encoding="utf-8")
+    assert "http://" not in html and "https://" not in html and "<script src" not in html  # offline
+    data = read_page_data(html)
+    vertices, faces = decode_mesh(data)
+    part = load_part(part_path)
+    assert len(vertices) == data["mesh"]["n_vertices"] == len(part.mesh.vertices)  # a box: not decimated
+    assert len(faces) == data["mesh"]["n_triangles"] == len(part.mesh.faces)
+    np.testing.assert_allclose(vertices, part.mesh.vertices, atol=1e-4)
+    original = json.loads(grasps.read_text())
+    assert data["grasps"] == original
+    for key, entry in original["point_sets"].items():
+        for point_key, point in entry["points"].items():
+            assert data["grasps"]["point_sets"][key]["points"][point_key]["position"] == point["position"]
+    assert data["tools"] == ["tool_0"]
+    np.testing.assert_allclose(data["part"]["centre_of_mass"], [0, 0, 0], atol=1e-6)
+
+
+def test_decimation_keeps_a_budget_deterministically():
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=50)  # 20480 triangles
+    v1, f1 = decimate(sphere.vertices, sphere.faces, 2000)
+    v2, f2 = decimate(sphere.vertices, sphere.faces, 2000)
+    assert 1000 < len(f1) <= 2000
+    np.testing.assert_array_equal(f1, f2)
+    np.testing.assert_array_equal(v1, v2)
+    radii = np.linalg.norm(v1, axis=1)
+    assert radii.min() > 45 and radii.max() <= 50 + 1e-9  # still the sphere, not a blob
+    assert f1.max() < len(v1)
+
+
+def _one_line_exit_2(result, *words):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    for word in words:
+        assert word in lines[0]
+
+
+class _InProcess:
+    """``cadgrasp ARGS`` run through ``cli.main`` in this process (no interpreter start-up per call)."""
+
+    def __init__(self, capsys):
+        self.capsys = capsys
+
+    def __call__(self, *args):
+        from cadgrasp.cli import main
+
+        self.capsys.readouterr()
+        code = main([str(a) for a in args])
+        captured = self.capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, captured.out, captured.err)
+
+
+def test_bad_grasp_files_exit_2_and_a_renamed_part_only_warns(planned, tmp_path, capsys):
+    run = _InProcess(capsys)
+    folder, part_path, grasps = planned
+    out = tmp_path / "out.png"
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"schema_version": "1.0", ')
+    _one_line_exit_2(run("render", part_path, broken, "-o", out), "broken.json", "not valid JSON")
+    document = json.loads(grasps.read_text())
+    del document["point_sets"]["tool_0"]["points"]["point_0"]["rank"]
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(json.dumps(document))
+    _one_line_exit_2(run("view", part_path, wrong, "-o", tmp_path / "out.html"), "wrong.json",
+                     "$.point_sets.tool_0.points.point_0", "rank")
+    _one_line_exit_2(run("render", part_path, tmp_path / "missing.json", "-o", out), "missing.json")
+    assert not out.exists() and not (tmp_path / "out.html").exists()
+
+    renamed = tmp_path / "other_name.step"
+    renamed.write_bytes(open(part_path, "rb").read())
+    result = run("render", renamed, grasps, "-o", out, "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "warning:" in result.stderr and "box.step" in result.stderr and out.exists()
