@@ -368,10 +368,16 @@ def _run_dask(tasks: list[dict], scheduler, deliver) -> None:
         from dask.distributed import Client, as_completed
     except ImportError:
         raise InputError('--scheduler needs Dask: pip install "cadgrasp[batch]"') from None
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+    if isinstance(scheduler, Client):
+        client = scheduler
+    else:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as error:  # a wrong address is the user's to fix, not a bug
+            raise InputError(f"cannot reach the Dask scheduler: {_one_line(error)}", subject=scheduler) from None
     try:
-        # The tools go once to the cluster, not once per part.
-        tools = client.scatter(tasks[0]["tools"], broadcast=True) if tasks else None
+        # The tool list goes to the cluster once, not once per part ([...]: scatter it as one object).
+        tools = client.scatter([tasks[0]["tools"]], broadcast=True)[0] if tasks else None
         futures = {}
         for task in tasks:
             light = {k: v for k, v in task.items() if k != "tools"}
