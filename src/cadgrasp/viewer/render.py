@@ -321,6 +321,19 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
     com_xy = chosen.project(com)
 
     result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
+    # Every panel shows the same region at the same scale, so tools can be compared side by side.
+    prepared, extent = [], [scene.screen_points, com_xy[None, :]]
+    for tool in panels_sets:
+        grasps = tool.top(top) if tool is not None else []
+        markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
+        seen = [scene.visible(m.probes) for m in markers]  # per piece (cup, or each finger)
+        shown = np.array([v.any() for v in seen], dtype=bool)
+        prepared.append((grasps, markers, seen, shown))
+        for m in markers:
+            extent.append(chosen.project(np.vstack(m.outlines + m.lines + [m.dots, np.array(m.arrow)])))
+    pts = np.vstack(extent)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    view_centre, view_span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
     for i, tool in enumerate(panels_sets):
         row, col = divmod(i, cols)
         title_h = min(TITLE_PX, 0.2 * cell_h)
@@ -332,18 +345,8 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
         ax = fig.add_axes((x0 / width_px, 1 - y1 / height_px, (x1 - x0) / width_px, (y1 - y0) / height_px))
         ax.set_axis_off()
 
-        grasps = tool.top(top) if tool is not None else []
-        markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
-        seen = [scene.visible(m.probes) for m in markers]  # per piece (cup, or each finger)
-        shown = np.array([v.any() for v in seen], dtype=bool)
-
-        # Limits: the part and everything drawn, equal scale on both axes, a little air around.
-        extent = [scene.screen_points, com_xy[None, :]]
-        for m in markers:
-            extent += [chosen.project(np.vstack(m.outlines + m.lines + [m.dots, np.array(m.arrow)]))]
-        pts = np.vstack(extent)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        centre, span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
+        grasps, markers, seen, shown = prepared[i]
+        centre, span = view_centre, view_span.copy()
         aspect = (x1 - x0) / (y1 - y0)
         span = np.array([max(span[0], span[1] * aspect), max(span[1], span[0] / aspect)])
         xlim = (centre[0] - span[0] / 2, centre[0] + span[0] / 2)
