@@ -136,7 +136,9 @@ def test_tube_outside_diameter_and_no_wide_finger_in_the_bore(write_part):
 def test_tube_wall_gripped_from_the_open_end_by_a_thin_finger(write_part):
     tool = gripper(name="thin", max_opening_mm=30, finger_width_mm=6, finger_thickness_mm=4,
                    finger_depth_mm=30, pad_length_mm=6)
-    part, grasps, _ = plan(write_part, shapes.tube(25, 15, 200), tool)
+    # Light (0.1 g/cm^3): 6 mm pads twist out above 0.14 N*m, and a wall grasp at the tube's end has
+    # a 100 mm lever; this test is about the geometry of a finger in the bore.
+    part, grasps, _ = plan(write_part, shapes.tube(25, 15, 200), tool, density=0.1)
     wall = np.abs(grasps.extras["jaw_width"] - 10.0) < 0.2
     assert wall.any()
     assert np.all(wall | (np.abs(grasps.extras["jaw_width"] - 10.0) < 0.2))
@@ -233,3 +235,23 @@ def test_real_parts_grasps_are_collision_free(name):
     for tool, grasps in zip(tools, result.grasp_sets):
         if len(grasps):
             assert_collision_free(part, tool, grasps)
+
+
+def test_twisting_friction_limits_grasps_far_from_the_centre_of_mass(write_part):
+    """A 400 x 40 x 20 bar (ABS) gripped across its 40 mm width: the weight's moment about the closing
+    line grows with the distance x of the grasp from the centre. Pads 27 x 27 mm, mu 0.5, 125 N:
+    capacity 2 * 0.5 * 125 N * r_mean (0.3826 * 27 mm = 10.33 mm) = 1.291 N*m, over S = 2: 0.646 N*m."""
+    from cadgrasp.planners.gripper import _twist_capacity_nm
+
+    tool = gripper()
+    assert _twist_capacity_nm(tool) == pytest.approx(2 * 0.5 * 125 * 0.38259785 * 27 / 1000, rel=1e-3)
+    part, grasps, _ = plan(write_part, shapes.centred_box(400, 40, 20), tool, density=1.05 * 4)
+    mass_kg = part.mass / 1000
+    limit_lever_mm = 0.646 / (mass_kg * (9.80665 + 5.0)) * 1000  # about 60 mm
+    assert 20 < limit_lever_mm < 150
+    across = np.abs(grasps.extras["jaw_width"] - 40) < 0.05
+    assert across.any()
+    lever = np.linalg.norm(np.cross(part.centre_of_mass - grasps.positions, grasps.extras["contact_b"]
+                                    - grasps.extras["contact_a"]), axis=1) / grasps.extras["jaw_width"]
+    assert lever[across].max() <= limit_lever_mm + 1e-6
+    assert np.abs(grasps.positions[across, 0]).max() > 0.5 * limit_lever_mm  # not just at the centre

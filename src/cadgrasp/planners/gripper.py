@@ -30,7 +30,8 @@ Steps (all vectorised, rays through Embree):
    the contact plane) where the surface lies within the tool's ``pad_tolerance_mm`` of that plane;
    the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
    m (g + a), which must reach the safety factor S. Torque: m (g + a) times the lever of the centre of
-   mass from the closing line, against ``rated_torque_nm`` when the tool has one.
+   mass from the closing line, against ``rated_torque_nm`` or, for a tool without one, the pads'
+   twisting friction 2 mu F_grip r_mean / S (r_mean: the pad area's mean distance from its centre).
 4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
    margin is the smaller of the approach clearance (how much further along -Z the gripper could
    go before fingertip or palm meets the part) and the spare stroke (max opening - jaw width) / 2,
@@ -193,6 +194,25 @@ def _part_check(ctx: PlanContext, tool: ParallelGripper) -> dict | None:
     return None
 
 
+def _twist_capacity_nm(tool: ParallelGripper) -> float:
+    """Moment (N*m) that pad friction can resist about the closing axis: each pad, pressed with
+    F_grip spread evenly, resists mu F_grip times the mean distance of its area from its centre."""
+    n = 64
+    x = ((np.arange(n) + 0.5) / n - 0.5) * tool.finger_width_mm
+    y = ((np.arange(n) + 0.5) / n - 0.5) * tool.pad_mm
+    mean_radius_mm = float(np.hypot(x[:, None], y[None, :]).mean())
+    return 2.0 * tool.friction_coefficient * tool.grip_force_n * mean_radius_mm / 1000.0
+
+
+def _torque_limit_nm(ctx: PlanContext, tool: ParallelGripper) -> float:
+    """The rated torque when the tool has one, else the pads' twisting friction divided by the safety
+    factor (the same margin the force check asks of friction): the simulation showed parts turning
+    out between the fingers when nothing limited the weight's moment about the closing axis."""
+    if tool.rated_torque_nm is not None:
+        return tool.rated_torque_nm
+    return _twist_capacity_nm(tool) / ctx.options.safety_factor
+
+
 def _capacity_n(tool: ParallelGripper) -> float:
     """Friction capacity of the two contacts against a pull along the pads, N."""
     return 2.0 * tool.friction_coefficient * tool.grip_force_n
@@ -224,7 +244,7 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     # Torque needs no rays: a pose that fails it is never cast, and within a neighbourhood the
     # lowest-torque pose is tried first. Poses of a neighbourhood whose first try collided get
     # further tries (random order, so they spread over it) up to _TRIES.
-    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], capacity_n, tool.rated_torque_nm,
+    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], capacity_n, _torque_limit_nm(ctx, tool),
                                     tool.max_payload_kg)
     torque_ok = checks_all["torque_ok"]
     rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
