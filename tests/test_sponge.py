@@ -255,3 +255,26 @@ def test_coverage_never_overstated_at_the_threshold(write_part):
     exact = 6000 / 12100
     top_centre = (np.linalg.norm(g.positions[:, :2], axis=1) < 1e-6) & (g.approach[:, 2] > 0.99)
     assert g.extras["coverage"][top_centre][0] <= exact + 1e-9
+
+
+def test_thin_wall_on_a_curved_face_is_never_under_a_pad(write_part):
+    """A 0.8 mm fin 25 mm tall on a gentle cylinder (R 200): curved faces are searched on a coarse
+    lattice that can step over the fin, so the pipeline re-tests survivors at full resolution.
+    Independent check: no exported pad footprint contains the fin."""
+    from scipy.spatial.transform import Rotation
+
+    from cadgrasp.tools.sponge import FoamPad
+
+    drum = shapes.cylinder(200, 300, base=(-150, 0, -200), axis=(1.0, 0.0, 0.0))
+    fin = shapes.box(300, 0.8, 40, -150, 19.6, -15)
+    part = load_part(write_part(shapes.fuse(drum, fin), "drum"), density=0.05)
+    pad_tool = FoamPad(name="f", width_mm=110, height_mm=110, penetration_mm=20, min_coverage=0.5)
+    grasps = plan_part(part, [pad_tool], spacing=5.0).grasp_sets[0]
+    assert len(grasps) > 0
+    for position, quaternion in zip(grasps.positions, grasps.quaternions):
+        rotation = Rotation.from_quat(quaternion).as_matrix()
+        corners = np.array([[sx * 55, sy * 55, 0] for sx in (-1, 1) for sy in (-1, 1)]) @ rotation.T + position
+        # The fin is the plane y = 20 (+-0.4) above the drum: the footprint must not straddle it
+        # wherever the pad is near the top of the drum.
+        if position[2] > -20:
+            assert np.all(corners[:, 1] < 19.6) or np.all(corners[:, 1] > 20.4), (position, corners)

@@ -51,8 +51,13 @@ def best_per_cluster(grasps: GraspSet, labels: np.ndarray) -> np.ndarray:
 
 
 def cluster_dbscan(grasps: GraspSet, angle_deg: float, eps_mm: float) -> GraspSet:
+    return grasps.take(dbscan_representatives(grasps, angle_deg, eps_mm))
+
+
+def dbscan_representatives(grasps: GraspSet, angle_deg: float, eps_mm: float) -> np.ndarray:
+    """Index of the best grasp of each two-stage DBSCAN cluster."""
     labels = two_stage_labels(grasps.approach, grasps.positions, angle_deg, eps_mm)
-    return grasps.take(best_per_cluster(grasps, labels))
+    return best_per_cluster(grasps, labels)
 
 
 def thin_by_distance(grasps: GraspSet, min_distance_mm: float) -> GraspSet:

@@ -65,3 +65,13 @@ def rotate_about(axes_x: np.ndarray, normals: np.ndarray, angles_rad: np.ndarray
     y = np.cross(normals, axes_x)
     c, s = np.cos(angles_rad)[:, None], np.sin(angles_rad)[:, None]
     return c * axes_x + s * y
+
+
+def matrices_from_quaternions(quaternions: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) rotation matrices for (K, 4) unit quaternions (x, y, z, w)."""
+    x, y, z, w = np.asarray(quaternions, dtype=float).reshape(-1, 4).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)

@@ -7,10 +7,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import cluster, rank
 from .grasps import GraspSet
 from .part import Part, load_part
-from .planners import PLANNERS
+from .planners import PLANNERS, VERIFIERS
 from .planners.base import PlanContext, PlanOptions
 from .raycast import RayCaster
 from .sampling import SurfaceSamples, sample_surface
@@ -50,7 +52,10 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     eps = options.position_eps_mm or 1.5 * samples.spacing
     final = []
     for tool, grasp_set in zip(tools, candidates):
-        if options.cluster:
+        verify = VERIFIERS.get(tool.family)
+        if verify is not None:
+            grasp_set = _verified(ctx, grasp_set, verify, options, eps)
+        elif options.cluster:
             _, clustering = PLANNERS[tool.family]
             if clustering == "dbscan":
                 grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
@@ -60,6 +65,22 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
         final.append(rank.rank(grasp_set))
     timings["cluster_rank"] = time.perf_counter() - t0
     return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings)
+
+
+def _verified(ctx, grasps: GraspSet, verify, options: PlanOptions, eps: float) -> GraspSet:
+    """Cluster, re-test the representatives exactly, and let a failed one's cluster fall back to its
+    next-best member (re-clustering without the failures), until every representative passes."""
+    if not options.cluster:
+        return grasps.take(np.flatnonzero(verify(ctx, grasps)))
+    alive = np.arange(len(grasps))
+    while True:
+        subset = grasps.take(alive)
+        chosen = cluster.dbscan_representatives(subset, options.normal_angle_deg, eps)
+        representatives = subset.take(chosen)
+        passed = verify(ctx, representatives)
+        if passed.all():
+            return representatives
+        alive = np.delete(alive, chosen[~passed])
 
 
 def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,

@@ -34,7 +34,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from ..frames import matrices_from_axes, quaternions_from_matrices, rotate_about, tangent_frames
+from ..frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about, \
+    tangent_frames
 from ..grasps import GraspSet
 from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
 from ..physics import lift_load_n, vacuum_force_n
@@ -375,3 +376,34 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
             extras={"coverage": coverage[pick], "rotation_deg": angles[col].astype(float)},
             rejected=rejected, n_samples=len(samples)))
     return results
+
+
+def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
+    """Re-test grasps on curved faces at the full height-map resolution, in their exported pose.
+
+    On curved faces ``evaluate`` works on a coarser lattice (see ``_curved_step``) that can miss a
+    thin wall standing above the pad (caxif_pm4_pump_assembly: a Foam-110 grasp at coverage 0.51 on
+    the coarse lattice, 0.21 at 0.25 mm). The pipeline calls this on the few grasps that survive
+    clustering; it returns the mask of those that still pass, and lowers their coverage to the
+    re-tested value where that is smaller."""
+    ok = np.ones(len(grasps), dtype=bool)
+    flat_faces = np.unique(ctx.samples.face[ctx.samples.planar])
+    todo = np.flatnonzero(~np.isin(grasps.face, flat_faces))
+    if len(todo) == 0:
+        return ok
+    pad, h = grasps.tool, ctx.options.resolution_mm
+    nw, nh = _cells(pad, h)
+    u = (np.arange(nw) - (nw - 1) / 2.0) * (pad.width_mm / nw)
+    v = (np.arange(nh) - (nh - 1) / 2.0) * (pad.height_mm / nh)
+    offsets = np.column_stack([np.repeat(u, nh), np.tile(v, nw)])
+    rotation = matrices_from_quaternions(grasps.quaternions[todo])
+    heights = local_heights(ctx.caster, grasps.positions[todo], grasps.approach[todo], offsets,
+                            x_axes=rotation[:, :, 0])
+    top = heights.max(axis=1)
+    covered = (heights >= (top - pad.penetration_mm - _TOL_MM)[:, None]).mean(axis=1)
+    coverage = _safe(covered, coverage_slack(pad, h))
+    passes = (top <= pad.penetration_mm + _TOL_MM) & (coverage >= max(pad.min_coverage, _force_coverage(ctx, pad)) - 1e-9)
+    ok[todo] = passes
+    grasps.extras["coverage"][todo] = np.minimum(grasps.extras["coverage"][todo], coverage)
+    return ok
+
