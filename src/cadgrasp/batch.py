@@ -25,10 +25,7 @@ from dataclasses import asdict, dataclass, field
 
 from . import __version__
 from .atomic import write_text_atomic
-from .errors import CadGraspError, InputError
-
-#: Exit code of a batch in which some parts failed (0: all ok; 2: the batch itself could not start).
-EXIT_SOME_FAILED = 3
+from .errors import EXIT_SOME_FAILED, CadGraspError, InputError
 
 STEP_SUFFIXES = (".step", ".stp")
 MANIFEST_COLUMNS = ("path", "material", "density", "unit")

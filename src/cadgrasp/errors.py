@@ -5,6 +5,7 @@ from __future__ import annotations
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+EXIT_SOME_FAILED = 3  # batch: some parts failed, the others were written
 
 
 class CadGraspError(Exception):
