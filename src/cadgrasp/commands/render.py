@@ -8,10 +8,7 @@ from .common import add_part_options
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("render", help="draw a part's planned grasps into a PNG, one panel per tool")
-    parser.add_argument("part", help="STEP file the grasps were planned for")
-    parser.add_argument("grasps", help="grasp JSON written by `cadgrasp plan`")
-    parser.add_argument("-o", "--output", help="output PNG (default: beside the grasp file, <stem>_<view>.png)")
-    add_view_options(parser)
+    add_view_options(parser, "output PNG (default: beside the grasp file, <stem>_<view>.png)")
     parser.add_argument("--view", choices=("iso", "top", "front", "side"), default="iso",
                         help="fixed orthographic view (default iso: from front-right-top)")
     parser.add_argument("--size", type=parse_size, help="image size in pixels, WxH (default 640 x 560 per panel)")
@@ -20,7 +17,11 @@ def register(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def add_view_options(parser) -> None:
+def add_view_options(parser, output_help: str) -> None:
+    """The inputs and selection options that ``render`` and ``view`` share."""
+    parser.add_argument("part", help="STEP file the grasps were planned for")
+    parser.add_argument("grasps", help="grasp JSON written by `cadgrasp plan`")
+    parser.add_argument("-o", "--output", help=output_help)
     parser.add_argument("--tool", action="append", metavar="NAME",
                         help="draw only this tool (name or tool_K; repeat for several; default: every tool "
                              "with grasps)")

@@ -13,10 +13,7 @@ from .render import add_view_options, default_path, load_inputs
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("view", help="write a self-contained interactive HTML view of the grasps")
-    parser.add_argument("part", help="STEP file the grasps were planned for")
-    parser.add_argument("grasps", help="grasp JSON written by `cadgrasp plan`")
-    parser.add_argument("-o", "--output", help="output HTML (default: beside the grasp file, <stem>.html)")
-    add_view_options(parser)
+    add_view_options(parser, "output HTML (default: beside the grasp file, <stem>.html)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
     add_part_options(parser)
     parser.set_defaults(run=run)
