@@ -245,13 +245,29 @@ def test_twisting_friction_limits_grasps_far_from_the_centre_of_mass(write_part)
 
     tool = gripper()
     assert _twist_capacity_nm(tool) == pytest.approx(2 * 0.5 * 125 * 0.38259785 * 27 / 1000, rel=1e-3)
-    part, grasps, _ = plan(write_part, shapes.centred_box(400, 40, 20), tool, density=1.05 * 4)
+    part, grasps, _ = plan(write_part, shapes.centred_box(400, 40, 20), tool, density=1.05)
     mass_kg = part.mass / 1000
-    limit_lever_mm = 0.646 / (mass_kg * (9.80665 + 5.0)) * 1000  # about 60 mm
-    assert 20 < limit_lever_mm < 150
+    # Pads touch 20 of their 27 mm across the 20 mm tall faces: the capacity shrinks by sqrt(20 / 27).
+    limit_lever_mm = 0.646 * np.sqrt(20 / 27) / (mass_kg * (9.80665 + 5.0)) * 1000  # about 115 mm
+    assert 60 < limit_lever_mm < 190
     across = np.abs(grasps.extras["jaw_width"] - 40) < 0.05
     assert across.any()
     lever = np.linalg.norm(np.cross(part.centre_of_mass - grasps.positions, grasps.extras["contact_b"]
                                     - grasps.extras["contact_a"]), axis=1) / grasps.extras["jaw_width"]
     assert lever[across].max() <= limit_lever_mm + 1e-6
     assert np.abs(grasps.positions[across, 0]).max() > 0.5 * limit_lever_mm  # not just at the centre
+
+
+def test_pads_must_touch_their_minimum_share(write_part):
+    """A 200 x 40 x 5 mm bar gripped across its 40 mm width: the pads (27 x 27 mm) press on 5 mm tall
+    side faces, so at most 5 / 27 = 0.19 of each touches: refused at the default 0.25, accepted when
+    the tool allows 0.1. Across the 5 mm thickness the pads lie on the broad faces and pass."""
+    bar = shapes.centred_box(200, 40, 5)
+    _, strict, _ = plan(write_part, bar, gripper(), "bar")
+    across_width = np.abs(strict.extras["jaw_width"] - 40) < 0.05
+    assert not across_width.any() and strict.rejected["pad_overlap"] > 0
+    assert np.all(strict.extras["pad_overlap"] >= 0.25)
+    _, loose, _ = plan(write_part, bar, gripper(min_pad_overlap=0.1), "bar2")
+    across_width = np.abs(loose.extras["jaw_width"] - 40) < 0.05
+    assert across_width.any()
+    assert np.all(loose.extras["pad_overlap"][across_width] <= 5 / 27 + 0.07)  # 15 x 15 probes

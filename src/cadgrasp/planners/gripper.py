@@ -31,7 +31,8 @@ Steps (all vectorised, rays through Embree):
    the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
    m (g + a), which must reach the safety factor S. Torque: m (g + a) times the lever of the centre of
    mass from the closing line, against ``rated_torque_nm`` or, for a tool without one, the pads'
-   twisting friction 2 mu F_grip r_mean / S (r_mean: the pad area's mean distance from its centre).
+   twisting friction 2 mu F_grip r_mean sqrt(overlap) / S (r_mean: the pad area's mean distance from its
+   centre; overlap: the touching share of the pad). Each pad must touch over ``min_pad_overlap``.
 4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
    margin is the smaller of the approach clearance (how much further along -Z the gripper could
    go before fingertip or palm meets the part) and the spare stroke (max opening - jaw width) / 2,
@@ -62,7 +63,7 @@ _PALM_STEP_MM = 4.0      # the palm is far behind the contact; a coarser grid su
 #: Fingertips and palm must stay this far (mm) above what their rays see: a sloped edge between two
 #: rays can rise that much higher than at the rays (a 0.8 mm palm graze on caxif_as1_lbracket).
 _SWEEP_SAFETY_MM = 1.0
-_PAD_GRID = 9            # pad overlap probes per side of the pad rectangle
+_PAD_GRID = 15           # pad overlap probes per side of the pad rectangle
 _CHUNK = 4000            # candidate poses per batch (bounds memory)
 _COARSE_STRIDE = 7       # every 7th finger ray first: most collisions show on a sparse grid
 _DIRECTION_BINS = 6      # approach components rounded to 1/6: neighbourhoods about 10 degrees wide
@@ -284,6 +285,17 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     overlap = np.minimum(_pad_overlap(ctx, tool, a[p], x_axis, y_axis, z_axis),
                          _pad_overlap(ctx, tool, b[p], -x_axis, y_axis, z_axis)) if len(p) else np.zeros(0)
     checks = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in checks_all.items()}
+    if tool.rated_torque_nm is None and len(p):
+        # Twisting friction acts over the area that touches: its mean radius shrinks about as the
+        # square root of the touching share (the simulation turned out grasps at overlap 0.35-0.42).
+        limit = _torque_limit_nm(ctx, tool) * np.sqrt(np.maximum(overlap, 1e-9))
+        checks["torque_ratio"] = checks["torque_nm"] / limit
+        checks["torque_ok"] = checks["torque_nm"] <= limit
+    good = (overlap >= tool.min_pad_overlap) & checks["torque_ok"]
+    rejected["pad_overlap"] = int(len(np.setdiff1d(sample[p], sample[p[good]])))
+    p, x_axis, z_axis, clearance, overlap = p[good], x_axis[good], z_axis[good], clearance[good], overlap[good]
+    keep = keep[good]
+    checks = {k: (v[good] if isinstance(v, np.ndarray) and len(v) == len(good) else v) for k, v in checks.items()}
     spare = (tool.max_opening_mm - width[p]) / 2.0
     margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
     score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * vacuum.score(ctx, checks, margin)

@@ -55,6 +55,8 @@ class ParallelGripper(ToolSpec):
     max_payload_kg: float | None = Field(default=None, gt=0)
     rated_torque_nm: float | None = Field(default=None, gt=0,
                                           description="torque about the closing axis the grasp may carry, N*m")
+    min_pad_overlap: float = Field(default=0.25, ge=0, le=1,
+                                   description="share of each pad that must touch the part, 0..1")
     pad_tolerance_mm: float = Field(default=1.0, gt=0, le=20,
                                     description="surface within this of the pad plane counts as touching, mm")
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
