@@ -68,8 +68,10 @@ def rotate_about(axes_x: np.ndarray, normals: np.ndarray, angles_rad: np.ndarray
 
 
 def matrices_from_quaternions(quaternions: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) rotation matrices for (K, 4) unit quaternions (x, y, z, w)."""
-    x, y, z, w = np.asarray(quaternions, dtype=float).reshape(-1, 4).T
+    """(K, 3, 3) rotation matrices for (K, 4) quaternions (x, y, z, w), normalised first (files round
+    their numbers)."""
+    q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+    x, y, z, w = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
         np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),

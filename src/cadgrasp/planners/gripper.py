@@ -294,8 +294,7 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     good = (overlap >= tool.min_pad_overlap) & checks["torque_ok"]
     rejected["pad_overlap"] = int(len(np.setdiff1d(sample[p], sample[p[good]])))
     p, x_axis, z_axis, clearance, overlap = p[good], x_axis[good], z_axis[good], clearance[good], overlap[good]
-    keep = keep[good]
-    checks = {k: (v[good] if isinstance(v, np.ndarray) and len(v) == len(good) else v) for k, v in checks.items()}
+    checks = {k: (v[good] if isinstance(v, np.ndarray) else v) for k, v in checks.items()}
     spare = (tool.max_opening_mm - width[p]) / 2.0
     margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
     score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * vacuum.score(ctx, checks, margin)

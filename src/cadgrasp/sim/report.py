@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ import numpy as np
 
 from ..atomic import write_text_atomic
 from ..errors import InputError
+from ..frames import matrices_from_quaternions
 from ..raycast import RayCaster
 from ..tools import parse_tool
 from . import baseline, gripper, vacuum
@@ -39,13 +39,10 @@ def _xyz(d) -> np.ndarray:
     return np.array([d["x"], d["y"], d["z"]], dtype=float)
 
 
-def _rotation(q: dict) -> np.ndarray:
-    x, y, z, w = q["x"], q["y"], q["z"], q["w"]
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+def _rotations(points) -> np.ndarray:
+    """(K, 3, 3) tool frames of grasp-file points."""
+    q = np.array([[p["quaternion"][k] for k in "xyzw"] for p in points], dtype=float).reshape(-1, 4)
+    return matrices_from_quaternions(q)
 
 
 def read_grasp_file(path: str) -> dict:
@@ -119,7 +116,7 @@ def simulate_document(part, document: dict, options: RunOptions, source: str = "
             t0 = time.perf_counter()
             if tool.family in VACUUM_FAMILIES:
                 pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
-                rot = np.array([_rotation(p["quaternion"]) for p in points]).reshape(-1, 3, 3)
+                rot = _rotations(points)
                 ax, xx = rot[:, :, 2], rot[:, :, 0]
                 ours = _vacuum_trials(world, caster, tool, pos, ax, xx)
                 rp, ra, rx = baseline.random_vacuum_grasps(random_points, random_normals, rng)
@@ -131,7 +128,7 @@ def simulate_document(part, document: dict, options: RunOptions, source: str = "
                     noisy = []
             elif tool.family == "gripper":
                 pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
-                rot = np.array([_rotation(p["quaternion"]) for p in points]).reshape(-1, 3, 3)
+                rot = _rotations(points)
                 jaws = np.array([gripper.jaw_from_point(p) for p in points])
                 ours = _gripper_trials(world, tool, pos, rot[:, :, 2], rot[:, :, 0], jaws)
                 mids, app, clo, rj = baseline.random_gripper_grasps(caster, random_points, random_normals, rng)

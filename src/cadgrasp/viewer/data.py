@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..frames import matrices_from_quaternions
 
 
 @dataclass
@@ -100,12 +101,7 @@ def _box(lo, hi) -> str:
 
 def rotation_from_quaternion(q) -> np.ndarray:
     """Rotation matrix of a quaternion (x, y, z, w); normalised first, as files round their numbers."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return matrices_from_quaternions(q)[0]
 
 
 def _spec(entry: dict) -> dict:
