@@ -204,34 +204,36 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             detail["slip_mm"] = round(peak_slip[0], 3)
             return Trial(code, lift_code, detail)
 
-        for _ in range(options.steps(options.settle_s)):
-            step()
-            if lost():
-                return finish("lost_during_lift", "lost_during_lift")
-        for dz in lift_profile(options):
-            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, dz]).tolist(), maxForce=_BIG_FORCE_N)
-            step()
-            if lost():
-                return finish("lost_during_lift", "lost_during_lift")
-        for _ in range(options.steps(options.hold_s)):
-            step()
-            if lost():
-                return finish("lost_during_lift", "lost_during_lift")
+        def survives(n_steps: int, before_step=None) -> bool:
+            """Step n times (calling ``before_step(k)`` first each time); False once the part is lost."""
+            for k in range(n_steps):
+                if before_step is not None:
+                    before_step(k)
+                step()
+                if lost():
+                    return False
+            return True
+
+        heights = list(lift_profile(options))
+
+        def raise_to(k: int) -> None:
+            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, heights[k]]).tolist(), maxForce=_BIG_FORCE_N)
+
+        if not (survives(options.steps(options.settle_s)) and survives(len(heights), raise_to)
+                and survives(options.steps(options.hold_s))):
+            return finish("lost_during_lift", "lost_during_lift")
         if options.perturb_s <= 0 or options.perturb_factor <= 0:
             return finish("success", "success")
         # Across the jaws, where only friction holds the part (along the closing axis a finger pushes back).
         push = world.r_world_part @ r_tool[:, 1]
         push = push - np.array([0, 0, push[2]])
         push = (push / max(np.linalg.norm(push), 1e-12)) * options.perturb_factor * world.mass_kg * G
-        for _ in range(options.steps(options.perturb_s)):
+
+        def push_part(_k: int) -> None:
             p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), p.WORLD_FRAME)
-            step()
-            if lost():
-                return finish("lost_at_end", "success")
-        for _ in range(options.steps(options.hold_s)):
-            step()
-            if lost():
-                return finish("lost_at_end", "success")
+
+        if not (survives(options.steps(options.perturb_s), push_part) and survives(options.steps(options.hold_s))):
+            return finish("lost_at_end", "success")
         return finish("success", "success")
     finally:
         p.setPhysicsEngineParameter(numSolverIterations=WORLD_SOLVER_ITERATIONS)
