@@ -122,3 +122,23 @@ def test_gripper_holds_half_capacity_through_the_push_without_creep(write_part):
     density = 0.5 * capacity / (9.81 + 5.0) * 1000.0 / part0.mass
     trial = _gripper_trial(write_part, density)
     assert trial.code == "success" and trial.detail["slip_mm"] < 0.5, trial.detail
+
+
+def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):
+    # A 200 mm bar as 20 hulls of 10 mm: PyBullet's createCollisionShapeArray kept only the first 16,
+    # and its default 1 mm margin put every surface 1 mm proud. A short ray down onto each hull's top
+    # (z = 10) must hit it within the 0.1 mm margin.
+    from cadgrasp.sim import world as world_module
+
+    part = load_part(write_part(shapes.box(200, 10, 10), "bar"))
+    corners = np.array([[x, y, z] for x in (0, 10) for y in (0, 10) for z in (0, 10)], float)
+    hulls = [(corners + [10.0 * k, 0, 0]) * 1e-3 for k in range(20)]
+    monkeypatch.setattr(world_module, "convex_hulls", lambda *args, **kwargs: (hulls, []))
+    with PartWorld(part, FAST) as world:
+        world.place(np.zeros(3), np.eye(3))
+        centres = np.array([[10.0 * k + 5, 5, 10] for k in range(20)])
+        tops = np.array([world.to_world(c) for c in centres])
+        hits = world.p.rayTestBatch((tops + [0, 0, 0.005]).tolist(), (tops - [0, 0, 0.005]).tolist())
+    assert all(h[0] == world.body for h in hits)
+    heights_mm = np.array([(h[3][2] - t[2]) * 1000 for h, t in zip(hits, tops)])
+    assert np.all(np.abs(heights_mm) < 0.15), heights_mm

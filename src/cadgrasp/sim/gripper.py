@@ -26,7 +26,7 @@ import numpy as np
 
 from ..physics import G
 from .vacuum import Trial
-from .world import ANCHOR_HEIGHT_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
+from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
 
 _PALM_MM = 10.0
 _CLEARANCE_MM = 5.0
@@ -127,9 +127,10 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
     p.setPhysicsEngineParameter(numSolverIterations=_SOLVER_ITERATIONS)
     try:
         for j in (0, 1):
-            p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0)
+            p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0,
+                             collisionMargin=COLLISION_MARGIN_M)
             p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
-        p.changeDynamics(gripper, -1, lateralFriction=tool.friction)
+        p.changeDynamics(gripper, -1, lateralFriction=tool.friction, collisionMargin=COLLISION_MARGIN_M)
         start_open = min(jaw_mm + 2 * _CLEARANCE_MM, tool.max_opening_mm)
         q0 = (tool.max_opening_mm - start_open) / 2 * M_PER_MM
         for j in (0, 1):

@@ -34,6 +34,12 @@ KGM2_PER_GMM2 = KG_PER_G * M_PER_MM ** 2
 #: Solver iterations of the world (vacuum trials: one fixed constraint, no contacts to converge).
 WORLD_SOLVER_ITERATIONS = 100
 
+#: Collision margin (m) of the part's hulls and of the gripper. PyBullet gives mesh shapes 1 mm, which
+#: Bullet adds outside the hull: every surface of the part sat 1.1 mm proud of the B-rep (a ray test on
+#: a one-hull plate), so fingers started "inside" the part and a 2.5 mm wall acted as 4.5 mm. 0.1 mm
+#: keeps GJK's rounded-shape contact robust (a zero margin loses ray hits) at a tenth of the error.
+COLLISION_MARGIN_M = 1e-4
+
 #: Height (m) of the tool frame's origin in the world; nothing else is in the world, so any value works.
 ANCHOR_HEIGHT_M = 1.0
 
@@ -251,26 +257,30 @@ class PartWorld:
         self.inertia_kgm2 = moments * KGM2_PER_GMM2
         self.hulls, self.warnings = convex_hulls(part.mesh, self.options.decomposition,
                                                  self.options.vhacd_resolution, self.options.vhacd_concavity)
-        # Each piece goes to PyBullet as its own OBJ: a GEOM_MESH is always used as its convex hull.
+        # All pieces in one OBJ, one object each: PyBullet makes a compound of one convex hull per
+        # object. (createCollisionShapeArray keeps only the first 16 pieces: the fork lever's 39 hulls
+        # became 16, and fingers closed through the missing ones.)
         self._folder = tempfile.TemporaryDirectory(prefix="cadgrasp-sim-")
-        files = []
-        for i, hull in enumerate(self.hulls):
-            files.append(os.path.join(self._folder.name, f"hull{i}.obj"))
-            # PyBullet hulls only the vertices its OBJ faces use, so the file needs the hull's faces.
-            piece = trimesh.convex.convex_hull(hull)
-            with open(files[-1], "w", encoding="utf-8") as handle:
+        obj = os.path.join(self._folder.name, "hulls.obj")
+        with open(obj, "w", encoding="utf-8") as handle:
+            base = 1
+            for i, hull in enumerate(self.hulls):
+                # PyBullet hulls only the vertices its OBJ faces use, so each object needs its faces.
+                piece = trimesh.convex.convex_hull(hull)
+                handle.write(f"o hull{i}\n")
                 handle.writelines(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in piece.vertices)
-                handle.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in piece.faces)
-        shape = self.p.createCollisionShapeArray(shapeTypes=[pybullet.GEOM_MESH] * len(files),
-                                                 fileNames=files, meshScales=[[1, 1, 1]] * len(files))
+                handle.writelines(f"f {a + base} {b + base} {c + base}\n" for a, b, c in piece.faces)
+                base += len(piece.vertices)
+        shape = self.p.createCollisionShape(pybullet.GEOM_MESH, fileName=obj)
         principal_q = quaternions_from_matrices(self.principal[None])[0]
         self.body = self.p.createMultiBody(
             baseMass=self.mass_kg, baseCollisionShapeIndex=shape,
             baseInertialFramePosition=self.com_m.tolist(), baseInertialFrameOrientation=principal_q.tolist(),
             basePosition=[0, 0, 0])
-        # Bullet would otherwise take the inertia of the hulls; the B-rep's is the true one.
+        # The inertia is the B-rep's, not the hulls'.
         self.p.changeDynamics(self.body, -1, localInertiaDiagonal=self.inertia_kgm2.tolist(),
-                              lateralFriction=friction, linearDamping=0.0, angularDamping=0.0)
+                              lateralFriction=friction, linearDamping=0.0, angularDamping=0.0,
+                              collisionMargin=COLLISION_MARGIN_M)
 
     def close(self) -> None:
         try:
