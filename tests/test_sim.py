@@ -142,3 +142,19 @@ def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):
     assert all(h[0] == world.body for h in hits)
     heights_mm = np.array([(h[3][2] - t[2]) * 1000 for h, t in zip(hits, tops)])
     assert np.all(np.abs(heights_mm) < 0.15), heights_mm
+
+
+def test_gripper_holds_a_light_thin_plate_across_its_thickness(write_part):
+    # 60 x 40 x 2.5 mm ABS (6.3 g) pinched through its 2.5 mm: with 50 g fingers and the part pinned by
+    # a constraint while they closed, both fingers went through the wall ("closed without holding").
+    from cadgrasp.sim import gripper
+    from cadgrasp.tools.gripper import ParallelGripper
+
+    tool = gripper.gripper_tool(ParallelGripper(
+        name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
+        friction_coefficient=0.5))
+    part = load_part(write_part(shapes.centred_box(60, 40, 2.5), "thin"), density=1.05)
+    with PartWorld(part, FAST, friction=1.0) as world:
+        # Fingers close along Z through the thickness, approaching along +X from the plate's edge.
+        trial = gripper.run_trial(world, tool, [22.0, 0, 0], [1, 0, 0], [0, 0, 1], 2.5)
+    assert trial.code == "success" and trial.detail["slip_mm"] < 1.0, trial.detail

@@ -9,8 +9,8 @@ Physics: the palm is a dynamic body held by a fixed constraint that the robot mo
 a prismatic joint under velocity control whose force is capped at ``grip_force_n``, so once it
 stalls on the part it squeezes with exactly the rated force. The part's own friction is set to 1 and
 the fingers' to the tool's coefficient, because Bullet multiplies the two. While the fingers close the
-part is held where it is (on a table or in a fixture it would rest; free, the first finger to touch
-would push it away), and let go once both fingers have stalled on it.
+part's weight is carried (it rests on a table) and nothing else holds it, so the first finger to touch
+pushes it onto the other; the support goes once both fingers have stalled on it.
 
 The part is lost when it no longer touches both fingers or the grasp point has slid more than
 ``slip_mm`` relative to the palm; turning about the closing axis through the contacts is allowed.
@@ -31,8 +31,15 @@ from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_I
 _PALM_MM = 10.0
 _CLEARANCE_MM = 5.0
 _CLOSE_SPEED_M_S = 0.05
+#: Closing speed (m/s) asked of the finger motors once they hold the part: any positive value keeps them
+#: saturated at the grip force while the part is held; a small one limits what a slipping finger does.
+_SQUEEZE_SPEED_M_S = 0.01
 _BIG_FORCE_N = 1e7
-_FINGER_KG = 0.05
+#: Finger mass (kg) = the part's, within these bounds. Bullet's contact solver needs the bodies it
+#: squeezes together to have similar masses: 50 g fingers closed straight through the 2.5 mm wall of a
+#: 9 g key (the contact held 53 N each side but not the fingers' speed), 5 g fingers held it. The
+#: fingers' mass loads only their own joints and the palm, never the grip.
+_FINGER_KG_RANGE = (0.001, 1.0)
 _PALM_KG = 0.5
 #: Solver iterations during a gripper trial. Friction grasps couple a heavy part (kg) to 50 g fingers,
 #: and Bullet's sequential-impulse solver converges slowly at such mass ratios: at the world's 100
@@ -67,7 +74,7 @@ def _box_inertia(mass: float, size) -> str:
             f'izz="{mass * (x * x + y * y) / 12:.9g}" ixy="0" ixz="0" iyz="0"/>')
 
 
-def gripper_urdf(tool: GripperTool) -> str:
+def gripper_urdf(tool: GripperTool, finger_kg: float) -> str:
     """URDF (SI) of the gripper; joint value 0 = fully open, positive = closing."""
     t, w, d = (tool.finger_thickness_mm * M_PER_MM, tool.finger_width_mm * M_PER_MM,
                tool.finger_depth_mm * M_PER_MM)
@@ -92,8 +99,8 @@ def gripper_urdf(tool: GripperTool) -> str:
 
     return ('<?xml version="1.0"?><robot name="parallel_gripper">'
             + link("palm", _PALM_KG, palm, (0, 0, z_palm))
-            + link("finger_a", _FINGER_KG, finger, (0, 0, 0))
-            + link("finger_b", _FINGER_KG, finger, (0, 0, 0))
+            + link("finger_a", finger_kg, finger, (0, 0, 0))
+            + link("finger_b", finger_kg, finger, (0, 0, 0))
             + joint("joint_a", "finger_a", -1) + joint("joint_b", "finger_b", +1)
             + "</robot>")
 
@@ -117,7 +124,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
     world.place(np.asarray(midpoint_mm, float), r_tool)
     anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
 
-    urdf = gripper_urdf(tool)
+    urdf = gripper_urdf(tool, float(np.clip(world.mass_kg, *_FINGER_KG_RANGE)))
     path = os.path.join(world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
     if not os.path.exists(path):
         with open(path, "w", encoding="utf-8") as handle:
@@ -139,36 +146,43 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         inertial = -np.asarray(p.getDynamicsInfo(gripper, -1)[3])
         cid = p.createConstraint(gripper, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], inertial.tolist(), anchor.tolist())
         p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
+
+        def squeeze(speed_m_s: float) -> None:
+            # A velocity motor capped at the grip force pushes with exactly that force while the finger
+            # is stalled on the part, and cannot fling a finger through a thin wall the way a pure force
+            # (50 g finger, 100 N: 8 m/s gained per step) does.
+            for j in (0, 1):
+                p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=speed_m_s,
+                                        force=tool.grip_force_n)
+
         p.performCollisionDetection()
         overlap = [c[8] for c in p.getContactPoints(gripper, world.body)]
         if overlap and min(overlap) < -1e-3:
             detail["reason"] = f"fingers or palm inside the part by {-min(overlap) / M_PER_MM:.1f} mm at the start"
             return Trial("no_initial_contact", "no_initial_contact", detail)
 
-        # The part rests (on a table, in a fixture) while the fingers close: hold it where it is.
-        r_part, t_part = world.part_pose()
-        rest = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
-                                  world.com_world().tolist(),
-                                  childFrameOrientation=p.getBasePositionAndOrientation(world.body)[1])
-        p.changeConstraint(rest, maxForce=_BIG_FORCE_N)
-        for j in (0, 1):
-            p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=_CLOSE_SPEED_M_S,
-                                    force=tool.grip_force_n)
+        # The part rests (on a table) while the fingers close: its weight is carried, nothing else holds
+        # it, so the first finger to touch pushes it onto the other one as a real gripper would. (A
+        # fixed constraint holding a light part against 50-100 N fingers does not converge: a 9 g key
+        # was pushed 0.6 mm and a finger went through its 2.5 mm wall.)
+        weight = [0.0, 0.0, world.mass_kg * G]
+
+        def rest_on_table() -> None:
+            p.applyExternalForce(world.body, -1, weight, world.com_world().tolist(), p.WORLD_FRAME)
+
+        squeeze(_CLOSE_SPEED_M_S)
         travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
         still = 0
         for _ in range(options.steps(1.5)):
+            rest_on_table()
             p.stepSimulation()
             speeds = [abs(p.getJointState(gripper, j)[1]) for j in (0, 1)]
             still = still + 1 if max(speeds) < 1e-3 else 0
             if still >= 10:
                 break
-        # From here each finger pushes with exactly the grip force (force control): a velocity motor
-        # that is not saturated pushes less, and the pair would walk the part sideways.
-        for j in (0, 1):
-            p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
-            p.setJointMotorControl2(gripper, j, p.TORQUE_CONTROL, force=tool.grip_force_n)
+        squeeze(_SQUEEZE_SPEED_M_S)
+        rest_on_table()
         p.stepSimulation()
-        p.removeConstraint(rest)
         touching = [bool(p.getContactPoints(gripper, world.body, j, -1)) for j in (0, 1)]
         closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
         if not all(touching) or max(closed) >= travel - 1e-5:
@@ -197,8 +211,6 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             return slip > slip_mm or not held
 
         def step():
-            for j in (0, 1):
-                p.setJointMotorControl2(gripper, j, p.TORQUE_CONTROL, force=tool.grip_force_n)
             p.stepSimulation()
 
         def finish(code, lift_code):
