@@ -256,6 +256,9 @@ def test_twisting_friction_limits_grasps_far_from_the_centre_of_mass(write_part)
                                     - grasps.extras["contact_a"]), axis=1) / grasps.extras["jaw_width"]
     assert lever[across].max() <= limit_lever_mm + 1e-6
     assert np.abs(grasps.positions[across, 0]).max() > 0.5 * limit_lever_mm  # not just at the centre
+    # The bar's ends are refused by the twist limit: counted as torque, not as pad overlap (every pad
+    # here touches 20 / 27 of its length, far above the 0.25 floor).
+    assert grasps.rejected["torque"] > 0 and grasps.rejected["pad_overlap"] == 0, grasps.rejected
 
 
 def test_pads_must_touch_their_minimum_share(write_part):

@@ -37,6 +37,9 @@ def test_box_mass_rejects_weak_cup_by_force_and_payload(write_part):
     assert len(weak) == 0 and weak.rejected["force"] > 0
     assert len(light) == 0 and light.rejected["payload"] > 0
     assert len(ok) == 6
+    # Each sample is counted once: over the payload, every sample is the payload's and no other filter's.
+    assert light.rejected["payload"] == light.n_samples and sum(light.rejected.values()) == light.n_samples
+    assert sum(weak.rejected.values()) <= weak.n_samples
 
 
 def test_torque_limit_keeps_only_grasps_near_the_axis(write_part):

@@ -114,7 +114,7 @@ def local_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, of
         x_axes, y_axes = tangent_frames(normals)
     else:
         y_axes = np.cross(normals, x_axes)
-    start = caster.clearance_above(points, normals)
+    start = caster.clearance_above(points)
     plane = (points[:, None, :] + offsets[None, :, 0, None] * x_axes[:, None, :]
              + offsets[None, :, 1, None] * y_axes[:, None, :])
     origins = plane + (start[:, None] * 1.0)[:, :, None] * normals[:, None, :]

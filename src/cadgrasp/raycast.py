@@ -97,8 +97,8 @@ class RayCaster:
         order = np.lexsort((distance, ray))
         return ray[order], distance[order], tri[order]
 
-    def clearance_above(self, points: np.ndarray, axes: np.ndarray) -> np.ndarray:
-        """Distance (mm) from each point along its axis to a start point safely outside the part."""
+    def clearance_above(self, points: np.ndarray) -> np.ndarray:
+        """Distance (mm) from each point, along any direction, to a start point safely outside the part."""
         return np.linalg.norm(points - self.bounding_centre, axis=1) + self.bounding_radius + 1.0
 
 

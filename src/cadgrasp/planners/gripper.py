@@ -291,8 +291,13 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
         limit = _torque_limit_nm(ctx, tool) * np.sqrt(np.maximum(overlap, 1e-9))
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit
-    good = (overlap >= tool.min_pad_overlap) & checks["torque_ok"]
-    rejected["pad_overlap"] = int(len(np.setdiff1d(sample[p], sample[p[good]])))
+    overlap_ok = overlap >= tool.min_pad_overlap
+    good = overlap_ok & checks["torque_ok"]
+    # A sample that lost all its poses here lost them to the twist limit if some pose had the overlap.
+    lost = np.setdiff1d(sample[p], sample[p[good]])
+    twisted = np.intersect1d(lost, sample[p[overlap_ok]])
+    rejected["torque"] += int(len(twisted))
+    rejected["pad_overlap"] = int(len(lost) - len(twisted))
     p, x_axis, z_axis, clearance, overlap = p[good], x_axis[good], z_axis[good], clearance[good], overlap[good]
     checks = {k: (v[good] if isinstance(v, np.ndarray) else v) for k, v in checks.items()}
     spare = (tool.max_opening_mm - width[p]) / 2.0

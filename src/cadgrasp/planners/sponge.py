@@ -354,13 +354,12 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
         best = np.argmax(np.where(ok, np.round(scores, 9), -np.inf), axis=1)  # ties: the smallest angle
         keep = np.flatnonzero(ok.any(axis=1))
         geometry_any = geometry_ok.any(axis=1)
-        rejected = {
+        rejected = vacuum.rejection_counts({
             "obstructed": int((~peak_ok.any(axis=1)).sum()),
             "low_coverage": int((peak_ok.any(axis=1) & ~geometry_any).sum()),
             "torque": int((geometry_any & ~torque_ok).sum()),
             "force": int((geometry_any & torque_ok & ~(geometry_ok & force_ok).any(axis=1)).sum()),
-            "payload": 0 if payload_ok else int(len(samples)),
-        }
+        }, payload_ok, len(samples))
         col = best[keep]
         pick = (keep, col)
         x_axes = rotate_about(x0[keep], samples.normals[keep], np.radians(angles[col]))

@@ -128,12 +128,11 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
         checks = vacuum.load_checks(ctx, samples.points, samples.normals, hold, tool.rated_torque_nm,
                                     tool.max_payload_kg)
         ok = geometry_ok & checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
-        rejected = {
+        rejected = vacuum.rejection_counts({
             "no_flat_area": int((~geometry_ok).sum()),
             "torque": int((geometry_ok & ~checks["torque_ok"]).sum()),
             "force": int((geometry_ok & checks["torque_ok"] & ~checks["force_ok"]).sum()),
-            "payload": 0 if checks["payload_ok"] else int(len(samples)),
-        }
+        }, checks["payload_ok"], len(samples))
         keep = np.flatnonzero(ok)
         margin = np.minimum(margin, opts.margin_cap_mm)
         scores = vacuum.score(ctx, checks, margin)

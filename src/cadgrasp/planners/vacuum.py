@@ -37,6 +37,14 @@ def load_checks(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, holding_
             "torque_ok": torque_ok, "force_ok": force_ok, "payload_ok": payload_ok}
 
 
+def rejection_counts(counts: dict, payload_ok: bool, n_samples: int) -> dict:
+    """Samples removed per filter, each sample counted once: a part over the tool's payload removes
+    every sample, whatever the geometry filters found."""
+    if payload_ok:
+        return {**counts, "payload": 0}
+    return {**dict.fromkeys(counts, 0), "payload": int(n_samples)}
+
+
 def score(ctx: PlanContext, checks: dict, margin_mm: np.ndarray) -> np.ndarray:
     return scoring.combine(checks["torque_ratio"], margin_mm, checks["force_safety_factor"],
                            ctx.options.margin_cap_mm, ctx.options.safety_factor)
