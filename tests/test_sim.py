@@ -158,3 +158,19 @@ def test_gripper_holds_a_light_thin_plate_across_its_thickness(write_part):
         # Fingers close along Z through the thickness, approaching along +X from the plate's edge.
         trial = gripper.run_trial(world, tool, [22.0, 0, 0], [1, 0, 0], [0, 0, 1], 2.5)
     assert trial.code == "success" and trial.detail["slip_mm"] < 1.0, trial.detail
+
+
+def test_gripper_holds_a_plate_by_its_edge_with_the_pads_overhanging(write_part):
+    # 120 x 120 x 7 mm steel plate (790 g) pinched through its 7 mm at the edge, pads (22 mm) reaching
+    # 7 mm past it. One-box pads pressed at one point each, at different corners: the couple turned
+    # the plate out of the grasp (a steel disc held at its rim was lost in 10 trials of 10).
+    from cadgrasp.sim import gripper
+    from cadgrasp.tools.gripper import ParallelGripper
+
+    tool = gripper.gripper_tool(ParallelGripper(
+        name="g", max_opening_mm=85, finger_width_mm=22, finger_depth_mm=40, pad_length_mm=22,
+        grip_force_n=235, friction_coefficient=0.5))
+    part = load_part(write_part(shapes.centred_box(120, 120, 7), "edge"))
+    with PartWorld(part, FAST, friction=1.0) as world:
+        trials = [gripper.run_trial(world, tool, [56.0, y, 0], [1, 0, 0], [0, 0, 1], 7.0) for y in (-30.0, 0.0)]
+    assert all(t.code == "success" and t.detail["slip_mm"] < 2.0 for t in trials), [t.detail for t in trials]

@@ -6,11 +6,14 @@ closing axis, +Z the approach, pointing away from the part) each finger is a box
 width (Y) x depth (Z) whose pad centre is at the contact, and a palm closes the fingers' far ends.
 
 Physics: the palm is a dynamic body held by a fixed constraint that the robot moves; each finger is
-a prismatic joint under velocity control whose force is capped at ``grip_force_n``, so once it
-stalls on the part it squeezes with exactly the rated force. The part's own friction is set to 1 and
-the fingers' to the tool's coefficient, because Bullet multiplies the two. While the fingers close the
-part's weight is carried (it rests on a table) and nothing else holds it, so the first finger to touch
-pushes it onto the other; the support goes once both fingers have stalled on it.
+a prismatic joint under a velocity motor whose force is capped, so a finger stalled on the part
+squeezes with exactly the cap. The part's own friction is set to 1 and the fingers' to the tool's
+coefficient, because Bullet multiplies the two. The sequence, each step for a reason given in
+``run_trial``: the part rests on a table (its weight carried, held against sliding by mu m g only);
+both fingers close at a tenth of the grip force; once they stall the table goes, finger b holds its
+place (a gripper's fingers are coupled and its drive does not back-drive) and finger a's force rises
+to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision cells and the fingers are as heavy
+as the part (1 g to 1 kg), so that Bullet spreads the grip over the pad and converges on light parts.
 
 The part is lost when it no longer touches both fingers or the grasp point has slid more than
 ``slip_mm`` relative to the palm; turning about the closing axis through the contacts is allowed.
@@ -29,11 +32,15 @@ from .vacuum import Trial
 from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
 
 _PALM_MM = 10.0
+_PAD_CELLS = 3           # pad collision cells along each side (see gripper_urdf)
+_TABLE_FRICTION = 0.5    # friction coefficient of the surface the part rests on while the fingers close
 _CLEARANCE_MM = 5.0
 _CLOSE_SPEED_M_S = 0.05
 #: Closing speed (m/s) asked of the finger motors once they hold the part: any positive value keeps them
 #: saturated at the grip force while the part is held; a small one limits what a slipping finger does.
 _SQUEEZE_SPEED_M_S = 0.01
+_TOUCH_SHARE = 0.1       # share of the grip force the fingers close with (see run_trial)
+_RAMP_S = 0.1            # time over which the squeeze rises from the touch force to the grip force
 _BIG_FORCE_N = 1e7
 #: Finger mass (kg) = the part's, within these bounds. Bullet's contact solver needs the bodies it
 #: squeezes together to have similar masses: 50 g fingers closed straight through the 2.5 mm wall of a
@@ -84,12 +91,30 @@ def gripper_urdf(tool: GripperTool, finger_kg: float) -> str:
     palm = (tool.max_opening_mm * M_PER_MM + 2 * t, w, _PALM_MM * M_PER_MM)
     travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
     finger = (t, w, d)
+    # Bullet finds one contact point per step between two convex shapes and keeps it while nothing
+    # moves, so a pad that is one box presses a held part at a single point, often a corner: the two
+    # fingers then press at points that are not opposite and the couple turns the part out (a steel
+    # disc gripped at its rim, lost in every trial). The pad as a grid of cells has a point per
+    # touching cell, spread over the pad as pressure would be.
+    n = _PAD_CELLS
+    pad_cell = (t, w / n, tool.pad_mm * M_PER_MM / n)
+    # In the finger's link frame (the box centre) the pad is the first pad_mm from the tip, z = -d / 2.
+    pad = [(pad_cell, (0.0, (i + 0.5) * pad_cell[1] - w / 2, (k + 0.5) * pad_cell[2] - d / 2))
+           for i in range(n) for k in range(n)]
+    rest = d - tool.pad_mm * M_PER_MM
+    if rest > 1e-9:
+        pad.append(((t, w, rest), (0.0, 0.0, d / 2 - rest / 2)))
 
-    def link(name, mass, size, xyz):
-        box = f'<geometry><box size="{size[0]:.9g} {size[1]:.9g} {size[2]:.9g}"/></geometry>'
+    def box_xml(size, xyz):
+        return (f'<collision><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><geometry>'
+                f'<box size="{size[0]:.9g} {size[1]:.9g} {size[2]:.9g}"/></geometry></collision>\n')
+
+    def link(name, mass, size, xyz, boxes=None):
+        """A box link; ``boxes`` (size, centre) pairs, when given, make its collision instead of the box."""
         origin = f'<origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/>'
+        collisions = "".join(box_xml(*b) for b in (boxes or [(size, xyz)]))
         return (f'<link name="{name}"><inertial>{origin}<mass value="{mass}"/>{_box_inertia(mass, size)}'
-                f'</inertial><collision>{origin}{box}</collision></link>')
+                f'</inertial>\n{collisions}</link>\n')
 
     def joint(name, child, x_sign):
         return (f'<joint name="{name}" type="prismatic"><parent link="palm"/><child link="{child}"/>'
@@ -99,8 +124,8 @@ def gripper_urdf(tool: GripperTool, finger_kg: float) -> str:
 
     return ('<?xml version="1.0"?><robot name="parallel_gripper">'
             + link("palm", _PALM_KG, palm, (0, 0, z_palm))
-            + link("finger_a", finger_kg, finger, (0, 0, 0))
-            + link("finger_b", finger_kg, finger, (0, 0, 0))
+            + link("finger_a", finger_kg, finger, (0, 0, 0), pad)
+            + link("finger_b", finger_kg, finger, (0, 0, 0), pad)
             + joint("joint_a", "finger_a", -1) + joint("joint_b", "finger_b", +1)
             + "</robot>")
 
@@ -124,7 +149,8 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
     world.place(np.asarray(midpoint_mm, float), r_tool)
     anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
 
-    urdf = gripper_urdf(tool, float(np.clip(world.mass_kg, *_FINGER_KG_RANGE)))
+    finger_kg = float(np.clip(world.mass_kg, *_FINGER_KG_RANGE))
+    urdf = gripper_urdf(tool, finger_kg)
     path = os.path.join(world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
     if not os.path.exists(path):
         with open(path, "w", encoding="utf-8") as handle:
@@ -147,13 +173,12 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         cid = p.createConstraint(gripper, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], inertial.tolist(), anchor.tolist())
         p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
 
-        def squeeze(speed_m_s: float) -> None:
-            # A velocity motor capped at the grip force pushes with exactly that force while the finger
-            # is stalled on the part, and cannot fling a finger through a thin wall the way a pure force
+        def squeeze(speed_m_s: float, force_n: float, joints=(0, 1)) -> None:
+            # A velocity motor capped at a force pushes with exactly that force while the finger is
+            # stalled on the part, and cannot fling a finger through a thin wall the way a pure force
             # (50 g finger, 100 N: 8 m/s gained per step) does.
-            for j in (0, 1):
-                p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=speed_m_s,
-                                        force=tool.grip_force_n)
+            for j in joints:
+                p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=speed_m_s, force=force_n)
 
         p.performCollisionDetection()
         overlap = [c[8] for c in p.getContactPoints(gripper, world.body)]
@@ -170,7 +195,17 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         def rest_on_table() -> None:
             p.applyExternalForce(world.body, -1, weight, world.com_world().tolist(), p.WORLD_FRAME)
 
-        squeeze(_CLOSE_SPEED_M_S)
+        # Table friction: a hold no stronger than mu m g, so the first finger still pushes the part
+        # but the few newtons by which two 100 N contacts differ do not set it walking.
+        table = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                   world.com_world().tolist(),
+                                   childFrameOrientation=p.getBasePositionAndOrientation(world.body)[1])
+        p.changeConstraint(table, maxForce=_TABLE_FRICTION * world.mass_kg * G)
+        # Fingers close on the part at a tenth of the grip force and the force then rises to the full
+        # grip over _RAMP_S: the full force at the moment of touch drove the fingers of a light part
+        # through its 2.5 mm wall before the contact solve caught up.
+        touch_n = _TOUCH_SHARE * tool.grip_force_n
+        squeeze(_CLOSE_SPEED_M_S, touch_n)
         travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
         still = 0
         for _ in range(options.steps(1.5)):
@@ -180,9 +215,22 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             still = still + 1 if max(speeds) < 1e-3 else 0
             if still >= 10:
                 break
-        squeeze(_SQUEEZE_SPEED_M_S)
-        rest_on_table()
-        p.stepSimulation()
+        p.removeConstraint(table)
+        p.resetBaseVelocity(world.body, [0, 0, 0], [0, 0, 0])
+        for j in (0, 1):
+            p.resetJointState(gripper, j, p.getJointState(gripper, j)[0], 0.0)
+        # Holding, finger b stays where it stopped (a gripper's fingers are coupled and its drive does
+        # not back-drive) and finger a squeezes with the grip force, which b returns. Two free,
+        # force-driven fingers let the part and both fingers walk along the closing axis on the few
+        # newtons by which their contacts differ (8 mm/s, out of the grasp; Bullet's gear constraint
+        # for the coupling loosened the grip instead).
+        p.setJointMotorControl2(gripper, 1, p.POSITION_CONTROL, targetPosition=p.getJointState(gripper, 1)[0],
+                                targetVelocity=0.0, force=_BIG_FORCE_N)
+        ramp = options.steps(_RAMP_S)
+        for k in range(1, ramp + 1):
+            squeeze(_SQUEEZE_SPEED_M_S, touch_n + (tool.grip_force_n - touch_n) * k / ramp, joints=(0,))
+            rest_on_table()
+            p.stepSimulation()
         touching = [bool(p.getContactPoints(gripper, world.body, j, -1)) for j in (0, 1)]
         closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
         if not all(touching) or max(closed) >= travel - 1e-5:
