@@ -174,3 +174,17 @@ def test_gripper_holds_a_plate_by_its_edge_with_the_pads_overhanging(write_part)
     with PartWorld(part, FAST, friction=1.0) as world:
         trials = [gripper.run_trial(world, tool, [56.0, y, 0], [1, 0, 0], [0, 0, 1], 7.0) for y in (-30.0, 0.0)]
     assert all(t.code == "success" and t.detail["slip_mm"] < 2.0 for t in trials), [t.detail for t in trials]
+
+
+def test_foam_coverage_on_a_cylinder_is_the_share_of_the_footprint_within_d_p(write_part):
+    # Pad 60 x 60, d_p 5 mm, on top of a cylinder R 30 (axis along Y): the surface lies within d_p of
+    # the crest for |x| <= sqrt(2 R d_p - d_p^2) = 16.58 mm, so 33.17 / 60 = 0.553 of the footprint
+    # seals. (Weighting footprint cells by the slope's cosine as well gave 0.52.)
+    from cadgrasp.tools.sponge import FoamPad
+
+    pad = vacuum.vacuum_tool(FoamPad(name="pad", width_mm=60, height_mm=60, penetration_mm=5.0, min_coverage=0.5))
+    part = load_part(write_part(shapes.cylinder(30, 200, base=(0, -100, 0), axis=(0, 1, 0)), "cyl"))
+    seal = vacuum.evaluate_seal(RayCaster(part.mesh), part.mesh, pad, np.array([0, 0, 30.0]),
+                                np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), SimOptions())
+    expected = 2 * np.sqrt(2 * 30 * 5 - 5 ** 2) / 60
+    assert seal.sealed and abs(seal.coverage - expected) < 0.015, (seal.coverage, expected)

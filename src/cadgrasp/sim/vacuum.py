@@ -39,6 +39,8 @@ _RIM_POINTS_MIN = 48
 # Embree casts in float32: over the ~100 mm rays used here a height carries a few 1e-6 mm of noise, so a
 # surface exactly d_p below the rim (a 0.5 mm step under a 0.5 mm cup) must not fail by 2e-6 mm.
 _RAY_TOL_MM = 1e-3
+# A footprint cell on a face nearly along the axis stands for a patch no larger than this cosine allows.
+_GRAZING_COS = 0.1
 # The tilt limit is imposed as a polygon inscribed in the circle |grad| <= tan(limit), with this many sides.
 _TILT_SIDES = 24
 
@@ -126,6 +128,17 @@ def _heights(caster, mesh, point, x_axis, y_axis, axis, uv):
     return height, normals
 
 
+def _projected_area(cell_area: float, normals: np.ndarray, axis: np.ndarray, onto: np.ndarray) -> float:
+    """Area (mm^2) of the surface under footprint cells, projected onto the plane normal to ``onto``.
+
+    Thesis Algorithm 13 weights each face's true area by |cos| to the pull; a footprint cell is
+    already a projection along ``axis`` (its surface patch has area cell / |n . axis|), so weighting
+    the cell by |cos| again understated a foam pad's coverage on a curved face by the mean cosine
+    (0.48 against the planner's 0.53 on pyocc_cylinder_block)."""
+    along_axis = np.maximum(np.abs(normals @ axis), _GRAZING_COS)
+    return float((cell_area * np.abs(normals @ onto) / along_axis).sum())
+
+
 def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) -> Seal:
     """Where the tool lands coming down ``axis`` onto ``point`` (part frame, mm) and whether it seals."""
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
@@ -145,7 +158,7 @@ def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) 
     if tool.shape == "rect":
         peak = float(h_cells[hit].max())
         covered = hit & (h_cells >= peak - dp)
-        area = float((np.abs(n_cells[covered] @ axis) * cell_area).sum())
+        area = _projected_area(cell_area, n_cells[covered], axis, axis)
         coverage = area / tool.area_mm2
         centre = point + axis * peak
         need = tool.min_coverage or 0.0
@@ -175,7 +188,7 @@ def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) 
         return Seal(True, False, "hole or edge inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
     if float(res_cells.max()) > float(res_rim.max()) + dp + _RAY_TOL_MM:
         return Seal(True, False, "obstruction inside the cup", lip=lip, centre_mm=centre, tilt_deg=tilt)
-    area = float((np.abs(n_cells @ lip_normal) * cell_area).sum())
+    area = _projected_area(cell_area, n_cells, axis, lip_normal)
     return Seal(True, True, "", area, area / tool.area_mm2, centre, lip, tilt)
 
 
