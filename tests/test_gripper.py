@@ -247,8 +247,8 @@ def test_twisting_friction_limits_grasps_far_from_the_centre_of_mass(write_part)
     assert _twist_capacity_nm(tool) == pytest.approx(2 * 0.5 * 125 * 0.38259785 * 27 / 1000, rel=1e-3)
     part, grasps, _ = plan(write_part, shapes.centred_box(400, 40, 20), tool, density=1.05)
     mass_kg = part.mass / 1000
-    # Pads touch 20 of their 27 mm across the 20 mm tall faces: the capacity shrinks by sqrt(20 / 27).
-    limit_lever_mm = 0.646 * np.sqrt(20 / 27) / (mass_kg * (9.80665 + 5.0)) * 1000  # about 115 mm
+    # Pads touch 20 of their 27 mm across the 20 mm tall faces: the capacity shrinks by 20 / 27.
+    limit_lever_mm = 0.646 * (20 / 27) / (mass_kg * (9.80665 + 5.0)) * 1000  # about 99 mm
     assert 60 < limit_lever_mm < 190
     across = np.abs(grasps.extras["jaw_width"] - 40) < 0.05
     assert across.any()

@@ -31,7 +31,7 @@ Steps (all vectorised, rays through Embree):
    the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
    m (g + a), which must reach the safety factor S. Torque: m (g + a) times the lever of the centre of
    mass from the closing line, against ``rated_torque_nm`` or, for a tool without one, the pads'
-   twisting friction 2 mu F_grip r_mean sqrt(overlap) / S (r_mean: the pad area's mean distance from its
+   twisting friction 2 mu F_grip r_mean overlap / S (r_mean: the pad area's mean distance from its
    centre; overlap: the touching share of the pad). Each pad must touch over ``min_pad_overlap``.
 4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
    margin is the smaller of the approach clearance (how much further along -Z the gripper could
@@ -286,9 +286,12 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
                          _pad_overlap(ctx, tool, b[p], -x_axis, y_axis, z_axis)) if len(p) else np.zeros(0)
     checks = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in checks_all.items()}
     if tool.rated_torque_nm is None and len(p):
-        # Twisting friction acts over the area that touches: its mean radius shrinks about as the
-        # square root of the touching share (the simulation turned out grasps at overlap 0.35-0.42).
-        limit = _torque_limit_nm(ctx, tool) * np.sqrt(np.maximum(overlap, 1e-9))
+        # Twisting friction acts over the area that touches. Uniform pressure would shrink it with the
+        # patch's mean radius, about as the square root of the touching share; the simulation holds
+        # less (a bar touching half of each pad turned out between 0.35 and 0.5 of the full pad's
+        # capacity, where the square root put the limit at S = 2 at 0.354), so the capacity is scaled
+        # by the share itself.
+        limit = _torque_limit_nm(ctx, tool) * overlap
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit
     overlap_ok = overlap >= tool.min_pad_overlap
