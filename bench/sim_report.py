@@ -62,11 +62,28 @@ def _planner_view(grasps_dir: str | None, part: str, tool: str, index: int) -> s
     return ""
 
 
+def _markdown_table(summary: list[dict]) -> None:
+    columns = ["n_ours", "ours_lift_pct", "ours_perturb_pct", "n_random", "random_lift_pct", "random_perturb_pct",
+               "noisy_lift_pct", "noisy_perturb_pct"]
+    print("\n| part | tool | " + " | ".join(c.replace("_pct", " %").replace("_", " ") for c in columns)
+          + " | ours failures |")
+    print("|" + "---|" * (len(columns) + 3))
+    for row in summary:
+        if not row["n_ours"] and not row["random_lift_pct"]:
+            continue
+        cells = ["" if row[c] is None else (f"{row[c]:.1f}" if isinstance(row[c], float) else str(row[c]))
+                 for c in columns]
+        failures = " ".join(f"{k}:{v}" for k, v in row["ours_failures"].items())
+        print(f"| {row['part']} | {row['tool']} | " + " | ".join(cells) + f" | {failures} |")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("output")
     parser.add_argument("runs", nargs="+")
     parser.add_argument("--grasps", help="folder of the grasp files the runs simulated")
+    parser.add_argument("--markdown", action="store_true",
+                        help="also print the per part and tool table (rows with a grasp or a success) in Markdown")
     args = parser.parse_args()
 
     summary, trials, commands, seconds, notes = [], [], [], [], []
@@ -93,6 +110,8 @@ def main() -> int:
         text = ["  -  " if c is None else f"{c:5.1f}" for c in cells]
         print(f"{family:10} {t['n_ours']:6d} {text[0]:>7} {text[1]:>7} {t['n_random']:6d} {text[2]:>7} {text[3]:>7}"
               f" {text[4]:>12} {text[5]:>7}")
+    if args.markdown:
+        _markdown_table(summary)
     print("\nfailing trials of our grasps (lift, or the push after it):")
     for row in trials:
         if row["kind"] != "ours" or row["code"] == "success":

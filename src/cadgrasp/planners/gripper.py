@@ -291,7 +291,7 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
         # less (a bar touching half of each pad turned out between 0.35 and 0.5 of the full pad's
         # capacity, where the square root put the limit at S = 2 at 0.354), so the capacity is scaled
         # by the share itself.
-        limit = _torque_limit_nm(ctx, tool) * overlap
+        limit = _torque_limit_nm(ctx, tool) * np.maximum(overlap, 1e-9)
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit
     overlap_ok = overlap >= tool.min_pad_overlap
