@@ -186,17 +186,16 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             detail["reason"] = f"fingers or palm inside the part by {-min(overlap) / M_PER_MM:.1f} mm at the start"
             return Trial("no_initial_contact", "no_initial_contact", detail)
 
-        # The part rests (on a table) while the fingers close: its weight is carried, nothing else holds
-        # it, so the first finger to touch pushes it onto the other one as a real gripper would. (A
-        # fixed constraint holding a light part against 50-100 N fingers does not converge: a 9 g key
-        # was pushed 0.6 mm and a finger went through its 2.5 mm wall.)
+        # The part rests on a table while the fingers close: its weight is carried, and table friction
+        # holds it with no more than mu m g, so the first finger to touch still pushes it onto the
+        # other, while the few newtons by which two 100 N contacts differ do not set it walking. (A rigid
+        # pin does not converge against 50-100 N fingers: it gave 0.6 mm under a 9 g key, and a finger
+        # went through the key's 2.5 mm wall.)
         weight = [0.0, 0.0, world.mass_kg * G]
 
         def rest_on_table() -> None:
             p.applyExternalForce(world.body, -1, weight, world.com_world().tolist(), p.WORLD_FRAME)
 
-        # Table friction: a hold no stronger than mu m g, so the first finger still pushes the part
-        # but the few newtons by which two 100 N contacts differ do not set it walking.
         table = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                    world.com_world().tolist(),
                                    childFrameOrientation=p.getBasePositionAndOrientation(world.body)[1])
@@ -215,6 +214,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             still = still + 1 if max(speeds) < 1e-3 else 0
             if still >= 10:
                 break
+        # Off the table, the grasp starts from rest: the table's friction has stopped what the closing moved.
         p.removeConstraint(table)
         p.resetBaseVelocity(world.body, [0, 0, 0], [0, 0, 0])
         for j in (0, 1):
