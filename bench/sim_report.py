@@ -19,7 +19,8 @@ import json
 import os
 from collections import defaultdict
 
-from cadgrasp.sim.report import summary_csv, totals, write_atomic
+from cadgrasp.atomic import write_text_atomic
+from cadgrasp.sim.report import summary_csv, totals
 
 
 def _load(prefix: str):
@@ -100,8 +101,8 @@ def main() -> int:
     summary.sort(key=lambda r: (r["part"], order[r["tool"]]))
     merged = {"command": commands, "seed": 0, "summary": summary, "totals": totals(summary), "notes": notes,
               "seconds": seconds}
-    write_atomic(args.output + ".json", json.dumps(merged, indent=1))
-    write_atomic(args.output + ".csv", summary_csv(summary))
+    write_text_atomic(args.output + ".json", json.dumps(merged, indent=1))
+    write_text_atomic(args.output + ".csv", summary_csv(summary))
 
     print(f"{'family':10} {'N ours':>6} {'lift %':>7} {'+push %':>7} {'N rand':>6} {'lift %':>7} {'+push %':>7}"
           f" {'noisy lift %':>12} {'+push %':>7}")

@@ -41,9 +41,9 @@ def register(subparsers) -> None:
                       help="how far a cup's lip swivels onto a tilted surface, deg (default 10)")
     phys.add_argument("--decomposition", choices=("vhacd", "coacd"), default="vhacd",
                       help="convex decomposition of the part's collision shape (default vhacd)")
-    phys.add_argument("--vhacd-resolution", type=int, default=1_000_000,
+    phys.add_argument("--vhacd-resolution", type=int,
                       help="V-HACD voxels (default 1e6; 1e5 overfills inside corners by > 1 mm)")
-    phys.add_argument("--vhacd-concavity", type=float, default=0.0005,
+    phys.add_argument("--vhacd-concavity", type=float,
                       help="V-HACD concavity (default 0.0005; PyBullet's own default is 0.0025)")
     add_part_options(parser)
     parser.set_defaults(run=run)
@@ -70,11 +70,15 @@ def _pairs(args) -> list[tuple[str, str]]:
 
 
 def run(args) -> int:
+    from ..atomic import write_text_atomic
     from ..errors import InputError
     from ..part import load_part
     from ..sim import report
     from ..sim.world import SimOptions
 
+    # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
+    vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
+                               ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
     if args.random < 0 or (args.max_grasps is not None and args.max_grasps < 0):
         raise InputError("--random and --max-grasps must be >= 0")
     pairs = _pairs(args)
@@ -110,9 +114,7 @@ def run(args) -> int:
             accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
             sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
                              lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
-                             decomposition=args.decomposition,
-                             vhacd_resolution=args.vhacd_resolution,
-                             vhacd_concavity=args.vhacd_concavity).validate()
+                             decomposition=args.decomposition, **vhacd).validate()
             options = report.RunOptions(n_random=args.random, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
                                         noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
                                         sim=sim)
@@ -134,9 +136,9 @@ def run(args) -> int:
     document = {"command": "cadgrasp " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("cadgrasp")
                 else None, "seed": args.seed, "summary": summary, "totals": report.totals(summary), "notes": notes,
                 "seconds": round(time.perf_counter() - started, 2)}
-    report.write_atomic(prefix + ".json", json.dumps(document, indent=1, allow_nan=False) + "\n")
-    report.write_atomic(prefix + ".csv", report.summary_csv(summary))
-    report.write_atomic(prefix + "_trials.csv", _trials_csv(all_rows))
+    write_text_atomic(prefix + ".json", json.dumps(document, indent=1, allow_nan=False) + "\n")
+    write_text_atomic(prefix + ".csv", report.summary_csv(summary))
+    write_text_atomic(prefix + "_trials.csv", _trials_csv(all_rows))
     if not args.quiet:
         report.print_table(summary)
         for note in notes:

@@ -48,10 +48,10 @@ _BIG_FORCE_N = 1e7
 #: fingers' mass loads only their own joints and the palm, never the grip.
 _FINGER_KG_RANGE = (0.001, 1.0)
 _PALM_KG = 0.5
-#: Solver iterations during a gripper trial. Friction grasps couple a heavy part (kg) to 50 g fingers,
-#: and Bullet's sequential-impulse solver converges slowly at such mass ratios: at the world's 100
-#: iterations a box held at half the friction capacity creeps 1-2 mm under the lateral push and one at
-#: 0.8 x capacity slides out, where 500 iterations hold both with < 0.05 mm slip (tests/test_sim.py).
+#: Solver iterations during a gripper trial. Bullet's sequential-impulse solver converges slowly on
+#: friction grasps: with 50 g fingers on a kg part, 100 iterations let a box held at half the friction
+#: capacity creep 1-2 mm under the lateral push, where 500 held it with < 0.05 mm slip
+#: (tests/test_sim.py). Measured before the fingers took the part's mass; kept, as the test still asks.
 _SOLVER_ITERATIONS = 500
 
 

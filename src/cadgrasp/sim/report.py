@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..atomic import write_text_atomic
 from ..errors import InputError
 from ..frames import matrices_from_quaternions
 from ..raycast import RayCaster
@@ -214,10 +213,6 @@ def summary_csv(summary: list[dict]) -> str:
     for row in summary:
         writer.writerow([_cell(row.get(c)) for c in SUMMARY_COLUMNS])
     return buffer.getvalue()
-
-
-def write_atomic(path: str, text: str) -> str:
-    return write_text_atomic(path, text)
 
 
 def print_table(summary: list[dict], console=None) -> None:

@@ -40,6 +40,13 @@ WORLD_SOLVER_ITERATIONS = 100
 #: keeps GJK's rounded-shape contact robust (a zero margin loses ray hits) at a tenth of the error.
 COLLISION_MARGIN_M = 1e-4
 
+#: V-HACD settings. At 1e5 voxels the hulls overfill inside corners by > 1 mm (caxif_as1_lbracket: a
+#: 2F-85 finger the planner clears by 5 mm on the exact mesh starts 1.3 mm inside a hull); 1e6 with a low
+#: concavity (PyBullet's own default is 0.0025) follows the mesh closely, at ~10x the (cached, once per
+#: part) decomposition time.
+VHACD_RESOLUTION = 1_000_000
+VHACD_CONCAVITY = 0.0005
+
 #: Height (m) of the tool frame's origin in the world; nothing else is in the world, so any value works.
 ANCHOR_HEIGHT_M = 1.0
 
@@ -68,11 +75,8 @@ class SimOptions:
     cup_tilt_deg: float = 10.0
     grid_mm: float = 0.5
     decomposition: str = "vhacd"
-    #: V-HACD voxels. At 1e5 the hulls overfill inside corners by > 1 mm (caxif_as1_lbracket: a 2F-85
-    #: finger the planner clears by 5 mm on the exact mesh starts 1.3 mm inside a hull); 1e6 with a low
-    #: concavity follows the mesh closely, at ~10x the (cached, once per part) decomposition time.
-    vhacd_resolution: int = 1_000_000
-    vhacd_concavity: float = 0.0005
+    vhacd_resolution: int = VHACD_RESOLUTION
+    vhacd_concavity: float = VHACD_CONCAVITY
     shake_amplitude_mm: float = 10.0
     shake_hz: float = 2.0
 
@@ -160,8 +164,7 @@ def _mesh_key(vertices: np.ndarray, faces: np.ndarray, method: str) -> str:
     return digest.hexdigest()
 
 
-def _vhacd(vertices_m: np.ndarray, faces: np.ndarray, resolution: int = 1_000_000,
-           concavity: float = 0.0005) -> list[np.ndarray]:
+def _vhacd(vertices_m: np.ndarray, faces: np.ndarray, resolution: int, concavity: float) -> list[np.ndarray]:
     import trimesh
 
     with tempfile.TemporaryDirectory(prefix="cadgrasp-vhacd-") as folder:
@@ -205,8 +208,8 @@ def _coacd(vertices_m: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
     return [np.asarray(v, dtype=float) for v, _ in parts if len(v) >= 4]
 
 
-def convex_hulls(mesh, method: str = "vhacd", resolution: int = 1_000_000,
-                 concavity: float = 0.0005) -> tuple[list[np.ndarray], list[str]]:
+def convex_hulls(mesh, method: str = "vhacd", resolution: int = VHACD_RESOLUTION,
+                 concavity: float = VHACD_CONCAVITY) -> tuple[list[np.ndarray], list[str]]:
     """Convex pieces (vertex arrays in m, part frame) of a mesh in mm; cached on disk by mesh, method
     and V-HACD settings."""
     warnings = []
