@@ -17,7 +17,9 @@ from cadgrasp.sampling import SurfaceSamples, sample_surface
 from cadgrasp.selection import select_tools
 from cadgrasp.tools import parse_tool
 
-TEMPLATE = Path(__file__).resolve().parents[1].parent / "shared" / "tool-template-example.json"
+SHARED_TEMPLATE = Path(__file__).resolve().parents[1].parent / "shared" / "tool-template-example.json"
+#: A copy of the shared template as the thesis writes it, so the test runs on a fresh clone too.
+SHIPPED_TEMPLATE = Path(__file__).resolve().parent / "data" / "tool-template-example.json"
 
 
 def pad(w=110.0, h=110.0, dp=20.0, pc=0.5, **extra):
@@ -223,18 +225,39 @@ def test_curved_face_coverage_matches_the_sag(write_part):
     assert np.all(np.abs(peak[:, 0]) < 0.05)
 
 
-def test_template_foam_pad_reads_the_thesis_fields():
-    data = json.loads(TEMPLATE.read_text())
+@pytest.mark.parametrize("template", [SHIPPED_TEMPLATE, SHARED_TEMPLATE], ids=["shipped", "shared"])
+def test_template_foam_pad_reads_the_thesis_fields(template):
+    if not template.exists():
+        pytest.skip(f"{template} absent")
+    data = json.loads(template.read_text())
     entry = next(e for e in data if e["type"] == "sponge")
     tool = parse_tool(entry)
     assert (tool.width_mm, tool.height_mm, tool.thickness_mm) == (110, 110, 30)
     assert tool.penetration_mm == 20 and tool.min_coverage == 0.5
     assert tool.rated_force_n == 54.9 and tool.rated_torque_nm is None and tool.max_payload_kg == 5.6
     assert tool.thesis_specifications()["min_coverage"] == 0.5
-    broken = json.loads(json.dumps(entry))
-    del broken["min_coverage"]
-    with pytest.raises(ValueError, match=r"\$\.min_coverage: required for a foam pad"):
-        parse_tool(broken)
+
+
+def test_template_min_coverage_read_from_either_place_and_refused_twice():
+    entry = next(e for e in json.loads(SHIPPED_TEMPLATE.read_text()) if e["type"] == "sponge")
+    inner = json.loads(json.dumps(entry))
+    inner["specification"]["min_coverage"] = 0.6
+    inner.pop("min_coverage", None)
+    assert parse_tool(inner).min_coverage == 0.6
+    outer = json.loads(json.dumps(inner))
+    outer["min_coverage"] = outer["specification"].pop("min_coverage")
+    assert parse_tool(outer).min_coverage == 0.6
+    same = json.loads(json.dumps(inner))
+    same["min_coverage"] = 0.6
+    assert parse_tool(same).min_coverage == 0.6
+    clash = json.loads(json.dumps(inner))
+    clash["min_coverage"] = 0.5
+    with pytest.raises(ValueError, match=r"\$\.min_coverage: given twice with different values \(0\.5 here, 0\.6"):
+        parse_tool(clash)
+    missing = json.loads(json.dumps(inner))
+    del missing["specification"]["min_coverage"]
+    with pytest.raises(ValueError, match=r"\$\.specification\.min_coverage: required for a foam pad"):
+        parse_tool(missing)
 
 
 def test_coverage_never_overstated_at_the_threshold(write_part):

@@ -76,7 +76,7 @@ class FoamPad(ToolSpec):
                 "height_mm": template.need(entry, f"{dims}.y", what),
                 "thickness_mm": spec["end_effector"]["dimensions"].get("z") or None,
                 "penetration_mm": template.need(entry, "specification.max_distances.max_height_diff", what),
-                "min_coverage": template.need(entry, "min_coverage", what),
+                "min_coverage": template.min_coverage(entry, what),
                 "rated_force_n": load.get("max_force") or None,
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,

@@ -1,4 +1,9 @@
-"""The thesis's tool-file template (one object per tool: name, type, specification, min_coverage)."""
+"""The thesis's tool-file template (one object per tool: name, type, specification).
+
+A foam pad's ``min_coverage`` sits inside ``specification`` in the thesis's own files; an earlier
+version of the template put it at the top level, so both places are read and two different values
+are refused.
+"""
 from __future__ import annotations
 
 from typing import Literal, Union
@@ -44,6 +49,7 @@ class Specification(_Open):
     end_effector: EndEffector
     max_load: MaxLoad = MaxLoad()
     max_distances: MaxDistances = MaxDistances()
+    min_coverage: float | None = Field(default=None, ge=0, le=1)
 
 
 class TemplateTool(_Open):
@@ -54,7 +60,7 @@ class TemplateTool(_Open):
 
 
 class MissingField(ValueError):
-    """A template entry lacks a field its family needs; ``path`` is relative to the entry."""
+    """A template entry lacks a field its family needs, or gives one twice; ``path`` is relative to the entry."""
 
     def __init__(self, path: str, message: str):
         super().__init__(message)
@@ -69,3 +75,16 @@ def need(entry: dict, dotted: str, what: str):
     if value is None or value is False:
         raise MissingField(dotted, f"required for {what}")
     return value
+
+
+def min_coverage(entry: dict, what: str) -> float:
+    """A foam entry's ``min_coverage`` from ``specification`` or the top level; MissingField when
+    neither gives it, or when both give different values."""
+    inner = entry["specification"].get("min_coverage")
+    outer = entry.get("min_coverage")
+    if inner is not None and outer is not None and inner != outer:
+        raise MissingField("min_coverage", f"given twice with different values ({outer} here, "
+                                           f"{inner} in specification.min_coverage); keep one")
+    if inner is None and outer is None:
+        raise MissingField("specification.min_coverage", f"required for {what}")
+    return inner if inner is not None else outer
