@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 
 
@@ -18,4 +19,24 @@ def write_text_atomic(path: str, text: str, suffix: str = "") -> str:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    return path
+
+
+def replace_tree_atomic(source: str, path: str) -> str:
+    """Move the finished folder ``source`` to ``path`` (same file system), replacing what is there.
+    Two renames: a reader finds the old folder, for an instant none, or the new one, never a part
+    of either; a failure puts the old one back."""
+    if not os.path.lexists(path):
+        os.rename(source, path)
+        return path
+    old = tempfile.mkdtemp(prefix=".cadgrasp-old-", dir=os.path.dirname(os.path.abspath(path)))
+    aside = os.path.join(old, "previous")
+    os.rename(path, aside)
+    try:
+        os.rename(source, path)
+    except BaseException:
+        os.rename(aside, path)
+        raise
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
     return path

@@ -215,7 +215,8 @@ def _still_current(output: str, part: str, tools_mtime: float, task: dict) -> di
         wanted = {"density": resolve_density(kwargs.get("density"), kwargs.get("material")),
                   "height_map_resolution": options.resolution_mm, "safety_factor": options.safety_factor,
                   "acceleration": options.acceleration, "clustered": options.cluster,
-                  "margin_cap": options.margin_cap_mm}
+                  "margin_cap": options.margin_cap_mm, "pre_grasp_distance": options.approach_mm,
+                  "retreat_distance": options.retreat_mm}
         found = {"density": meta["density"], **{k: run[k] for k in wanted if k != "density"}}
         if found != wanted:
             return None

@@ -8,7 +8,7 @@ import sys
 from . import __version__
 from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, CadGraspError
 
-SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view"]
+SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export"]
 
 
 def build_parser() -> argparse.ArgumentParser:

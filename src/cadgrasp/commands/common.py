@@ -32,6 +32,10 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--min-margin", type=float, default=0.5,
                        help="mm a grasp must survive sliding in its plane (default 0.5)")
     group.add_argument("--no-cluster", action="store_true", help="export every valid sample, unclustered")
+    group.add_argument("--approach-mm", type=float, default=50.0,
+                       help="pre-grasp pose this far from the TCP along the approach, mm (default 50)")
+    group.add_argument("--retreat-mm", type=float, default=50.0,
+                       help="retreat pose this far from the TCP, mm (default 50)")
 
 
 def part_kwargs(args) -> dict:
@@ -42,4 +46,5 @@ def part_kwargs(args) -> dict:
 def plan_options(args) -> PlanOptions:
     return PlanOptions(resolution_mm=args.resolution, safety_factor=args.safety, acceleration=args.accel,
                        min_margin_mm=args.min_margin,
-                       cluster=not args.no_cluster)
+                       cluster=not args.no_cluster, approach_mm=args.approach_mm,
+                       retreat_mm=args.retreat_mm)

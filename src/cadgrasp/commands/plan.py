@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import sys
 
+from . import export
 from .common import add_plan_options, part_kwargs, plan_options
 
 
@@ -12,6 +13,8 @@ def register(subparsers) -> None:
     parser.add_argument("part", help="STEP file (.step / .stp)")
     parser.add_argument("-o", "--output", help="output JSON (default: PART_grasps.json beside the part)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--export", help="also write these robot formats beside the JSON, comma-separated: "
+                                         "csv, ros2-yaml, ros2-bag (see cadgrasp export)")
     add_plan_options(parser)
     parser.set_defaults(run=run)
 
@@ -30,12 +33,19 @@ def run(args) -> int:
     folder = os.path.dirname(os.path.abspath(output))
     if not os.path.isdir(folder):  # fail before the work, not after it
         raise FileNotFoundError(f"output folder does not exist: {folder}")
+    exports = {}
+    if args.export is not None:
+        exports = {fmt: export.default_output(output, fmt) for fmt in export.parse_formats(args.export)}
+        export.check_outputs(exports, "mcap")
     tools = load_tools(args.tools)
     result, selection, document = plan_document(args.part, tools, spacing=args.spacing,
                                                 options=plan_options(args), **part_kwargs(args))
     write_json(document, output)
+    written = export.write_exports(document, output, exports, args)
     if not args.quiet:
         print_summary(result, output, selection)
+        for path in written:
+            print(f"wrote {path}")
     return 0
 
 

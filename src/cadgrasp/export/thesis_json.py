@@ -18,6 +18,7 @@ import numpy as np
 from .. import __version__
 from ..atomic import write_text_atomic
 from ..physics import NM_TO_GMM, required_force_n
+from . import robot
 
 SCHEMA_VERSION = "1.0"
 
@@ -34,7 +35,7 @@ def _number(value):
     return value if math.isfinite(value) else None
 
 
-def _point(grasp_set, k: int, rank: int) -> dict:
+def _point(grasp_set, k: int, rank: int, targets: robot.RobotTargets) -> dict:
     point = {
         "position": _xyz(grasp_set.positions[k]),
         "quaternion": dict(zip("xyzw", map(float, grasp_set.quaternions[k]))),
@@ -48,6 +49,7 @@ def _point(grasp_set, k: int, rank: int) -> dict:
     for name, values in sorted(grasp_set.extras.items()):
         value = values[k]
         point[name] = _xyz(value) if np.ndim(value) == 1 and len(value) == 3 else _number(value)
+    point.update(robot.point_fields(targets, k))
     return point
 
 
@@ -56,6 +58,7 @@ def to_document(result, selection: dict | None = None) -> dict:
     point_sets = {}
     for i, grasp_set in enumerate(result.grasp_sets):
         tool = grasp_set.tool
+        targets = robot.grasp_set_targets(grasp_set, options.approach_mm, options.retreat_mm)
         point_sets[f"tool_{i}"] = {
             "tool_name": tool.name,
             "family": tool.family,
@@ -64,7 +67,7 @@ def to_document(result, selection: dict | None = None) -> dict:
             "n_samples": int(grasp_set.n_samples),
             "n_points": len(grasp_set),
             "rejected": dict(sorted(grasp_set.rejected.items())),
-            "points": {f"point_{j}": _point(grasp_set, j, j) for j in range(len(grasp_set))},
+            "points": {f"point_{j}": _point(grasp_set, j, j, targets) for j in range(len(grasp_set))},
         }
     document = {
         "schema_version": SCHEMA_VERSION,
@@ -105,6 +108,8 @@ def to_document(result, selection: dict | None = None) -> dict:
                 "required_force": required_force_n(part.mass, options.acceleration, options.safety_factor),
                 "margin_cap": options.margin_cap_mm,
                 "clustered": options.cluster,
+                "pre_grasp_distance": options.approach_mm,
+                "retreat_distance": options.retreat_mm,
                 "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
             },
         },

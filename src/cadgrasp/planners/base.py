@@ -22,6 +22,7 @@ class PlanOptions:
     safety_factor: holding force must reach S x m (g + a).
     acceleration: vertical acceleration a of the lift, m/s^2.
     normal_angle_deg / position_eps_mm: the two DBSCAN radii (position default: 1.5 x sample spacing).
+    approach_mm / retreat_mm: how far the exported pre-grasp and retreat poses lie from the TCP.
     """
 
     resolution_mm: float = 1.0
@@ -32,6 +33,8 @@ class PlanOptions:
     normal_angle_deg: float = 10.0
     position_eps_mm: float | None = None
     cluster: bool = True
+    approach_mm: float = 50.0
+    retreat_mm: float = 50.0
 
     def validate(self) -> "PlanOptions":
         for name in ("resolution_mm", "margin_cap_mm", "safety_factor", "normal_angle_deg"):
@@ -42,6 +45,10 @@ class PlanOptions:
             raise ValueError(f"min_margin_mm must be in [0, margin_cap_mm), got {self.min_margin_mm}")
         if not np.isfinite(self.acceleration) or self.acceleration < 0:
             raise ValueError(f"acceleration must be >= 0 m/s^2, got {self.acceleration}")
+        for name in ("approach_mm", "retreat_mm"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or not 0 <= value <= 10000:
+                raise ValueError(f"{name} must be in 0..10000 mm, got {value}")
         if self.safety_factor < 1:
             raise ValueError(f"safety_factor must be >= 1, got {self.safety_factor}")
         return self

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from ..physics import NM_TO_GMM
@@ -33,6 +34,8 @@ from .template import need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in the README.
 DEFAULT_FRICTION = 0.5
+#: Each finger stands this far off its contact before the jaws close, so it clears the surface.
+PRE_GRASP_CLEARANCE_MM = 5.0
 #: Finger thickness when a template does not give ``dimensions.x``: a typical aluminium finger.
 DEFAULT_FINGER_THICKNESS_MM = 10.0
 
@@ -88,6 +91,15 @@ class ParallelGripper(ToolSpec):
 
     def footprint_radius_mm(self) -> float:
         return self.finger_width_mm / 2.0
+
+    def openings_mm(self, jaw_width_mm):
+        """Open by ``PRE_GRASP_CLEARANCE_MM`` per finger beyond the jaw width (at most the stroke)
+        before closing on the jaw width."""
+        jaw = np.asarray(jaw_width_mm, dtype=float)
+        return np.minimum(jaw + 2.0 * PRE_GRASP_CLEARANCE_MM, self.max_opening_mm), jaw
+
+    def max_contact_force_n(self) -> float:
+        return self.grip_force_n
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "gripper", "max_width": self.max_opening_mm,

@@ -59,6 +59,10 @@ class FoamPad(ToolSpec):
     def footprint_radius_mm(self) -> float:
         return 0.5 * math.hypot(self.width_mm, self.height_mm)
 
+    def tcp_press_mm(self) -> float:
+        """The foam seals when compressed by ``penetration_mm`` (the planner's coverage depth)."""
+        return self.penetration_mm
+
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "sponge", "max_width": self.width_mm, "max_height": self.height_mm,
                 "max_penetration": self.penetration_mm, "min_coverage": self.min_coverage,

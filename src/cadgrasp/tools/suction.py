@@ -31,6 +31,10 @@ class SuctionCup(ToolSpec):
     def footprint_radius_mm(self) -> float:
         return self.radius_mm
 
+    def tcp_press_mm(self) -> float:
+        """The lip is compressed by ``penetration_mm`` when the cup seals."""
+        return self.penetration_mm
+
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "suction", "max_width": self.diameter_mm,
                 "max_penetration": self.penetration_mm,
