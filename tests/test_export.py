@@ -275,7 +275,7 @@ def _box_poses(document):
     on_side[2, 3] = 50.0
     reach_flat = {k: [p for p, v in s["points"].items() if v["normal"]["z"] > 0.999]
                   for k, s in document["point_sets"].items()}
-    reach_side = {k: [p for p, v in s["points"].items() if v["normal"]["x"] > 0.999]
+    reach_side = {k: [p for p, v in s["points"].items() if v["normal"]["x"] > 0.999][::-1]  # not rank order
                   for k, s in document["point_sets"].items()}
     return [{"id": 0, "probability": 0.6, "up": [0, 0, 1], "transform": flat.tolist(), "reachable": reach_flat},
             {"id": 1, "probability": 0.4, "up": [1, 0, 0], "transform": on_side.tolist(), "reachable": reach_side}]
@@ -312,8 +312,10 @@ def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_pos
     result = run("export", path, "-f", "ros2-yaml", "--pose", "1", "--world", "-o", out)
     assert result.returncode == 0, result.stderr
     grasps = yaml.safe_load(out.read_text())
-    # only the grasps reachable in pose 1: those on the +X face, now on top at world z = 100 mm
+    # only the grasps reachable in pose 1, in the pose's order: those on the +X face, now on top at world z = 100 mm
     assert grasps and all(g["grasp_pose"]["header"]["frame_id"] == "world" for g in grasps)
+    pose = document["poses"][1]
+    assert [g["id"] for g in grasps] == [f"{k}.{p}" for k in sorted(pose["reachable"]) for p in pose["reachable"][k]]
     for g in grasps:
         key, point_key = g["id"].split(".")
         point = document["point_sets"][key]["points"][point_key]
@@ -420,3 +422,16 @@ def test_the_frames_figure_script_draws_from_the_code(tmp_path):
     script = Path(__file__).resolve().parents[1] / "docs" / "figures" / "robot_frames.py"
     out = runpy.run_path(str(script))["main"](str(tmp_path / "frames.png"))
     assert os.path.getsize(out) > 10_000
+
+
+def test_schema_has_no_key_twice():
+    """json.load keeps the last of two equal keys silently: a merge that defines a $defs entry twice
+    would drop one definition without a word."""
+    from importlib import resources
+
+    def unique(pairs):
+        keys = [k for k, _ in pairs]
+        assert len(keys) == len(set(keys)), sorted(k for k in keys if keys.count(k) > 1)
+        return dict(pairs)
+
+    json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(), object_pairs_hook=unique)

@@ -44,6 +44,7 @@ class ToolPicks:
     jaw_width_mm: np.ndarray
     pre_grasp_opening_mm: np.ndarray
     reachable: np.ndarray | None  # (n,) bool when a pose is chosen
+    pose_order: np.ndarray | None = None  # indices of the reachable grasps, best first in the pose
 
     def __len__(self) -> int:
         return len(self.points)
@@ -66,7 +67,11 @@ class ToolPicks:
                    "jaw_width_mm", "pre_grasp_opening_mm")}
         return replace(self, points=[self.points[i] for i in index], **arrays,
                        flange=None if self.flange is None else self.flange[index],
-                       reachable=None if self.reachable is None else self.reachable[index])
+                       reachable=None if self.reachable is None else self.reachable[index], pose_order=None)
+
+    def reachable_only(self) -> "ToolPicks":
+        """The grasps reachable in the chosen pose, in the pose's order (best first there)."""
+        return self.take(self.pose_order)
 
 
 @dataclass
@@ -174,9 +179,12 @@ def _in_pose(picks: ToolPicks, pose: dict) -> ToolPicks:
     the grasps the pose lists as reachable."""
     distance = np.linalg.norm(picks.retreat - picks.tcp, axis=1)
     retreat = retreat_positions(picks.tcp, picks.tool_z, distance, _pose_up(pose))
-    reachable_keys = set((pose.get("reachable") or {}).get(picks.key, []))
-    reachable = np.array([p in reachable_keys for p in picks.points], dtype=bool)
-    return replace(picks, retreat=retreat, reachable=reachable)
+    index = {p: i for i, p in enumerate(picks.points)}
+    order = np.array([index[p] for p in (pose.get("reachable") or {}).get(picks.key, []) if p in index],
+                     dtype=np.int64)
+    reachable = np.zeros(len(picks), dtype=bool)
+    reachable[order] = True
+    return replace(picks, retreat=retreat, reachable=reachable, pose_order=order)
 
 
 def _to_world(picks: ToolPicks, transform: np.ndarray) -> ToolPicks:

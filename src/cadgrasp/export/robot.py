@@ -88,12 +88,12 @@ def retreat_positions(tcp: np.ndarray, tool_z: np.ndarray, distance_mm, up: np.n
     return tcp + distance * (up / np.linalg.norm(up))
 
 
-def _xyz(v) -> dict:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+def _floats(values, names: str) -> dict:
+    return {k: float(v) + 0.0 for k, v in zip(names, values)}  # + 0.0: no -0.0 in the file
 
 
 def _pose(position, quaternion) -> dict:
-    return {"position": _xyz(position), "quaternion": dict(zip("xyzw", map(float, quaternion)))}
+    return {"position": _floats(position, "xyz"), "quaternion": _floats(quaternion, "xyzw")}
 
 
 def point_fields(targets: RobotTargets, k: int) -> dict:

@@ -144,10 +144,11 @@ class _Builder:
 
 
 def _ros_tools(picks: Picks) -> list[ToolPicks]:
-    """With a resting pose, only the grasps reachable in it: a robot must not be sent to the others."""
+    """With a resting pose, only the grasps reachable in it (best first in that pose): a robot must
+    not be sent to the others."""
     if picks.pose is None:
         return picks.tools
-    return [t.take(np.flatnonzero(t.reachable)) for t in picks.tools]
+    return [t.reachable_only() for t in picks.tools]
 
 
 def grasp_messages(picks: Picks) -> list:

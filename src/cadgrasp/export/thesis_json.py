@@ -96,6 +96,9 @@ def to_document(result, selection: dict | None = None) -> dict:
                 "quaternion": "(x, y, z, w), rotates the tool frame into the part frame; tool +Z is the "
                               "normal, so a grasp on a face whose outward normal is +Z has the identity "
                               "(suction) or a rotation about Z only.",
+                "tcp": "Robot TCP target {position, quaternion}: tool +Z along the approach into the part (the "
+                       "opposite of normal), pressed in by the tool's press depth; pre_grasp and retreat "
+                       "share its orientation (README 'Robot targets').",
                 "max_torque": "Peel torque m * (g + a) * lever at this grasp during the lift, g*mm (gram-force times mm).",
                 "score": "0..1, higher is better; see score_parts and the README.",
             },
