@@ -1,5 +1,6 @@
 """Every third-party part of ../shared/cad, planned with the catalogue's cups, each grasp re-checked
-by an independent ray test (trimesh's own ray API, not the planner's height maps)."""
+by an independent ray test (trimesh's own ray API, not the planner's height maps), and each grasp
+reachable in a resting pose re-checked from the pose transform and the cup's dimensions."""
 import numpy as np
 import pytest
 from trimesh.ray.ray_pyembree import RayMeshIntersector
@@ -48,3 +49,28 @@ def test_real_part(path):
             lever = np.linalg.norm(np.cross(part.centre_of_mass - position, normal))
             assert torque == pytest.approx(part.mass / 1000 * (9.80665 + 5.0) * lever / 1000, rel=1e-9, abs=1e-12)
             assert torque <= tool.rated_torque_nm + 1e-12
+
+    check_poses(part, result)
+
+
+def check_poses(part, result):
+    """Poses sorted, distinct and resting on z = 0; every reachable cup grasp within the tilt and its
+    cup (a dense ring at the lip and at the body's end) at least 1 mm above the support."""
+    probabilities = [entry.pose.probability for entry in result.poses]
+    assert 1 <= len(probabilities) <= 12 and min(probabilities) >= 0.01 and sum(probabilities) <= 1 + 1e-9
+    assert np.all(np.diff(probabilities) <= 1e-9)
+    ring = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    for i, entry in enumerate(result.poses):
+        pose = entry.pose
+        world = part.mesh.vertices @ pose.transform[:3, :3].T + pose.transform[:3, 3]
+        assert world[:, 2].min() == pytest.approx(0.0, abs=1e-6)
+        assert all(pose.up @ other.pose.up < np.cos(np.radians(1.0)) for other in result.poses[i + 1:])
+        for grasp_set, order in zip(result.grasp_sets, entry.order):
+            tool = grasp_set.tool
+            for k in order:
+                normal = pose.transform[:3, :3] @ grasp_set.approach[k]
+                assert normal[2] >= np.cos(np.radians(60.0)) - 1e-9
+                lip = pose.transform[:3, :3] @ grasp_set.positions[k] + pose.transform[:3, 3]
+                sideways = tool.radius_mm * np.sqrt(max(0.0, 1.0 - normal[2] ** 2))
+                lowest = min(lip[2], lip[2] + tool.body_length_mm * normal[2]) - sideways
+                assert lowest >= 1.0 - 1e-6, (tool.name, k, lowest)

@@ -43,11 +43,13 @@ def plan_document(part_path, tools, spacing: float | None = None, options=None, 
     """
     from .export import to_document
     from .pipeline import plan
+    from .reach import select_in_pose
     from .selection import select_tools
 
     result = plan(part_path, tools, spacing=spacing, options=options, **part_kwargs)
     selection = select_tools(result)
-    return result, selection, to_document(result, selection=selection)
+    pose_selections = [select_in_pose(result, selection, entry) for entry in result.poses or []]
+    return result, selection, to_document(result, selection=selection, pose_selections=pose_selections)
 
 
 def _one_line(error: BaseException) -> str:

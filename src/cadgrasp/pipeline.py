@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cluster, rank
+from . import cluster, rank, reach
 from .grasps import GraspSet
 from .part import Part, load_part
 from .planners import PLANNERS, VERIFIERS
@@ -26,6 +26,7 @@ class PlanResult:
     grasp_sets: list[GraspSet]   # one per tool, in the order the tools were given
     options: PlanOptions
     timings: dict = field(default_factory=dict)  # seconds per stage
+    poses: list[reach.PoseReach] | None = None   # resting poses with their reachable grasps; None: not asked
 
 
 def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
@@ -64,7 +65,14 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
                 grasp_set = cluster.thin_by_distance(grasp_set, max(eps, 2.0 * tool.footprint_radius_mm()))
         final.append(rank.rank(grasp_set))
     timings["cluster_rank"] = time.perf_counter() - t0
-    return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings)
+
+    poses = None
+    if options.poses != "none":
+        t0 = time.perf_counter()
+        poses = reach.reach(part, final, options)
+        timings["poses"] = time.perf_counter() - t0
+    return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings,
+                      poses=poses)
 
 
 def _verified(ctx, grasps: GraspSet, verify, options: PlanOptions, eps: float) -> GraspSet:

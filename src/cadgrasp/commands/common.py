@@ -36,6 +36,27 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                        help="pre-grasp pose this far from the TCP along the approach, mm (default 50)")
     group.add_argument("--retreat-mm", type=float, default=50.0,
                        help="retreat pose this far from the TCP, mm (default 50)")
+    group = parser.add_argument_group("resting poses (the part lies on a table, picked from above)")
+    group.add_argument("--poses", choices=("stable", "none"), default="stable",
+                       help="stable: the part's stable resting poses and the grasps reachable in each "
+                            "(default); none: no poses section")
+    group.add_argument("--up", metavar="X,Y,Z",
+                       help="one pose instead: the part as modelled with this part-frame axis up "
+                            "(a fixture or a known orientation)")
+    group.add_argument("--max-tilt", type=float, default=60.0,
+                       help="deg a reachable grasp's approach may tilt from up (default 60)")
+
+
+def _axis(text: str | None) -> tuple | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise ValueError(f"--up expects three numbers X,Y,Z, got {text!r}")
+    return values
 
 
 def part_kwargs(args) -> dict:
@@ -47,4 +68,5 @@ def plan_options(args) -> PlanOptions:
     return PlanOptions(resolution_mm=args.resolution, safety_factor=args.safety, acceleration=args.accel,
                        min_margin_mm=args.min_margin,
                        cluster=not args.no_cluster, approach_mm=args.approach_mm,
-                       retreat_mm=args.retreat_mm)
+                       retreat_mm=args.retreat_mm, poses=args.poses, up=_axis(args.up),
+                       max_tilt_deg=args.max_tilt).validate()

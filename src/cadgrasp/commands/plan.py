@@ -43,13 +43,13 @@ def run(args) -> int:
     write_json(document, output)
     written = export.write_exports(document, output, exports, args)
     if not args.quiet:
-        print_summary(result, output, selection)
+        print_summary(result, output, selection, document)
         for path in written:
             print(f"wrote {path}")
     return 0
 
 
-def print_summary(result, output: str, selection: dict | None = None) -> None:
+def print_summary(result, output: str, selection: dict | None = None, document: dict | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -68,6 +68,8 @@ def print_summary(result, output: str, selection: dict | None = None) -> None:
     console.print(table)
     if selection is not None:
         print_selection(console, selection)
+    if document is not None and document.get("poses") is not None:
+        print_poses(console, document)
     timing = ", ".join(f"{k} {v:.2f} s" for k, v in result.timings.items())
     console.print(f"wrote {output} ({timing})")
 
@@ -92,3 +94,46 @@ def print_selection(console, selection: dict) -> None:
                       _cell(row["best_margin_mm"], ".1f"), verdict)
     console.print(table)
     console.print(selection["summary"])
+
+
+#: Poses the summary describes (the file lists them all).
+SHOWN_POSES = 3
+
+
+def _axis_name(up) -> str:
+    """``+Z`` for a part axis, else the rounded vector."""
+    for i, name in enumerate("XYZ"):
+        if abs(abs(up[i]) - 1.0) < 1e-6:
+            return ("+" if up[i] > 0 else "-") + name
+    return "(" + ", ".join(f"{c:.2f}" for c in up) + ")"
+
+
+def print_poses(console, document: dict) -> None:
+    """For the most probable poses: the best tool and grasp as the part lies; then the tools that
+    qualify in some poses only."""
+    poses = document["poses"]
+    if not poses:
+        console.print("resting poses: none")
+        return
+    console.print(f"as it lies ({len(poses)} resting poses; picked from above):")
+    for pose in poses[:SHOWN_POSES]:
+        chance = "given" if pose["probability"] is None else f"{pose['probability']:.0%}"
+        selection = pose["tool_selection"]
+        head = f"  pose {pose['id']} ({chance}, part {_axis_name(pose['up'])} up): "
+        if selection["recommended"] is None:
+            console.print(head + "no tool can pick it from above")
+            continue
+        row = next(r for r in selection["tools"] if r["rank"] == 1)
+        key = f"tool_{row['tool_index']}"
+        point = document["point_sets"][key]["points"][f"point_{row['best_grasp']}"]
+        p = point["position"]
+        console.print(head + f"{row['tool']}, point_{row['best_grasp']} at ({p['x']:.1f}, {p['y']:.1f}, "
+                             f"{p['z']:.1f}) mm, score {point['score']:.3f}; "
+                             f"{len(pose['reachable'][key])} reachable grasps")
+    overall = [r["tool"] for r in document.get("tool_selection", {}).get("tools", []) if r["rank"] is not None]
+    for tool in overall:
+        ids = [pose["id"] for pose in poses
+               if any(r["tool"] == tool and r["rank"] is not None for r in pose["tool_selection"]["tools"])]
+        if len(ids) < len(poses):
+            where = "in no pose" if not ids else "in pose " + ", ".join(map(str, ids))
+            console.print(f"  {tool} qualifies only {where} of {len(poses)}")

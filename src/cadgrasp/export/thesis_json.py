@@ -53,7 +53,22 @@ def _point(grasp_set, k: int, rank: int, targets: robot.RobotTargets) -> dict:
     return point
 
 
-def to_document(result, selection: dict | None = None) -> dict:
+def _pose(entry, index: int, selection: dict | None) -> dict:
+    pose = entry.pose
+    out = {
+        "id": index,
+        "probability": None if pose.probability is None else float(pose.probability),
+        "up": [float(c) for c in pose.up],
+        "transform": [[float(c) for c in row] for row in pose.transform],
+        "support_face_ids": [int(f) for f in pose.support_face_ids],
+        "reachable": {f"tool_{i}": [f"point_{int(j)}" for j in order] for i, order in enumerate(entry.order)},
+    }
+    if selection is not None:
+        out["tool_selection"] = selection
+    return out
+
+
+def to_document(result, selection: dict | None = None, pose_selections: list | None = None) -> dict:
     part, options = result.part, result.options
     point_sets = {}
     for i, grasp_set in enumerate(result.grasp_sets):
@@ -113,6 +128,8 @@ def to_document(result, selection: dict | None = None) -> dict:
                 "clustered": options.cluster,
                 "pre_grasp_distance": options.approach_mm,
                 "retreat_distance": options.retreat_mm,
+                "poses": "up" if options.up is not None else options.poses,
+                "max_tilt": options.max_tilt_deg,
                 "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
             },
         },
@@ -120,6 +137,9 @@ def to_document(result, selection: dict | None = None) -> dict:
     }
     if selection is not None:
         document["tool_selection"] = selection
+    if result.poses is not None:
+        document["poses"] = [_pose(entry, i, pose_selections[i] if pose_selections else None)
+                             for i, entry in enumerate(result.poses)]
     return document
 
 

@@ -23,6 +23,9 @@ class PlanOptions:
     acceleration: vertical acceleration a of the lift, m/s^2.
     normal_angle_deg / position_eps_mm: the two DBSCAN radii (position default: 1.5 x sample spacing).
     approach_mm / retreat_mm: how far the exported pre-grasp and retreat poses lie from the TCP.
+    poses: "stable" (the part's stable resting poses, ``poses.stable_poses``) or "none".
+    up: (3,) part-frame axis pointing up, for one given pose instead of the stable ones.
+    max_tilt_deg: a grasp is reachable in a pose when its approach is within this of world up.
     """
 
     resolution_mm: float = 1.0
@@ -35,6 +38,9 @@ class PlanOptions:
     cluster: bool = True
     approach_mm: float = 50.0
     retreat_mm: float = 50.0
+    poses: str = "stable"
+    up: tuple | None = None
+    max_tilt_deg: float = 60.0
 
     def validate(self) -> "PlanOptions":
         for name in ("resolution_mm", "margin_cap_mm", "safety_factor", "normal_angle_deg"):
@@ -51,6 +57,16 @@ class PlanOptions:
                 raise ValueError(f"{name} must be in 0..10000 mm, got {value}")
         if self.safety_factor < 1:
             raise ValueError(f"safety_factor must be >= 1, got {self.safety_factor}")
+        if self.poses not in ("stable", "none"):
+            raise ValueError(f"poses must be 'stable' or 'none', got {self.poses!r}")
+        if self.up is not None:
+            up = np.asarray(self.up, dtype=float)
+            if self.poses == "none":
+                raise ValueError("give up or poses='none', not both")
+            if up.shape != (3,) or not np.isfinite(up).all() or not up.any():
+                raise ValueError(f"up must be three finite numbers, not all zero, got {self.up}")
+        if not np.isfinite(self.max_tilt_deg) or not 0 <= self.max_tilt_deg <= 180:
+            raise ValueError(f"max_tilt_deg must be in 0..180 deg, got {self.max_tilt_deg}")
         return self
 
 

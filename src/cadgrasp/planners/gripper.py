@@ -23,7 +23,7 @@ Steps (all vectorised, rays through Embree):
    a grasp "from above" is always tried. The gripper is fingers plus palm (geometry in
    ``tools.gripper``), each swept from beyond the part's bounding sphere along -Z: a grid of rays
    over each cross-section must not meet the part above the fingertip (finger columns, which also
-   cover the finger opened ``PREGRASP_CLEARANCE_MM`` wider than the jaw width before closing) or
+   cover the finger opened ``PRE_GRASP_CLEARANCE_MM`` wider than the jaw width before closing) or
    above the palm face (palm columns). A thin finger can therefore enter a bore from an open end,
    and a finger that does not fit is rejected wherever it would meet the bore wall.
 3. Quality. Pad overlap: share of a grid over each pad rectangle (finger width x pad length, in
@@ -46,13 +46,11 @@ import numpy as np
 
 from ..frames import matrices_from_axes, quaternions_from_matrices
 from ..grasps import GraspSet
-from ..tools.gripper import ParallelGripper
+from ..tools.gripper import PRE_GRASP_CLEARANCE_MM, ParallelGripper
 from . import vacuum
 from .base import PlanContext
 
 APPROACH_STEP_DEG = 30.0
-#: Each finger starts this much (mm) wider than its contact before closing, when the stroke allows.
-PREGRASP_CLEARANCE_MM = 5.0
 #: Finger columns start this far (mm) outside the contact plane: more than the mesh's chord height,
 #: so the contact's own surface does not count as a collision.
 _PLANE_GAP_MM = 0.5
@@ -114,8 +112,8 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
 
 def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
     """Tool-local (x, y) ray points over both fingers' cross-sections, (K, C, 2)."""
-    clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PREGRASP_CLEARANCE_MM)
-    frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PREGRASP_CLEARANCE_MM))
+    clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PRE_GRASP_CLEARANCE_MM)
+    frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PRE_GRASP_CLEARANCE_MM))
     ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
     reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
     offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)

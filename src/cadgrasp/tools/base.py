@@ -4,8 +4,12 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-
 from pydantic import BaseModel, ConfigDict, Field
+
+from ..frames import matrices_from_quaternions
+
+#: Length of a vacuum tool's body behind its contact (cup or pad, fitting, tube), mm, when not given.
+DEFAULT_BODY_LENGTH_MM = 100.0
 
 
 class ToolSpec(BaseModel):
@@ -42,3 +46,28 @@ class ToolSpec(BaseModel):
         """The force the tool presses on the part while grasping, N; 0 = not limited by cadgrasp
         (MoveIt's ``max_contact_force`` reads <= 0 as disabled)."""
         return 0.0
+
+    def swept_points(self, grasps) -> np.ndarray:
+        """(K, m, 3) float, mm, part frame: for each grasp of ``grasps`` (a GraspSet of this tool),
+        points whose convex hull holds everything of the tool that moves onto the part along the
+        approach (the lowest of them is the tool's lowest point in any orientation)."""
+        raise NotImplementedError
+
+    def contact_points(self, grasps) -> np.ndarray:
+        """(K, c, 3) float, mm, part frame: where the tool touches the part (default: the position)."""
+        return np.asarray(grasps.positions, dtype=float)[:, None, :]
+
+
+def in_part_frame(grasps, local: np.ndarray) -> np.ndarray:
+    """Tool-frame points ``local`` ((m, 3) shared or (K, m, 3) per grasp, mm) -> (K, m, 3) part frame."""
+    rotations = matrices_from_quaternions(grasps.quaternions)                 # (K, 3, 3)
+    local = np.broadcast_to(local, (len(rotations),) + np.shape(local)[-2:])
+    return np.einsum("kij,kmj->kmi", rotations, local) + np.asarray(grasps.positions)[:, None, :]
+
+
+def prism_corners(outline_xy: np.ndarray, z_low: float, z_high: float) -> np.ndarray:
+    """(2 n, 3) corners of a prism along tool +Z over the outline (n, 2), mm."""
+    outline_xy = np.asarray(outline_xy, dtype=float)
+    n = len(outline_xy)
+    return np.vstack([np.column_stack([outline_xy, np.full(n, z_low)]),
+                      np.column_stack([outline_xy, np.full(n, z_high)])])

@@ -13,7 +13,9 @@ Geometry, in the tool frame the planner exports (origin at the midpoint between 
   behind it;
 * the palm spans ``max_opening_mm + 2 * finger_thickness_mm`` along X and ``finger_width_mm`` along Y
   whatever the jaw width (the fingers slide along it), and everything behind it (flange, robot) is
-  treated as a prism of the same cross-section.
+  treated as a prism of the same cross-section, ``body_length_mm`` long;
+* before closing, the fingers stand ``PRE_GRASP_CLEARANCE_MM`` outside each contact (jaw width
+  + 2 x that, at most the stroke).
 
 Thesis template mapping (``type: "gripper"``): ``max_distances.min_stroke`` / ``max_stroke`` ->
 min / max opening, ``end_effector.dimensions.y`` -> finger width, ``.z`` -> finger depth (the
@@ -29,7 +31,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ..physics import NM_TO_GMM
-from .base import ToolSpec
+from .base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
 from .template import need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in the README.
@@ -63,6 +65,8 @@ class ParallelGripper(ToolSpec):
     pad_tolerance_mm: float = Field(default=1.0, gt=0, le=20,
                                     description="surface within this of the pad plane counts as touching, mm")
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
+    body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
+                                  description="palm and body behind the fingers along the approach, mm")
 
     @model_validator(mode="after")
     def _check(self):
@@ -100,6 +104,26 @@ class ParallelGripper(ToolSpec):
 
     def max_contact_force_n(self) -> float:
         return self.grip_force_n
+    def swept_points(self, grasps) -> np.ndarray:
+        """Corners of both fingers at the pre-grasp opening (fingertip to palm) and of the palm and
+        body behind them (module docstring geometry)."""
+        half = self.openings_mm(grasps.extras["jaw_width"])[0] / 2.0              # (K,)
+        t, w = self.finger_thickness_mm, self.finger_width_mm / 2.0
+        tip, palm = -self.tip_past_contact_mm, self.palm_behind_contact_mm
+        unit = prism_corners([(0.0, -w), (1.0, -w), (1.0, w), (0.0, w)], tip, palm)  # x in 0..1: scaled below
+        fingers = []
+        for inner, sign in ((half, 1.0), (half, -1.0)):
+            corners = np.broadcast_to(unit, (len(half),) + unit.shape).copy()
+            corners[:, :, 0] = sign * (inner[:, None] + t * unit[None, :, 0])
+            fingers.append(corners)
+        span = self.max_opening_mm / 2.0 + t
+        body = prism_corners([(-span, -w), (span, -w), (span, w), (-span, w)], palm, palm + self.body_length_mm)
+        body = np.broadcast_to(body, (len(half),) + body.shape)
+        return in_part_frame(grasps, np.concatenate(fingers + [body], axis=1))
+
+    def contact_points(self, grasps) -> np.ndarray:
+        """Both finger contacts."""
+        return np.stack([grasps.extras["contact_a"], grasps.extras["contact_b"]], axis=1)
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "gripper", "max_width": self.max_opening_mm,

@@ -9,7 +9,7 @@ from pydantic import Field, model_validator
 
 from ..physics import NM_TO_GMM
 from . import template
-from .base import ToolSpec
+from .base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
 
 
 class FoamPad(ToolSpec):
@@ -36,6 +36,8 @@ class FoamPad(ToolSpec):
     max_payload_kg: float | None = Field(default=None, gt=0)
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
     rotation_step_deg: float = Field(default=15.0, gt=0, le=90)
+    body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
+                                  description="pad and body behind the foam face along the approach, mm")
 
     @model_validator(mode="after")
     def _penetration_fits_pad(self):
@@ -63,6 +65,12 @@ class FoamPad(ToolSpec):
         """The foam seals when compressed by ``penetration_mm`` (the planner's coverage depth)."""
         return self.penetration_mm
 
+    def swept_points(self, grasps) -> np.ndarray:
+        """A box of the pad's outline from the foam face (at the contact) back ``body_length_mm``."""
+        w, h = self.width_mm / 2.0, self.height_mm / 2.0
+        outline = np.array([(-w, -h), (w, -h), (w, h), (-w, h)])
+        return in_part_frame(grasps, prism_corners(outline, 0.0, self.body_length_mm))
+
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "sponge", "max_width": self.width_mm, "max_height": self.height_mm,
                 "max_penetration": self.penetration_mm, "min_coverage": self.min_coverage,
@@ -84,4 +92,5 @@ class FoamPad(ToolSpec):
                 "rated_force_n": load.get("max_force") or None,
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,
-                "reach_mm": dist.get("max_reach") or None}
+                "reach_mm": dist.get("max_reach") or None,
+                **template.body_length(spec)}

@@ -3,11 +3,16 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from pydantic import Field
 
 from ..physics import NM_TO_GMM
-from .base import ToolSpec
-from .template import need
+from .base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from .template import body_length, need
+
+#: Sides of the polygon drawn around the cup's circle for its swept volume (it circumscribes the
+#: circle, so the volume is never underestimated; 16 sides overshoot the radius by 2 %).
+_OUTLINE_SIDES = 16
 
 
 class SuctionCup(ToolSpec):
@@ -23,6 +28,8 @@ class SuctionCup(ToolSpec):
                                      description="vacuum below ambient, kPa; gives force when not rated")
     max_payload_kg: float | None = Field(default=None, gt=0)
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
+    body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
+                                  description="cup and body behind the lip along the approach, mm")
 
     @property
     def radius_mm(self) -> float:
@@ -34,6 +41,13 @@ class SuctionCup(ToolSpec):
     def tcp_press_mm(self) -> float:
         """The lip is compressed by ``penetration_mm`` when the cup seals."""
         return self.penetration_mm
+
+    def swept_points(self, grasps) -> np.ndarray:
+        """A cylinder of the cup's diameter from the lip (at the contact) back ``body_length_mm``."""
+        angles = 2.0 * np.pi * np.arange(_OUTLINE_SIDES) / _OUTLINE_SIDES
+        radius = self.radius_mm / np.cos(np.pi / _OUTLINE_SIDES)
+        outline = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        return in_part_frame(grasps, prism_corners(outline, 0.0, self.body_length_mm))
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "suction", "max_width": self.diameter_mm,
@@ -51,4 +65,6 @@ class SuctionCup(ToolSpec):
                 "rated_force_n": load.get("max_force") or None,
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,
-                "reach_mm": dist.get("max_reach") or None}
+                "reach_mm": dist.get("max_reach") or None,
+                **body_length(spec)}
+

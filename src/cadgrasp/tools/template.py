@@ -88,3 +88,9 @@ def min_coverage(entry: dict, what: str) -> float:
     if inner is None and outer is None:
         raise MissingField("specification.min_coverage", f"required for {what}")
     return inner if inner is not None else outer
+
+
+def body_length(spec: dict) -> dict:
+    """``{"body_length_mm": end_effector.dimensions.z}`` for a vacuum tool when the template gives it."""
+    z = spec["end_effector"]["dimensions"].get("z")
+    return {"body_length_mm": z} if z else {}
