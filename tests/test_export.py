@@ -38,8 +38,9 @@ def planned(tmp_path_factory):
     tools = folder / "tools.json"
     tools.write_text(json.dumps([CUP, FOAM, GRIPPER]))
     grasps = folder / "box_grasps.json"
+    # Resting poses are written by hand below (_box_poses), so the planned file has none of its own.
     result = run("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "5", "--quiet",
-                 "--export", "csv,ros2-yaml,ros2-bag")
+                 "--poses", "none", "--export", "csv,ros2-yaml,ros2-bag")
     assert result.returncode == 0, result.stderr
     document = json.loads(grasps.read_text())
     return folder, grasps, document
@@ -277,8 +278,10 @@ def _box_poses(document):
                   for k, s in document["point_sets"].items()}
     reach_side = {k: [p for p, v in s["points"].items() if v["normal"]["x"] > 0.999][::-1]  # not rank order
                   for k, s in document["point_sets"].items()}
-    return [{"id": 0, "probability": 0.6, "up": [0, 0, 1], "transform": flat.tolist(), "reachable": reach_flat},
-            {"id": 1, "probability": 0.4, "up": [1, 0, 0], "transform": on_side.tolist(), "reachable": reach_side}]
+    return [{"id": 0, "probability": 0.6, "up": [0, 0, 1], "transform": flat.tolist(), "support_face_ids": [],
+             "reachable": reach_flat},
+            {"id": 1, "probability": 0.4, "up": [1, 0, 0], "transform": on_side.tolist(), "support_face_ids": [],
+             "reachable": reach_side}]
 
 
 @pytest.fixture
