@@ -333,3 +333,35 @@ def test_cli_pose_options(write_part, tmp_path, capsys):
     assert "poses" not in json.loads(out.read_text())
     assert main(["plan", path, "-o", str(out), "--up", "0,0"]) == 2
     assert "X,Y,Z" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- drawn as it lies
+
+def test_render_and_view_draw_the_part_as_it_lies(write_part, tmp_path, capsys):
+    from cadgrasp.viewer.data import as_it_lies, read_document, tool_grasps
+    from cadgrasp.viewer.html import read_page_data
+
+    path = write_part(shapes.box(100, 60, 40), "box")
+    tools = tmp_path / "tools.json"
+    tools.write_text(json.dumps([CUP.model_dump(), GRIPPER.model_dump()]))
+    grasps = tmp_path / "box.json"
+    assert main(["plan", path, "--tools", str(tools), "-o", str(grasps), "--density", "0.5", "--quiet"]) == 0
+    document = read_document(str(grasps))
+    pose = document["poses"][2]  # on a 100 x 40 side face
+    part, sets = as_it_lies(cadgrasp.load_part(path, density=0.5), tool_grasps(document), pose)
+    assert part.mesh.bounds[0][2] == pytest.approx(0.0, abs=1e-9)
+    assert part.centre_of_mass == pytest.approx([0, 0, 30.0])
+    for tool in sets:
+        assert {g.key for g in tool.grasps if g.reachable} == set(pose["reachable"][tool.key])
+        for g in tool.grasps:  # drawn reachable: approach within the tilt limit, in the world frame
+            assert not g.reachable or g.approach[2] >= np.cos(np.radians(60)) - 1e-9
+    png = tmp_path / "side.png"
+    assert main(["render", path, str(grasps), "--pose", "2", "-o", str(png), "--quiet"]) == 0
+    assert png.stat().st_size > 10_000
+    page = tmp_path / "side.html"
+    assert main(["view", path, str(grasps), "--pose", "2", "-o", str(page), "--quiet"]) == 0
+    data = read_page_data(page.read_text())
+    assert data["pose"] == "2" and len(data["grasps"]["poses"]) == 6
+    capsys.readouterr()
+    assert main(["render", path, str(grasps), "--pose", "9", "-o", str(tmp_path / "x.png")]) == 2
+    assert "no pose 9" in capsys.readouterr().err and not (tmp_path / "x.png").exists()

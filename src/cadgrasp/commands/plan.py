@@ -105,7 +105,7 @@ def _axis_name(up) -> str:
     for i, name in enumerate("XYZ"):
         if abs(abs(up[i]) - 1.0) < 1e-6:
             return ("+" if up[i] > 0 else "-") + name
-    return "(" + ", ".join(f"{c:.2f}" for c in up) + ")"
+    return "(" + ", ".join(f"{c + 0.0:.2f}" for c in up) + ")"
 
 
 def print_poses(console, document: dict) -> None:
@@ -126,14 +126,12 @@ def print_poses(console, document: dict) -> None:
         row = next(r for r in selection["tools"] if r["rank"] == 1)
         key = f"tool_{row['tool_index']}"
         point = document["point_sets"][key]["points"][f"point_{row['best_grasp']}"]
-        p = point["position"]
-        console.print(head + f"{row['tool']}, point_{row['best_grasp']} at ({p['x']:.1f}, {p['y']:.1f}, "
-                             f"{p['z']:.1f}) mm, score {point['score']:.3f}; "
-                             f"{len(pose['reachable'][key])} reachable grasps")
+        console.print(head + f"{row['tool']} {key}.point_{row['best_grasp']}, score {point['score']:.3f} "
+                             f"({len(pose['reachable'][key])} of its grasps reachable)")
     overall = [r["tool"] for r in document.get("tool_selection", {}).get("tools", []) if r["rank"] is not None]
     for tool in overall:
         ids = [pose["id"] for pose in poses
                if any(r["tool"] == tool and r["rank"] is not None for r in pose["tool_selection"]["tools"])]
         if len(ids) < len(poses):
-            where = "in no pose" if not ids else "in pose " + ", ".join(map(str, ids))
-            console.print(f"  {tool} qualifies only {where} of {len(poses)}")
+            where = "in no pose" if not ids else "in poses " + ", ".join(map(str, ids))
+            console.print(f"  {tool} qualifies only {where} (of {len(poses)})")

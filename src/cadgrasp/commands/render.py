@@ -26,6 +26,8 @@ def add_view_options(parser, output_help: str) -> None:
                         help="draw only this tool (name or tool_K; repeat for several; default: every tool "
                              "with grasps)")
     parser.add_argument("--top", type=int, default=10, help="best grasps shown per tool (default 10; 0 = all)")
+    parser.add_argument("--pose", metavar="K", help="draw the part as it lies in resting pose K of the grasp "
+                                                   "file (on a support plane; grasps out of reach faded)")
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -40,13 +42,16 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def load_inputs(args):
-    """Part, grasp document and the chosen tool sets; warnings (mismatched files) go to stderr."""
+def load_inputs(args, posed: bool = True):
+    """Part, grasp document and the chosen tool sets; warnings (mismatched files) go to stderr. With
+    ``--pose K`` the pose is checked and returned, and with ``posed`` the part and grasps are those of
+    ``as_it_lies``."""
     import os
 
     from ..errors import InputError
     from ..part import load_part
-    from ..viewer.data import mismatch_warnings, read_document, select_tools, tool_grasps
+    from ..export.picks import find_pose
+    from ..viewer.data import as_it_lies, mismatch_warnings, read_document, select_tools, tool_grasps
 
     if args.top < 0:
         raise InputError("--top must be >= 0")
@@ -54,6 +59,7 @@ def load_inputs(args):
     if not os.path.exists(args.part):
         raise InputError("part file not found", subject=args.part)
     sets = select_tools(tool_grasps(document), args.tool)  # an unknown --tool fails before the slow part
+    pose = None if args.pose is None else find_pose(document, args.pose, args.grasps)
     density = args.density
     if density is None and args.material is None:
         density = (document.get("meta") or {}).get("density")
@@ -62,7 +68,9 @@ def load_inputs(args):
     warnings = mismatch_warnings(document, part, args.grasps)
     for warning in part.warnings + warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    return part, document, sets, warnings
+    if pose is not None and posed:
+        part, sets = as_it_lies(part, sets, pose)
+    return part, document, sets, warnings, pose
 
 
 def default_path(grasps: str, suffix: str) -> str:
@@ -75,10 +83,11 @@ def default_path(grasps: str, suffix: str) -> str:
 def run(args) -> int:
     from ..viewer.render import render
 
-    output = args.output or default_path(args.grasps, f"_{args.view}.png")
-    part, _, sets, warnings = load_inputs(args)
+    suffix = f"_{args.view}.png" if args.pose is None else f"_pose{args.pose}_{args.view}.png"
+    output = args.output or default_path(args.grasps, suffix)
+    part, _, sets, warnings, pose = load_inputs(args)
     result = render(part, sets, output, view=args.view, top=args.top or None, size=args.size,
-                    notes=["grasp file may not match this part"] if warnings else None)
+                    notes=["grasp file may not match this part"] if warnings else None, pose=pose)
     if not args.quiet:
         drawn = ", ".join(f"{p.tool} {p.n_drawn}" for p in result.panels if p.tool)
         print(f"wrote {output} ({result.size[0]} x {result.size[1]} px, {result.n_triangles} triangles, "

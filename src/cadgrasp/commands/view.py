@@ -23,12 +23,12 @@ def run(args) -> int:
     from ..viewer.html import write_view
 
     output = args.output or default_path(args.grasps, ".html")
-    part, document, sets, warnings = load_inputs(args)
+    part, document, sets, warnings, _ = load_inputs(args, posed=False)  # the page moves the part itself
     # Every tool is in the page (it can be toggled); the chosen ones start switched on, and without
     # --tool only the recommended one: all of them at once hide each other.
     on = [s.key for s in sets] if args.tool else _recommended(document, sets)
     data = write_view(part, document, output, tools=on, top=args.top or None,
-                      grasp_file=args.grasps, warnings=warnings)
+                      grasp_file=args.grasps, warnings=warnings, pose=args.pose)
     if not args.quiet:
         size = os.path.getsize(output) / 1e6
         print(f"wrote {output} ({size:.1f} MB, {data['mesh']['n_triangles']} triangles, "

@@ -24,6 +24,7 @@ class Grasp:
     position: np.ndarray     # (3,) mm
     rotation: np.ndarray     # (3, 3) columns = tool x, y, z in the part frame
     raw: dict = field(repr=False)  # the point as stored: score_parts, extras, ...
+    reachable: bool = True   # from above in the resting pose drawn (always True without one)
 
     @property
     def approach(self) -> np.ndarray:
@@ -129,6 +130,36 @@ def tool_grasps(document: dict) -> list[ToolGrasps]:
         out.append(ToolGrasps(key=key, name=str(entry["tool_name"]), family=str(entry["family"]),
                               spec=_spec(entry), grasps=grasps))
     return out
+
+
+def as_it_lies(part, sets: list[ToolGrasps], pose: dict):
+    """The part and grasps moved into a resting pose's world frame (support at z = 0, +Z up), each
+    grasp marked reachable or not from the pose's ``reachable`` lists: ``(part, sets)``."""
+    import dataclasses
+
+    transform = np.asarray(pose["transform"], dtype=float)
+    rotation, shift = transform[:3, :3], transform[:3, 3]
+    mesh = part.mesh.copy()
+    mesh.apply_transform(transform)
+    moved_part = dataclasses.replace(part, mesh=mesh, centre_of_mass=rotation @ part.centre_of_mass + shift)
+
+    def move(value):
+        point = rotation @ np.array([value[k] for k in "xyz"], dtype=float) + shift
+        return dict(zip("xyz", map(float, point)))
+
+    reachable = {key: set(names) for key, names in (pose.get("reachable") or {}).items()}
+    moved = []
+    for tool in sets:
+        grasps = []
+        for g in tool.grasps:
+            raw = dict(g.raw)
+            for name in ("contact_a", "contact_b"):
+                if isinstance(raw.get(name), dict):
+                    raw[name] = move(raw[name])
+            grasps.append(dataclasses.replace(g, position=rotation @ g.position + shift, rotation=rotation @ g.rotation,
+                                              raw=raw, reachable=g.key in reachable.get(tool.key, ())))
+        moved.append(dataclasses.replace(tool, grasps=grasps))
+    return moved_part, moved
 
 
 def select_tools(sets: list[ToolGrasps], names: list[str] | None) -> list[ToolGrasps]:

@@ -27,7 +27,9 @@ def _b64(array: np.ndarray, dtype: str) -> str:
 
 
 def page_data(part, document: dict, tools: list[str], top: int | None, grasp_file: str,
-              warnings: list[str] | None = None, budget: int = MESH_BUDGET) -> dict:
+              warnings: list[str] | None = None, budget: int = MESH_BUDGET, pose: str | None = None) -> dict:
+    """What the page embeds; ``pose`` is the resting pose it opens in (None: as modelled). The
+    page moves the part into any of the file's poses itself (its pose selector)."""
     mesh = part.mesh
     vertices, faces = decimate(mesh.vertices, mesh.faces, budget)
     low, high = mesh.bounds
@@ -43,6 +45,7 @@ def page_data(part, document: dict, tools: list[str], top: int | None, grasp_fil
         "top": int(top) if top else 1 << 30,
         "tools": tools,
         "warnings": list(warnings or []),
+        "pose": None if pose is None else str(pose),
         "grasps": document,
     }
 
@@ -71,7 +74,7 @@ def decode_mesh(data: dict) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_view(part, document: dict, output: str, tools: list[str], top: int | None, grasp_file: str,
-               warnings: list[str] | None = None) -> dict:
-    data = page_data(part, document, tools, top, grasp_file, warnings)
+               warnings: list[str] | None = None, pose: str | None = None) -> dict:
+    data = page_data(part, document, tools, top, grasp_file, warnings, pose=pose)
     write_text_atomic(output, build_html(data), suffix=".html")
     return data

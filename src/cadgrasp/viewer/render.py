@@ -28,6 +28,10 @@ BEST_COLOR = "#b8321a"
 MESH_COLOR = np.array([0.70, 0.75, 0.82])
 EDGE_COLOR = "#27303b"
 HIDDEN_ALPHA = 0.4
+#: A grasp out of reach in the pose drawn: grey and faint, so the reachable ones stand out.
+UNREACHABLE_COLOR = "#8d96a0"
+UNREACHABLE_ALPHA = 0.35
+SUPPORT_COLOR = "#c9ced4"
 #: Triangles drawn per panel at most; more add render time but nothing visible at this size.
 MESH_BUDGET = 30_000
 PANEL_PX = (640, 560)
@@ -290,8 +294,11 @@ def _parse_size(size, n_panels: int) -> tuple[int, int, int, int]:
 
 
 def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: int | None = 10,
-           size: tuple[int, int] | None = None, notes: list[str] | None = None) -> RenderResult:
-    """Draw each tool of ``sets`` in its own panel and write the PNG atomically."""
+           size: tuple[int, int] | None = None, notes: list[str] | None = None,
+           pose: dict | None = None) -> RenderResult:
+    """Draw each tool of ``sets`` in its own panel and write the PNG atomically. With ``pose`` (a
+    resting pose of the grasp file; part and sets already moved by ``data.as_it_lies``) the support
+    plane z = 0 is drawn under the part and grasps out of reach are faded."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)  # no display on a cell's PC or in CI
@@ -323,6 +330,14 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
     result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
     # Every panel shows the same region at the same scale, so tools can be compared side by side.
     prepared, extent = [], [scene.screen_points, com_xy[None, :]]
+    support = None
+    if pose is not None:
+        # The support plane: the part's footprint grown by a tenth of its diagonal, at z = 0.
+        (x0, y0, _), (x1, y1, _) = part.mesh.bounds
+        grow = 0.1 * scene.diagonal
+        support = np.array([(x0 - grow, y0 - grow, 0), (x1 + grow, y0 - grow, 0), (x1 + grow, y1 + grow, 0),
+                            (x0 - grow, y1 + grow, 0)], dtype=float)
+        extent.append(chosen.project(support))
     for tool in panels_sets:
         grasps = tool.top(top) if tool is not None else []
         markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
@@ -354,6 +369,9 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
 
+        if support is not None:  # under the part: the views look down on it or along it
+            ax.add_patch(Polygon(chosen.project(support), closed=True, facecolor=SUPPORT_COLOR, edgecolor="#8d96a0",
+                                 lw=0.8, alpha=0.6, zorder=0.5))
         # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
         ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
                                          linewidths=1.0, antialiased=True, zorder=1))
@@ -365,11 +383,14 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
             m, g = markers[k], grasps[k]
             best = k == 0
             color = BEST_COLOR if best else MARKER_COLOR
+            if not g.reachable:
+                color = UNREACHABLE_COLOR
             lw = 2.2 if best else 1.5
             lift = 0.2 if best else 0.0
+            fade = 1.0 if g.reachable else UNREACHABLE_ALPHA
 
-            def look(visible):
-                return (1.0 if visible else HIDDEN_ALPHA, "solid" if visible else (0, (3, 2)),
+            def look(visible, fade=fade):
+                return (fade * (1.0 if visible else HIDDEN_ALPHA), "solid" if visible else (0, (3, 2)),
                         (4 if visible else 3) + lift)
 
             for i, outline in enumerate(m.outlines):
@@ -423,6 +444,8 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
             if tool.grasps:
                 count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
                          else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
+                if pose is not None:
+                    count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
                 hidden = f", {n_hidden} on the far side" if n_hidden else ""
                 line = f"{tool_caption(tool)}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
             else:
@@ -434,8 +457,12 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
 
     # Header: what part, which view; footer: the legend and the tools that have nothing to show.
     size_text = " x ".join(f"{v:.1f}" for v in part.extent)
+    lying = ""
+    if pose is not None:
+        chance = "given" if pose.get("probability") is None else f"{pose['probability']:.0%}"
+        lying = f"   \u00b7   as it lies: pose {pose['id']} ({chance})"
     fig.text(12 / width_px, 1 - 10 / height_px,
-             f"{os.path.basename(part.path)}   {size_text} mm   \u00b7   {view} view", ha="left", va="top",
+             f"{os.path.basename(part.path)}   {size_text} mm   \u00b7   {view} view{lying}", ha="left", va="top",
              fontsize=13, fontweight="bold", color="#111111")
     if notes:
         fig.text(1 - 12 / width_px, 1 - 13 / height_px, "; ".join(notes), ha="right", va="top",
@@ -448,7 +475,10 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
         Line2D([], [], ls="none", marker="o", markerfacecolor="white", markeredgecolor="black", markersize=9,
                label="centre of mass"),
     ]
-    fig.legend(handles=handles, loc="lower left", ncol=4, frameon=False, fontsize=9,
+    if pose is not None:
+        handles.append(Line2D([], [], color=UNREACHABLE_COLOR, lw=1.5, alpha=UNREACHABLE_ALPHA,
+                              label="out of reach from above"))
+    fig.legend(handles=handles, loc="lower left", ncol=4 if len(handles) == 4 else 3, frameon=False, fontsize=9,
                bbox_to_anchor=(6 / width_px, 4 / height_px), handlelength=2.2, columnspacing=1.6)
     if empty:
         fig.text(1 - 12 / width_px, 12 / height_px, "no grasps: " + ", ".join(empty), ha="right", va="bottom",
