@@ -1,5 +1,6 @@
 """Tool files: thesis template, native format, lists, folders, and errors with JSON paths."""
 import json
+from pathlib import Path
 
 import pytest
 
@@ -99,3 +100,91 @@ def test_shared_template_cup_entry_parses():
     from cadgrasp.tools.loader import parse_tool
     cup = parse_tool(data[0])
     assert cup.diameter_mm == 15 and cup.penetration_mm == 0.5
+
+
+THESIS_FOLDER = Path(__file__).resolve().parent / "data" / "thesis_tools"
+
+
+def test_template_typo_is_named_with_the_closest_known_key(tmp_path):
+    """A misspelt rating must not silently become 'not rated'."""
+    entry = json.loads(json.dumps(THESIS_CUP))
+    entry["specification"]["max_load"]["max_forse"] = entry["specification"]["max_load"].pop("max_force")
+    entry["specification"]["max_distances"]["max_heigth_diff"] = \
+        entry["specification"]["max_distances"].pop("max_height_diff")
+    with pytest.raises(InputError) as error:
+        load_tools(write(tmp_path, [entry]))
+    message = str(error.value)
+    assert "$[0].specification.max_load.max_forse: unknown field; did you mean `max_force`?" in message
+    assert "$[0].specification.max_distances.max_heigth_diff: unknown field; did you mean `max_height_diff`?" \
+        in message
+    assert "required" not in message  # the typo is reported, not the field it hides
+
+
+def test_unknown_key_far_from_any_known_one_has_no_suggestion(tmp_path):
+    entry = dict(THESIS_CUP, colour="red")
+    with pytest.raises(InputError, match=r"\$\[0\]\.colour: unknown field(;|$)") as error:
+        load_tools(write(tmp_path, [entry]))
+    assert "did you mean" not in str(error.value)
+
+
+def test_native_typo_is_named_too(tmp_path):
+    tool = {"name": "c", "type": "suction", "diameter_mm": 20, "penetration_mm": 1, "rated_forse_n": 5}
+    with pytest.raises(InputError, match=r"\$\.rated_forse_n: unknown field; did you mean `rated_force_n`\?"):
+        load_tools(write(tmp_path, tool))
+
+
+def test_thesis_folder_loads_as_it_is_and_skips_the_template_with_a_warning():
+    warnings = []
+    tools = load_tools(THESIS_FOLDER, warn=warnings.append)
+    assert sorted(t.type for t in tools) == ["gripper", "sponge", "suction"]
+    foam = next(t for t in tools if t.type == "sponge")
+    assert foam.min_coverage == 0.5 and foam.penetration_mm == 20
+    assert len(warnings) == 1 and "example_tool.json: skipped" in warnings[0] and "\n" not in warnings[0]
+
+
+def test_the_template_alone_is_an_error():
+    with pytest.raises(InputError, match="example_tool.json: is the tool-file template itself"):
+        load_tools(THESIS_FOLDER / "example_tool.json")
+
+
+def test_folder_of_only_the_template_is_an_error(tmp_path):
+    (tmp_path / "example_tool.json").write_text((THESIS_FOLDER / "example_tool.json").read_text())
+    with pytest.raises(InputError, match="no tools"):
+        load_tools(tmp_path, warn=lambda message: None)
+
+
+def test_a_template_with_one_number_is_a_tool_file_and_its_errors_are_reported(tmp_path):
+    """Only an all-description file is the template; one filled-in value makes it a (bad) tool."""
+    data = json.loads((THESIS_FOLDER / "example_tool.json").read_text())
+    data["specification"]["end_effector"]["dimensions"]["diameter"] = 15
+    with pytest.raises(InputError, match="unknown tool type"):
+        load_tools(write(tmp_path, data))
+
+
+def test_cli_thesis_folder_warns_once_and_lists_three_tools():
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-m", "cadgrasp", "tools", "--file", str(THESIS_FOLDER), "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert len(json.loads(run.stdout)) == 3
+    assert run.stderr.count("\n") == 1 and run.stderr.startswith("cadgrasp: warning: ")
+
+
+@pytest.mark.parametrize("kind", ["suction", "sponge", "gripper"])
+def test_every_key_of_the_thesis_template_is_accepted_by_every_family(tmp_path, kind):
+    """The thesis's template lists every key for every tool; filled in, none of them is 'unknown'."""
+    data = json.loads((THESIS_FOLDER / "example_tool.json").read_text())
+
+    def fill(node):
+        for key, value in node.items():
+            if isinstance(value, dict):
+                fill(value)
+            else:
+                node[key] = {"min_coverage": 0.5, "max_height_diff": 0.5, "min_stroke": 0.0}.get(key, 20.0)
+    fill(data["specification"])
+    data.update(name=f"every key {kind}", type=kind)
+    data["specification"]["end_effector"]["type"] = "circular" if kind == "suction" else "rectangular"
+    (tool,) = load_tools(write(tmp_path, data))
+    assert tool.type == kind

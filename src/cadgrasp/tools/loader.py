@@ -4,11 +4,14 @@ Every problem is reported with its file and JSON path, all of them at once, as o
 """
 from __future__ import annotations
 
+import difflib
 import json
 import os
+import sys
+import typing
 from importlib import resources
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from ..errors import InputError
 from .base import ToolSpec
@@ -23,8 +26,38 @@ def _json_path(prefix: str, loc) -> str:
     return path
 
 
-def _problems(error: ValidationError, prefix: str) -> list[str]:
-    return [f"{_json_path(prefix, e['loc'])}: {e['msg']}" for e in error.errors()]
+def _submodel(annotation) -> type[BaseModel] | None:
+    """The pydantic model an annotation holds (``Model``, ``Model | None``), if any."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _submodel(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _known_keys(model: type[BaseModel], loc) -> list[str]:
+    """The keys the object at ``loc`` (a path of keys below ``model``) declares."""
+    for key in loc:
+        field = model.model_fields.get(key) if isinstance(key, str) else None
+        inner = _submodel(field.annotation) if field is not None else None
+        if inner is None:
+            return []
+        model = inner
+    return list(model.model_fields)
+
+
+def _unknown_key(model: type[BaseModel], loc) -> str:
+    """'unknown field' with the closest declared key of the same object, when one is close."""
+    close = difflib.get_close_matches(str(loc[-1]), _known_keys(model, loc[:-1]), n=1, cutoff=0.6)
+    return "unknown field" + (f"; did you mean `{close[0]}`?" if close else "")
+
+
+def _problems(error: ValidationError, prefix: str, model: type[BaseModel]) -> list[str]:
+    return [f"{_json_path(prefix, e['loc'])}: "
+            f"{_unknown_key(model, e['loc']) if e['type'] == 'extra_forbidden' else e['msg']}"
+            for e in error.errors()]
 
 
 def parse_tool(entry, prefix: str = "$") -> ToolSpec:
@@ -41,7 +74,7 @@ def parse_tool(entry, prefix: str = "$") -> ToolSpec:
             TemplateTool.model_validate(entry)
             fields = family.from_template(entry)
         except ValidationError as error:
-            raise ValueError("; ".join(_problems(error, prefix))) from None
+            raise ValueError("; ".join(_problems(error, prefix, TemplateTool))) from None
         except MissingField as error:
             raise ValueError(f"{prefix}.{error.path}: {error}") from None
     else:
@@ -49,10 +82,35 @@ def parse_tool(entry, prefix: str = "$") -> ToolSpec:
     try:
         return family.model_validate(fields)
     except ValidationError as error:
-        raise ValueError("; ".join(_problems(error, prefix))) from None
+        raise ValueError("; ".join(_problems(error, prefix, family))) from None
+
+
+def _leaves(value):
+    if isinstance(value, dict):
+        for item in value.values():
+            yield from _leaves(item)
+    elif isinstance(value, list):
+        for item in value:
+            yield from _leaves(item)
+    else:
+        yield value
+
+
+def is_description_template(data) -> bool:
+    """True for the thesis's ``example_tool.json``: template entries whose every value is a string
+    describing the field ("Tool type ('suction', 'sponge', 'gripper')"), not a tool."""
+    entries = data if isinstance(data, list) else [data]
+    return bool(entries) and all(isinstance(e, dict) and isinstance(e.get("specification"), dict)
+                                 and all(isinstance(v, str) for v in _leaves(e)) for e in entries)
+
+
+#: Why a description template is not a tool file (the error alone, the warning in a folder).
+TEMPLATE_ITSELF = "is the tool-file template itself (its values describe the fields), not a tool"
 
 
 def parse_tools(data, source: str) -> list[ToolSpec]:
+    if is_description_template(data):
+        raise InputError(TEMPLATE_ITSELF + "; copy it and give each field a number", subject=source)
     entries, prefix = (data, "$") if isinstance(data, list) else ([data], None)
     if not entries:
         raise InputError("holds an empty list of tools", subject=source)
@@ -88,8 +146,16 @@ def builtin_catalogue() -> list[ToolSpec]:
     return tools
 
 
-def load_tools(path: str | os.PathLike | None = None) -> list[ToolSpec]:
-    """Tools from a file (one tool or a list) or a folder of such files; None gives the catalogue."""
+def _warn(message: str) -> None:
+    print(f"cadgrasp: warning: {message}", file=sys.stderr)
+
+
+def load_tools(path: str | os.PathLike | None = None, warn=_warn) -> list[ToolSpec]:
+    """Tools from a file (one tool or a list) or a folder of such files; None gives the catalogue.
+
+    In a folder, a description template (the thesis keeps ``example_tool.json`` beside its tools) is
+    skipped with ``warn(message)``; given alone it is an error.
+    """
     if path is None:
         tools = builtin_catalogue()
     else:
@@ -102,12 +168,19 @@ def load_tools(path: str | os.PathLike | None = None) -> list[ToolSpec]:
                 raise InputError("is a folder with no .json tool files", subject=path)
             tools, problems = [], []
             for name in files:
+                file = os.path.join(path, name)
                 try:
-                    tools.extend(parse_tools(_read_json(os.path.join(path, name)), os.path.join(path, name)))
+                    data = _read_json(file)
+                    if is_description_template(data):
+                        warn(f"{file}: skipped: {TEMPLATE_ITSELF}")
+                        continue
+                    tools.extend(parse_tools(data, file))
                 except InputError as error:
                     problems.append(str(error))
             if problems:
                 raise InputError("; ".join(problems))
+            if not tools:
+                raise InputError("is a folder with no tools (only the tool-file template)", subject=path)
         else:
             tools = parse_tools(_read_json(path), path)
     names = [t.name for t in tools]

@@ -14,29 +14,31 @@ from pydantic import BaseModel, ConfigDict, Field
 Rating = Union[Literal[False], None, float]
 
 
-class _Open(BaseModel):
-    model_config = ConfigDict(extra="allow")
+class _Strict(BaseModel):
+    """A template object: a key it does not declare is a typo until proven otherwise."""
+
+    model_config = ConfigDict(extra="forbid")
 
 
-class Dimensions(_Open):
+class Dimensions(_Strict):
     diameter: float | None = Field(default=None, gt=0)
     x: float | None = Field(default=None, gt=0)
     y: float | None = Field(default=None, gt=0)
     z: float | None = Field(default=None, gt=0)
 
 
-class EndEffector(_Open):
+class EndEffector(_Strict):
     type: Literal["circular", "rectangular"] | None = None
     dimensions: Dimensions
 
 
-class MaxLoad(_Open):
+class MaxLoad(_Strict):
     max_payload: Rating = None
     max_force: Rating = None
     max_torque: Rating = None
 
 
-class MaxDistances(_Open):
+class MaxDistances(_Strict):
     min_reach: Rating = None
     max_reach: Rating = None
     max_height_diff: Rating = None
@@ -45,18 +47,20 @@ class MaxDistances(_Open):
     max_convex_curve: Rating = None
 
 
-class Specification(_Open):
+class Specification(_Strict):
     end_effector: EndEffector
     max_load: MaxLoad = MaxLoad()
     max_distances: MaxDistances = MaxDistances()
     min_coverage: float | None = Field(default=None, ge=0, le=1)
 
 
-class TemplateTool(_Open):
+class TemplateTool(_Strict):
     name: str = Field(min_length=1)
     type: str
     specification: Specification
     min_coverage: float | None = Field(default=None, ge=0, le=1)
+    #: cadgrasp's extension for grippers (the thesis has no friction value).
+    friction_coefficient: float | None = None
 
 
 class MissingField(ValueError):
