@@ -58,16 +58,25 @@ def _one_line(error: BaseException) -> str:
     return " ".join(text.split()) or type(error).__name__
 
 
+def document_of(part_path, tools, spacing, options, part_kwargs: dict) -> dict:
+    """Only the grasp document of ``plan_document`` (what a child process can send back)."""
+    return plan_document(part_path, tools, spacing=spacing, options=options, **part_kwargs)[2]
+
+
 def plan_task(task: dict) -> dict:
     """Worker entry point (top level so it pickles for processes and Dask).
 
+    The part is planned in a child of the worker (``isolate.run_isolated``): a native crash or the
+    time limit (``task["time_limit_s"]``) ends the child, and the worker goes on with the next part.
     Catches every Exception: a corrupt part, an assembly, a bug tripped by one odd part - each is
     that part's error, not the batch's. Returns ``{"document", "seconds"}`` or ``{"error", "seconds"}``.
     """
+    from .isolate import run_isolated
+
     t0 = time.perf_counter()
     try:
-        _, _, document = plan_document(task["path"], task["tools"], spacing=task["spacing"],
-                                       options=task["options"], **task["part_kwargs"])
+        document = run_isolated(document_of, task["path"], task["tools"], task["spacing"], task["options"],
+                                task["part_kwargs"], time_limit_s=task.get("time_limit_s"), subject=task["path"])
     except Exception as error:  # noqa: BLE001 - see the docstring
         return {"error": _one_line(error), "seconds": time.perf_counter() - t0}
     return {"document": document, "seconds": time.perf_counter() - t0}
@@ -410,7 +419,8 @@ def default_jobs() -> int:
 
 def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = None, options=None,
               part_kwargs: dict | None = None, manifest=None, jobs: int | None = None, scheduler=None,
-              resume: bool = False, source: str | None = None, progress=None) -> BatchReport:
+              resume: bool = False, source: str | None = None, progress=None,
+              time_limit_s: float | None = None) -> BatchReport:
     """Plan every part into ``out_dir`` and write ``summary.csv`` / ``summary.json`` there.
 
     ``tools``: a list of ToolSpec, a tool file/folder path, or None (built-in catalogue).
@@ -418,6 +428,7 @@ def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = Non
     ``manifest``: a CSV path or a ``read_manifest`` dict of per-part overrides.
     ``source``: the folder the parts were found in, so outputs mirror its sub-folders.
     ``progress(row)`` is called as each part is done (in completion order).
+    ``time_limit_s``: seconds one part may take; a part that takes longer is an error row.
     """
     from .export import write_json
     from .part import resolve_density
@@ -440,7 +451,7 @@ def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = Non
     tasks = []
     for i, (part, output) in enumerate(zip(parts, outputs)):
         task = {"index": i, "path": part, "tools": tool_list, "spacing": spacing, "options": options,
-                "part_kwargs": {**base_kwargs, **overrides.get(_key(part), {})}}
+                "part_kwargs": {**base_kwargs, **overrides.get(_key(part), {})}, "time_limit_s": time_limit_s}
         previous = _still_current(output, part, tools_mtime, task) if resume else None
         if previous is not None:
             row_from_document(rows[i], previous)

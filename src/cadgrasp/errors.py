@@ -26,3 +26,6 @@ class InputError(CadGraspError):
 
     def __str__(self) -> str:
         return f"{self.subject}: {self.message}" if self.subject else self.message
+
+    def __reduce__(self):  # keeps the subject when the error comes back from a child process
+        return (type(self), (self.message, self.subject))

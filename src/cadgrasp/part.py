@@ -70,10 +70,14 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
               linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
               angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> Part:
     """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable."""
+    from . import isolate
     from .cad.handle import open_step  # OCP is imported only when a part is loaded
 
     path = os.fspath(path)
     rho = resolve_density(density, material)
+    isolate.note_native_work()
+    # Everything up to the mesh runs OpenCASCADE on the file: a crash here is the file's.
+    isolate.mark(isolate.READING, path)
     try:
         handle = open_step(path, unit_override=unit, allow_assembly=allow_assembly)
     except InputError as error:
@@ -91,6 +95,7 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
         mesh = trimesh.Trimesh(vertices, triangles, process=False)
     if mesh.volume < 0:  # a solid stored inside out: flip so normals point out of the material
         mesh.invert()
+    isolate.mark("working on the loaded part", path)
 
     rho_g_per_mm3 = rho / 1000.0
     part = Part(path=path, mesh=mesh, triangle_face=triangle_face, density=rho,

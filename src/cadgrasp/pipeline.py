@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cluster, rank, reach
+from . import cluster, isolate, rank, reach
 from .grasps import GraspSet
 from .part import Part, load_part
 from .planners import PLANNERS, VERIFIERS
@@ -32,12 +32,15 @@ class PlanResult:
 def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
               options: PlanOptions | None = None) -> PlanResult:
     options = (options or PlanOptions()).validate()
+    isolate.note_native_work()
     timings = {}
     t0 = time.perf_counter()
+    isolate.mark("sampling the surface", part.path)
     samples = sample_surface(part, spacing)
     timings["sample"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    isolate.mark("planning grasps", part.path)
     ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
     by_family: dict[str, list[int]] = {}
     for i, tool in enumerate(tools):

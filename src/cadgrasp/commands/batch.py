@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import add_plan_options, part_kwargs, plan_options
+from .common import add_plan_options, add_time_limit, part_kwargs, plan_options
 
 
 def register(subparsers) -> None:
@@ -27,6 +27,7 @@ def register(subparsers) -> None:
                         help="skip parts whose grasp file is newer than the part and the tool file and was "
                              "made with the same tools, density and options")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_time_limit(parser)
     add_plan_options(parser)
     parser.set_defaults(run=run)
 
@@ -41,7 +42,7 @@ def run(args) -> int:
     parts = find_parts(args.parts)
     kwargs = dict(tools=args.tools, spacing=args.spacing, options=plan_options(args), part_kwargs=part_kwargs(args),
                   manifest=args.manifest, jobs=args.jobs, scheduler=args.scheduler, resume=args.resume,
-                  source=args.parts)
+                  source=args.parts, time_limit_s=args.time_limit)
     if args.quiet or not sys.stderr.isatty():
         report = run_batch(parts, args.output, **kwargs)
     else:

@@ -17,6 +17,25 @@ def add_part_options(parser: argparse.ArgumentParser) -> None:
                        help="treat a STEP assembly as one rigid body instead of refusing it")
 
 
+def positive_seconds(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
+
+
+def add_time_limit(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--time-limit", type=positive_seconds, metavar="S",
+                        help="seconds one part may take; a part that takes longer is stopped with "
+                             "exit 2 (batch: an error row) and nothing is written for it")
+
+
 def add_plan_options(parser: argparse.ArgumentParser) -> None:
     add_part_options(parser)
     group = parser.add_argument_group("planning")

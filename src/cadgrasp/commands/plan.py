@@ -5,7 +5,7 @@ import os
 import sys
 
 from . import export
-from .common import add_plan_options, part_kwargs, plan_options
+from .common import add_plan_options, add_time_limit, part_kwargs, plan_options
 
 
 def register(subparsers) -> None:
@@ -15,6 +15,7 @@ def register(subparsers) -> None:
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--export", help="also write these robot formats beside the JSON, comma-separated: "
                                          "csv, ros2-yaml, ros2-bag (see cadgrasp export)")
+    add_time_limit(parser)
     add_plan_options(parser)
     parser.set_defaults(run=run)
 
@@ -25,8 +26,8 @@ def default_output(part_path: str) -> str:
 
 
 def run(args) -> int:
-    from ..batch import plan_document
     from ..export import write_json
+    from ..isolate import run_isolated
     from ..tools import load_tools
 
     output = args.output or default_output(args.part)
@@ -38,23 +39,47 @@ def run(args) -> int:
         exports = {fmt: export.default_output(output, fmt) for fmt in export.parse_formats(args.export)}
         export.check_outputs(exports, "mcap")
     tools = load_tools(args.tools)
-    result, selection, document = plan_document(args.part, tools, spacing=args.spacing,
-                                                options=plan_options(args), **part_kwargs(args))
+    # The part is planned in a child process (a crash or --time-limit ends it, not us); this
+    # process writes the file, so an interrupted or failed run leaves none.
+    document, summary = run_isolated(plan_and_summarise, args.part, tools, output, args.spacing,
+                                     plan_options(args), part_kwargs(args), not args.quiet,
+                                     time_limit_s=args.time_limit, subject=args.part)
     write_json(document, output)
     written = export.write_exports(document, output, exports, args)
+    sys.stdout.write(summary)
     if not args.quiet:
-        print_summary(result, output, selection, document)
         for path in written:
             print(f"wrote {path}")
+    sys.stdout.flush()
     return 0
 
 
-def print_summary(result, output: str, selection: dict | None = None, document: dict | None = None) -> None:
+def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
+    """The grasp document and the printed summary (text; empty when not ``summarise``)."""
+    import io
+
+    from rich.console import Console
+
+    from ..batch import plan_document
+
+    result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,
+                                                **part_kwargs)
+    if not summarise:
+        return document, ""
+    buffer = io.StringIO()
+    width = Console(file=sys.stdout).width  # what printing straight to stdout would use
+    print_summary(result, output, selection, document,
+                  Console(file=buffer, highlight=False, width=width, force_terminal=sys.stdout.isatty()))
+    return document, buffer.getvalue()
+
+
+def print_summary(result, output: str, selection: dict | None = None, document: dict | None = None,
+                  console=None) -> None:
     from rich.console import Console
     from rich.table import Table
 
     part = result.part
-    console = Console(file=sys.stdout, highlight=False)
+    console = console or Console(file=sys.stdout, highlight=False)
     for warning in part.warnings:
         console.print(f"warning: {warning}")
     size = " x ".join(f"{v:.1f}" for v in part.extent)

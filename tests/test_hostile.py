@@ -1,0 +1,130 @@
+"""Hostile input: files that crash OpenCASCADE, runaway parts, and the child process that contains them."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cadgrasp import isolate
+from cadgrasp.errors import InputError
+
+CORPUS = sorted((Path(__file__).resolve().parent / "data" / "crash_corpus").glob("*.step"))
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "mounting_plate.step"
+
+
+def run(*args, **kwargs):
+    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
+                          timeout=600, **kwargs)
+
+
+def one_line_error(result) -> str:
+    """The run's stderr, checked to be exactly one 'cadgrasp: error:' line with no traceback."""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cadgrasp: error: "), result.stderr
+    assert "Traceback" not in result.stderr
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------- the isolated child
+
+def _square(x):
+    return x * x
+
+
+def _refuse(path):
+    raise InputError("is not to my taste", subject=path)
+
+
+def _die_while(stage):
+    import faulthandler
+
+    faulthandler.disable()  # pytest's dump of the dying child would only be noise
+    isolate.mark(stage, "part.step")
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+def _sleep(seconds):
+    isolate.mark("planning grasps", "slow.step")
+    time.sleep(seconds)
+    return "woke"
+
+
+def test_result_and_errors_come_back_from_the_child():
+    assert isolate.run_isolated(_square, 7) == 49
+    with pytest.raises(InputError) as error:
+        isolate.run_isolated(_refuse, "x.step")
+    assert str(error.value) == "x.step: is not to my taste"  # the subject survives the trip
+
+
+def test_a_segfault_while_reading_is_the_files_fault():
+    with pytest.raises(InputError) as error:
+        isolate.run_isolated(_die_while, isolate.READING, subject="part.step")
+    assert str(error.value) == "part.step: is a corrupt STEP file (the reader crashed on it)"
+
+
+def test_a_segfault_elsewhere_is_reported_as_a_crash_with_its_stage():
+    with pytest.raises(isolate.ChildCrashed, match=r"part.step: the planner crashed \(SIGSEGV while sampling"):
+        isolate.run_isolated(_die_while, "sampling the surface")
+
+
+def test_time_limit_stops_the_child_and_says_where():
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=r"slow.step: took longer than --time-limit 0.5 s \(while planning grasps\)"):
+        isolate.run_isolated(_sleep, 60, time_limit_s=0.5, subject="slow.step")
+    assert time.perf_counter() - t0 < 20
+    assert isolate.run_isolated(_sleep, 0.01, time_limit_s=30) == "woke"
+
+
+# ----------------------------------------------------------------------------- the crash corpus
+
+def test_corpus_is_there():
+    assert len(CORPUS) >= 5
+
+
+@pytest.mark.parametrize("path", CORPUS[:1], ids=lambda p: p.name)
+def test_plan_on_a_file_that_crashes_the_reader_exits_2_with_one_line(path, tmp_path):
+    out = tmp_path / "grasps.json"
+    result = run("plan", path, "-o", out)
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert one_line_error(result) == f"cadgrasp: error: {path}: is a corrupt STEP file (the reader crashed on it)"
+    assert os.listdir(tmp_path) == []
+
+
+def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path):
+    """One process for the whole corpus: each file crashes its own child, never the batch."""
+    out = tmp_path / "out"
+    result = run("batch", CORPUS[0].parent, "-o", out, "--jobs", "2", "--quiet")
+    assert result.returncode == 3, result.stderr
+    rows = json.loads((out / "summary.json").read_text())["parts"]
+    assert len(rows) == len(CORPUS)
+    for row in rows:
+        assert row["status"] == "error"
+        assert row["error"].endswith(": is a corrupt STEP file (the reader crashed on it)") or \
+            "(the reader crashed" not in row["error"]  # a future reader may refuse it politely instead
+    assert sorted(os.listdir(out)) == ["summary.csv", "summary.json"]
+
+
+# ----------------------------------------------------------------------------- time limits
+
+def test_plan_time_limit_exits_2_and_writes_nothing(tmp_path):
+    out = tmp_path / "grasps.json"
+    t0 = time.perf_counter()
+    result = run("plan", EXAMPLE, "-o", out, "--time-limit", "0.05")
+    assert time.perf_counter() - t0 < 60
+    assert result.returncode == 2
+    assert "took longer than --time-limit 0.05 s" in one_line_error(result)
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("value", ["0", "-3", "nan", "inf", "soon"])
+def test_time_limit_must_be_a_positive_number(value, tmp_path):
+    result = run("plan", EXAMPLE, "-o", tmp_path / "g.json", "--time-limit", value)
+    assert result.returncode == 2
+    assert "--time-limit" in result.stderr and "Traceback" not in result.stderr
+    assert os.listdir(tmp_path) == []
