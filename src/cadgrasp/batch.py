@@ -13,6 +13,7 @@ order the workers finish in, so two runs give the same summary (apart from secon
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -331,6 +332,33 @@ def _process_context():
     return context
 
 
+def _ignore_interrupts() -> None:
+    """Pool workers leave Ctrl-C to the batch process (no traceback per worker); the per-part child
+    each one forks takes it again (``isolate``), so the part being planned stops and cleans up."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _interruptible(pool: ProcessPoolExecutor):
+    """The pool, shut down at once on Ctrl-C: queued parts dropped, the workers (which ignore the
+    interrupt) killed, instead of waiting for every part in flight to finish."""
+    interrupted = False
+    try:
+        yield pool
+    except KeyboardInterrupt:
+        interrupted = True
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.kill()
+        raise
+    finally:
+        if not interrupted:
+            pool.shutdown(wait=True)
+
+
 def _run_local(tasks: list[dict], jobs: int, deliver, worker=plan_task) -> None:
     """Plan ``tasks`` on ``jobs`` processes; ``deliver(task, outcome)`` as each finishes.
 
@@ -343,7 +371,8 @@ def _run_local(tasks: list[dict], jobs: int, deliver, worker=plan_task) -> None:
     pending = deque(tasks)
     while pending:
         suspects = []
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        with _interruptible(ProcessPoolExecutor(max_workers=jobs, mp_context=context,
+                                                initializer=_ignore_interrupts)) as pool:
             in_flight = {}
             while (pending or in_flight) and not suspects:
                 while pending and len(in_flight) < 2 * jobs:
@@ -363,7 +392,8 @@ def _run_local(tasks: list[dict], jobs: int, deliver, worker=plan_task) -> None:
                         except BrokenProcessPool:
                             suspects.append(task)
         for task in sorted(suspects, key=lambda t: t["index"]):
-            with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
+            with _interruptible(ProcessPoolExecutor(max_workers=1, mp_context=context,
+                                                    initializer=_ignore_interrupts)) as solo:
                 try:
                     deliver(task, solo.submit(worker, task).result())
                 except BrokenProcessPool:

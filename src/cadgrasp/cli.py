@@ -6,7 +6,7 @@ import os
 import sys
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, CadGraspError
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, CadGraspError
 
 SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export"]
 
@@ -27,7 +27,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers below, not at exit
+        return code
     except CadGraspError as error:
         print(f"cadgrasp: error: {error}", file=sys.stderr)
         return error.exit_code
@@ -37,7 +39,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("cadgrasp: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader of our output went away (`cadgrasp tools --json | head -1`): it has what it
+        # wanted. Point stdout at /dev/null so the interpreter's final flush does not fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except Exception as error:  # noqa: BLE001 - last resort: one line, not a traceback
         if args.debug or os.environ.get("CADGRASP_DEBUG"):
             raise

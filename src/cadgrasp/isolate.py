@@ -16,6 +16,7 @@ never plans.
 """
 from __future__ import annotations
 
+import io
 import multiprocessing
 import os
 import resource
@@ -76,9 +77,35 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
 
 
+class _Forward(io.TextIOBase):
+    """The child's stdout or stderr: text goes to the parent, which prints it as its own (so it
+    streams, lands where the parent's output goes, and a closed pipe is the parent's to handle)."""
+
+    def __init__(self, name: str, original):
+        self.name, self._original = name, original
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        if text:
+            _channel.send((self.name, text))
+        return len(text)
+
+    def isatty(self) -> bool:  # rich and friends size their output by the real terminal
+        return bool(getattr(self._original, "isatty", lambda: False)())
+
+    def fileno(self) -> int:
+        return self._original.fileno()
+
+
 def _child(conn, fn, args, kwargs) -> None:
     global _channel
     _channel = conn
+    sys.stdout, sys.stderr = _Forward("stdout", sys.stdout), _Forward("stderr", sys.stderr)
+    conn.send(("started",))  # the time limit counts from here, not from the fork server's start-up
+    # A batch worker ignores Ctrl-C and leaves it to its parts: the part being planned stops here.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         result = fn(*args, **kwargs)
         message = ("ok", result, _peak_rss_mb())
@@ -90,8 +117,6 @@ def _child(conn, fn, args, kwargs) -> None:
     except Exception as error:  # noqa: BLE001 - an unpicklable result or exception
         conn.send(("error", RuntimeError(f"{type(error).__name__}: {error}"), traceback.format_exc()))
     conn.close()
-    sys.stdout.flush()
-    sys.stderr.flush()
     os._exit(0)
 
 
@@ -116,7 +141,7 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
     if time_limit_s is not None and not time_limit_s > 0:
         raise InputError(f"--time-limit must be a positive number of seconds, got {time_limit_s}")
     started = time.perf_counter()
-    deadline = None if time_limit_s is None else started + time_limit_s
+    deadline = None
     parent_end, child_end = context.Pipe(duplex=False)
     process = context.Process(target=_child, args=(child_end, fn, args, kwargs), daemon=True)
     stage, stage_subject = None, subject
@@ -135,8 +160,16 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
             except EOFError:  # the child died without a word: killed by a signal
                 process.join()
                 raise _crash(process.exitcode, stage, stage_subject or subject) from None
+            if message[0] == "started":
+                deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
+                continue
             if message[0] == "stage":
                 stage, stage_subject = message[1], message[2] or subject
+                continue
+            if message[0] in ("stdout", "stderr"):
+                stream = getattr(sys, message[0])
+                stream.write(message[1])
+                stream.flush()
                 continue
             break
     except BaseException as error:

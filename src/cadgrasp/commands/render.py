@@ -81,6 +81,13 @@ def default_path(grasps: str, suffix: str) -> str:
 
 
 def run(args) -> int:
+    from ..isolate import run_isolated
+
+    # In a child process: a part that crashes the reader ends the child, and this process reports it.
+    return run_isolated(draw, args, subject=args.part)
+
+
+def draw(args) -> int:
     from ..viewer.render import render
 
     suffix = f"_{args.view}.png" if args.pose is None else f"_pose{args.pose}_{args.view}.png"

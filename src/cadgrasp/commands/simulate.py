@@ -11,7 +11,7 @@ import os
 import sys
 import time
 
-from .common import add_part_options
+from .common import add_part_options, add_time_limit
 
 STEP_SUFFIXES = (".step", ".stp")
 
@@ -30,7 +30,8 @@ def register(subparsers) -> None:
     group.add_argument("--noise-deg", type=float, default=3.0, help="pose-noise tilt of our grasps, deg (default 3)")
     group.add_argument("--no-noise", action="store_true", help="skip the pose-noise trials")
     group.add_argument("--max-grasps", type=int, help="simulate at most this many of our grasps per tool (best first)")
-    group.add_argument("--time-limit", type=float, help="folder runs: start no new part after this many seconds")
+    group.add_argument("--total-time-limit", type=float, metavar="S",
+                       help="folder runs: start no new part after this many seconds")
     phys = parser.add_argument_group("physics")
     phys.add_argument("--lift-mm", type=float, default=50.0, help="lift height, mm (default 50)")
     phys.add_argument("--accel", type=float, default=None,
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
                       help="V-HACD voxels (default 1e6; 1e5 overfills inside corners by > 1 mm)")
     phys.add_argument("--vhacd-concavity", type=float,
                       help="V-HACD concavity (default 0.0005; PyBullet's own default is 0.0025)")
+    add_time_limit(parser)
     add_part_options(parser)
     parser.set_defaults(run=run)
 
@@ -72,25 +74,20 @@ def _pairs(args) -> list[tuple[str, str]]:
 def run(args) -> int:
     from ..atomic import write_text_atomic
     from ..errors import InputError
-    from ..part import load_part
+    from ..isolate import run_isolated
     from ..sim import report
-    from ..sim.world import SimOptions
 
-    # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
-    vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
-                               ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
     if args.random < 0 or (args.max_grasps is not None and args.max_grasps < 0):
         raise InputError("--random and --max-grasps must be >= 0")
     pairs = _pairs(args)
     folder_mode = len(pairs) > 1 or os.path.isdir(args.part)
     prefix = args.output or (os.path.join(args.part, "simulation") if folder_mode
                              else os.path.splitext(pairs[0][1])[0] + "_sim")
-    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     started = time.perf_counter()
     all_rows, summary, notes = [], [], []
     for part_path, grasp_path in pairs:
-        if args.time_limit is not None and time.perf_counter() - started > args.time_limit:
-            notes.append(f"{part_path}: not simulated, --time-limit {args.time_limit:g} s reached")
+        if args.total_time_limit is not None and time.perf_counter() - started > args.total_time_limit:
+            notes.append(f"{part_path}: not simulated, --total-time-limit {args.total_time_limit:g} s reached")
             continue
         if not os.path.exists(grasp_path):
             if not folder_mode:
@@ -98,32 +95,9 @@ def run(args) -> int:
             notes.append(f"{part_path}: skipped, no grasp file {os.path.basename(grasp_path)}")
             continue
         try:
-            document = report.read_grasp_file(grasp_path)
-            meta = document.get("meta") or {}
-            density = args.density
-            if density is None and args.material is None and meta.get("density"):
-                density = float(meta["density"])  # simulate the part the grasps were planned for
-            unit = args.unit or _planned_unit(meta)
-            part = load_part(part_path, density=density, material=args.material, unit=unit,
-                             allow_assembly=args.allow_assembly)
-            planned = meta.get("mass")
-            if planned and abs(part.mass - planned) > 0.01 * planned:
-                raise InputError(f"weighs {part.mass:.1f} g but its grasp file was planned for {planned:.1f} g "
-                                 "(another part, unit or density?)", subject=part_path)
-            run_meta = meta.get("run") or {}
-            accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
-            sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
-                             lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
-                             decomposition=args.decomposition, **vhacd).validate()
-            options = report.RunOptions(n_random=args.random, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
-                                        noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
-                                        sim=sim)
-            say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
-            rows, part_summary, part_notes = report.simulate_document(
-                part, document, options, source=part_path,
-                log=lambda s: say(f"  {s['tool']}: ours {s['n_ours']} lift {report._cell(s['ours_lift_pct'])}% "
-                                  f"+perturb {report._cell(s['ours_perturb_pct'])}%, random {s['n_random']} "
-                                  f"lift {report._cell(s['random_lift_pct'])}% ({s['trials_per_s']} trials/s)"))
+            # One child per part: a crash or --time-limit ends that part, and the files are written here.
+            rows, part_summary, part_notes = run_isolated(simulate_part, args, part_path, grasp_path,
+                                                          time_limit_s=args.time_limit, subject=part_path)
         except InputError as error:
             if not folder_mode:
                 raise
@@ -145,6 +119,45 @@ def run(args) -> int:
             print(f"note: {note}")
         print(f"wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv ({document['seconds']} s)")
     return 0
+
+
+def simulate_part(args, part_path: str, grasp_path: str):
+    """One part's trials: ``(rows, summary rows, notes)``; progress lines go to stdout as they come."""
+    from ..errors import InputError
+    from ..part import load_part
+    from ..sim import report
+    from ..sim.world import SimOptions
+
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
+    # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
+    vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
+                               ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
+    document = report.read_grasp_file(grasp_path)
+    meta = document.get("meta") or {}
+    density = args.density
+    if density is None and args.material is None and meta.get("density"):
+        density = float(meta["density"])  # simulate the part the grasps were planned for
+    unit = args.unit or _planned_unit(meta)
+    part = load_part(part_path, density=density, material=args.material, unit=unit,
+                     allow_assembly=args.allow_assembly)
+    planned = meta.get("mass")
+    if planned and abs(part.mass - planned) > 0.01 * planned:
+        raise InputError(f"weighs {part.mass:.1f} g but its grasp file was planned for {planned:.1f} g "
+                         "(another part, unit or density?)", subject=part_path)
+    run_meta = meta.get("run") or {}
+    accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
+    sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
+                     lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
+                     decomposition=args.decomposition, **vhacd).validate()
+    options = report.RunOptions(n_random=args.random, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
+                                noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
+                                sim=sim)
+    say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
+    return report.simulate_document(
+        part, document, options, source=part_path,
+        log=lambda s: say(f"  {s['tool']}: ours {s['n_ours']} lift {report._cell(s['ours_lift_pct'])}% "
+                          f"+perturb {report._cell(s['ours_perturb_pct'])}%, random {s['n_random']} "
+                          f"lift {report._cell(s['random_lift_pct'])}% ({s['trials_per_s']} trials/s)"))
 
 
 def _planned_unit(meta: dict) -> str | None:

@@ -20,6 +20,13 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from ..isolate import run_isolated
+
+    # In a child process: a part that crashes the reader ends the child, and this process reports it.
+    return run_isolated(draw, args, subject=args.part)
+
+
+def draw(args) -> int:
     from ..viewer.html import write_view
 
     output = args.output or default_path(args.grasps, ".html")
