@@ -99,9 +99,15 @@ class _Forward(io.TextIOBase):
         return self._original.fileno()
 
 
-def _child(conn, fn, args, kwargs) -> None:
+def _child(conn, fn, args, kwargs, environment: dict, cwd: str) -> None:
     global _channel
     _channel = conn
+    # A fork server's child has the server's environment and folder; the work needs the caller's.
+    if dict(os.environ) != environment:
+        os.environ.clear()
+        os.environ.update(environment)
+    if os.getcwd() != cwd:
+        os.chdir(cwd)
     sys.stdout, sys.stderr = _Forward("stdout", sys.stdout), _Forward("stderr", sys.stderr)
     conn.send(("started",))  # the time limit counts from here, not from the fork server's start-up
     # A batch worker ignores Ctrl-C and leaves it to its parts: the part being planned stops here.
@@ -143,7 +149,7 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
     started = time.perf_counter()
     deadline = None
     parent_end, child_end = context.Pipe(duplex=False)
-    process = context.Process(target=_child, args=(child_end, fn, args, kwargs), daemon=True)
+    process = context.Process(target=_child, args=(child_end, fn, args, kwargs, dict(os.environ), os.getcwd()), daemon=True)
     stage, stage_subject = None, subject
     process.start()
     child_end.close()
