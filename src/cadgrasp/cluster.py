@@ -13,11 +13,26 @@ from .grasps import GraspSet
 
 
 def _dbscan_labels(values: np.ndarray, eps: float) -> np.ndarray:
-    from sklearn.cluster import DBSCAN  # imported here: it costs about a second
+    """DBSCAN with ``min_samples`` 1: the connected components of the graph joining points at most
+    ``eps`` apart, numbered in order of their first point (as DBSCAN, scanning points in order,
+    numbers them). A k-d tree finds the pairs; scikit-learn's DBSCAN took 0.13 s per call on a
+    dozen points on the loaded 2-core machine (its thread pool), which the per-pose tool selection
+    pays for every tool in every pose."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
-    if len(values) == 1:
-        return np.zeros(1, dtype=np.int64)
-    return DBSCAN(eps=eps, min_samples=1).fit(values).labels_
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    if n <= 1:
+        return np.zeros(n, dtype=np.int64)
+    pairs = cKDTree(values).query_pairs(eps, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    labels = connected_components(graph, directed=False)[1]
+    _, first = np.unique(labels, return_index=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[labels]
 
 
 def two_stage_labels(directions: np.ndarray, positions: np.ndarray, angle_deg: float, eps_mm: float):
