@@ -15,9 +15,9 @@ from .grasps import GraspSet
 def _dbscan_labels(values: np.ndarray, eps: float) -> np.ndarray:
     """DBSCAN with ``min_samples`` 1: the connected components of the graph joining points at most
     ``eps`` apart, numbered in order of their first point (as DBSCAN, scanning points in order,
-    numbers them). A k-d tree finds the pairs; scikit-learn's DBSCAN took 0.13 s per call on a
-    dozen points on the loaded 2-core machine (its thread pool), which the per-pose tool selection
-    pays for every tool in every pose."""
+    numbers them). A k-d tree finds the pairs: scikit-learn's DBSCAN costs about 0.1 s a call even
+    on a dozen points on a busy 2-core machine (its thread pool), and the per-pose tool selection
+    calls it for every tool in every pose."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
