@@ -365,3 +365,25 @@ def test_render_and_view_draw_the_part_as_it_lies(write_part, tmp_path, capsys):
     capsys.readouterr()
     assert main(["render", path, str(grasps), "--pose", "9", "-o", str(tmp_path / "x.png")]) == 2
     assert "no pose 9" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
+
+
+def test_simulate_as_it_lies_runs_only_the_reachable_grasps(write_part, tmp_path):
+    path = write_part(shapes.box(100, 60, 40), "box")
+    tools = tmp_path / "tools.json"
+    cup = SuctionCup(name="cup 20", diameter_mm=20, penetration_mm=0.5, rated_force_n=40, rated_torque_nm=2)
+    tools.write_text(json.dumps([cup.model_dump()]))
+    grasps = tmp_path / "box.json"
+    assert main(["plan", path, "--tools", str(tools), "-o", str(grasps), "--density", "0.5", "--quiet"]) == 0
+    document = json.loads(grasps.read_text())
+    reachable = document["poses"][0]["reachable"]["tool_0"]
+    assert 0 < len(reachable) < document["point_sets"]["tool_0"]["n_points"]
+    out = tmp_path / "sim"
+    assert main(["simulate", path, str(grasps), "--pose", "0", "--max-grasps", "2", "--no-noise", "-o", str(out),
+                 "--quiet"]) == 0
+    report = json.loads((tmp_path / "sim.json").read_text())
+    (row,) = report["summary"]
+    assert report["pose"] == "0" and row["n_random"] == 0 and row["n_ours"] == min(2, len(reachable))
+    assert row["ours_lift_pct"] == 100.0
+    trials = (tmp_path / "sim_trials.csv").read_text().splitlines()
+    assert len(trials) == 1 + row["n_ours"] and all(",ours," in line for line in trials[1:])
+    assert main(["simulate", path, str(grasps), "--pose", "9", "-o", str(out), "--quiet"]) == 2

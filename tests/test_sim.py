@@ -188,3 +188,30 @@ def test_foam_coverage_on_a_cylinder_is_the_share_of_the_footprint_within_d_p(wr
                                 np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), SimOptions())
     expected = 2 * np.sqrt(2 * 30 * 5 - 5 ** 2) / 60
     assert seal.sealed and abs(seal.coverage - expected) < 0.015, (seal.coverage, expected)
+
+
+def _side_trial(path, cup, up):
+    """A cup on the +X face of the 100 x 60 x 20 box, picked with world up ``up`` (part frame)."""
+    import dataclasses
+
+    part = load_part(path)
+    with PartWorld(part, dataclasses.replace(FAST, up=up)) as world:
+        trial = vacuum.run_trial(world, RayCaster(part.mesh), cup, np.array([50.0, 0, 0]), [1, 0, 0], [0, 1, 0])
+        return trial, world.lift_axis
+
+
+def test_picked_as_it_lies_gravity_turns_with_the_pose(write_part):
+    path = write_part(shapes.centred_box(100, 60, 20), "box")      # 942 g of steel: 9.2 N, 13.9 N at a = 5
+    weak = _cup(diameter_mm=16.0, rated_force_n=15.0, rated_torque_nm=5.0)
+    # Lifted along its axis the cup pulls 13.9 N of its 15 N.
+    trial, axis = _side_trial(path, weak, None)
+    assert trial.lift_code == "success", trial.detail
+    assert axis == pytest.approx([0, 0, 1])
+    # The box lying on its 100 x 60 face: the cup on the side carries the weight as shear, and its lip
+    # holds at most 0.5 x 15 N = 7.5 N of it.
+    trial, axis = _side_trial(path, weak, (0.0, 0.0, 1.0))
+    assert axis @ [0, 0, 1] == pytest.approx(0.0, abs=1e-9)  # world up across the tool axis
+    assert trial.lift_code != "success", trial.detail
+    strong = _cup(diameter_mm=16.0, rated_force_n=60.0, rated_torque_nm=5.0)  # 30 N of lip friction
+    trial, _ = _side_trial(path, strong, (0.0, 0.0, 1.0))
+    assert trial.lift_code == "success", trial.detail

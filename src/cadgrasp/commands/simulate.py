@@ -30,6 +30,9 @@ def register(subparsers) -> None:
     group.add_argument("--noise-deg", type=float, default=3.0, help="pose-noise tilt of our grasps, deg (default 3)")
     group.add_argument("--no-noise", action="store_true", help="skip the pose-noise trials")
     group.add_argument("--max-grasps", type=int, help="simulate at most this many of our grasps per tool (best first)")
+    group.add_argument("--pose", metavar="K",
+                       help="the part as it lies in resting pose K of each grasp file: only the grasps reachable "
+                            "there, gravity along the pose's down, lifted along its up; no random baseline")
     group.add_argument("--total-time-limit", type=float, metavar="S",
                        help="folder runs: start no new part after this many seconds")
     phys = parser.add_argument_group("physics")
@@ -108,8 +111,8 @@ def run(args) -> int:
         notes.extend(part_notes)
 
     document = {"command": "cadgrasp " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("cadgrasp")
-                else None, "seed": args.seed, "summary": summary, "totals": report.totals(summary), "notes": notes,
-                "seconds": round(time.perf_counter() - started, 2)}
+                else None, "seed": args.seed, "pose": args.pose, "summary": summary, "totals": report.totals(summary),
+                "notes": notes, "seconds": round(time.perf_counter() - started, 2)}
     write_text_atomic(prefix + ".json", json.dumps(document, indent=1, allow_nan=False) + "\n")
     write_text_atomic(prefix + ".csv", report.summary_csv(summary))
     write_text_atomic(prefix + "_trials.csv", _trials_csv(all_rows))
@@ -133,6 +136,9 @@ def simulate_part(args, part_path: str, grasp_path: str):
     vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
                                ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
     document = report.read_grasp_file(grasp_path)
+    up = None
+    if args.pose is not None:
+        document, up = as_it_lies(document, args.pose, grasp_path)
     meta = document.get("meta") or {}
     density = args.density
     if density is None and args.material is None and meta.get("density"):
@@ -148,8 +154,9 @@ def simulate_part(args, part_path: str, grasp_path: str):
     accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
     sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
                      lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
-                     decomposition=args.decomposition, **vhacd).validate()
-    options = report.RunOptions(n_random=args.random, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
+                     decomposition=args.decomposition, up=up, **vhacd).validate()
+    options = report.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
+                                noise_deg=args.noise_deg,
                                 noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
                                 sim=sim)
     say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
@@ -181,3 +188,17 @@ def _trials_csv(rows: list[dict]) -> str:
     writer.writeheader()
     writer.writerows(rows)
     return buffer.getvalue()
+
+
+def as_it_lies(document: dict, pose_id: str, source: str) -> tuple[dict, tuple]:
+    """The grasp file cut to the grasps reachable in resting pose ``pose_id`` (each tool's points in
+    the pose's order) and the pose's world up in the part frame."""
+    from ..export.picks import find_pose
+
+    pose = find_pose(document, pose_id, source)
+    point_sets = {}
+    for key, entry in document["point_sets"].items():
+        points = entry.get("points") or {}
+        reachable = [name for name in pose["reachable"].get(key, []) if name in points]
+        point_sets[key] = {**entry, "points": {name: points[name] for name in reachable}}
+    return {**document, "point_sets": point_sets}, tuple(float(c) for c in pose["up"])

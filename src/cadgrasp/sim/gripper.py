@@ -191,7 +191,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         # other, while the few newtons by which two 100 N contacts differ do not set it walking. (A rigid
         # pin does not converge against 50-100 N fingers: it gave 0.6 mm under a 9 g key, and a finger
         # went through the key's 2.5 mm wall.)
-        weight = [0.0, 0.0, world.mass_kg * G]
+        weight = (world.mass_kg * G * world.lift_axis).tolist()
 
         def rest_on_table() -> None:
             p.applyExternalForce(world.body, -1, weight, world.com_world().tolist(), p.WORLD_FRAME)
@@ -278,7 +278,8 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         heights = list(lift_profile(options))
 
         def raise_to(k: int) -> None:
-            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, heights[k]]).tolist(), maxForce=_BIG_FORCE_N)
+            p.changeConstraint(cid, jointChildPivot=(anchor + heights[k] * world.lift_axis).tolist(),
+                               maxForce=_BIG_FORCE_N)
 
         if not (survives(options.steps(options.settle_s)) and survives(len(heights), raise_to)
                 and survives(options.steps(options.hold_s))):
@@ -287,7 +288,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             return finish("success", "success")
         # Across the jaws, where only friction holds the part (along the closing axis a finger pushes back).
         push = world.r_world_part @ r_tool[:, 1]
-        push = push - np.array([0, 0, push[2]])
+        push = push - (push @ world.lift_axis) * world.lift_axis
         push = (push / max(np.linalg.norm(push), 1e-12)) * options.perturb_factor * world.mass_kg * G
 
         def push_part(_k: int) -> None:

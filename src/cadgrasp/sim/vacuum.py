@@ -251,11 +251,16 @@ class Trial:
     detail: dict = field(default_factory=dict)
 
 
-def _worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float) -> np.ndarray:
-    """The horizontal direction of the lateral push that peels the grasp hardest (unit vector)."""
+def _worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """The horizontal direction (across world ``up``) of the lateral push that peels the grasp
+    (about the tool axis, world z) hardest (unit vector)."""
+    up = np.asarray(up, dtype=float)
+    start = np.array([1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    across = start - (start @ up) * up  # world x when up is world z
+    across /= np.linalg.norm(across)
     angles = np.linspace(0, 2 * math.pi, 72, endpoint=False)
-    d = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
-    moment = np.cross(r_world, np.array([0, 0, -weight_n]))[None] + np.cross(r_world[None], lateral_n * d)
+    d = np.cos(angles)[:, None] * across + np.sin(angles)[:, None] * np.cross(up, across)
+    moment = np.cross(r_world, -weight_n * up)[None] + np.cross(r_world[None], lateral_n * d)
     peel = np.hypot(moment[:, 0], moment[:, 1])
     return d[int(np.argmax(peel))]
 
@@ -289,7 +294,7 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
     p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
     r_com = world.com_world() - anchor
     lateral_n = options.perturb_factor * weight
-    push = _worst_lateral(r_com, weight, lateral_n) * lateral_n
+    push = _worst_lateral(r_com, weight, lateral_n, world.lift_axis) * lateral_n
     twist_arm = 2.0 / 3.0 * tool.inner_radius_mm * M_PER_MM
     peaks = {"pull_n": 0.0, "shear_n": 0.0, "peel_nm": 0.0, "twist_nm": 0.0}
 
@@ -320,7 +325,7 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
             if (code := check("lift")) is not None:
                 return finish(code, code)
         for z in _lift(options):
-            p.changeConstraint(cid, jointChildPivot=(anchor + [0, 0, z]).tolist(), maxForce=_BIG_FORCE_N)
+            p.changeConstraint(cid, jointChildPivot=(anchor + z * world.lift_axis).tolist(), maxForce=_BIG_FORCE_N)
             p.stepSimulation()
             if (code := check("lift")) is not None:
                 return finish(code, code)

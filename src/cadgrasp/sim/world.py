@@ -60,7 +60,9 @@ class SimOptions:
     ``perturb_factor`` scales the lateral force (thesis: m * g). ``lip_friction`` is the friction
     coefficient of a vacuum lip on the part (shear the lip carries = mu x the net pressing force).
     ``cup_tilt_deg`` is how far a cup's lip swivels to lie flat on a surface tilted to its axis
-    (thesis: "allow cup rotation to match surface").
+    (thesis: "allow cup rotation to match surface"). ``up`` (part frame) is world up of the resting
+    pose the part is picked in: gravity acts along -up, the lift and the part's table support go
+    along +up and the lateral push is across it; None puts world up along the tool axis.
     """
 
     timestep_s: float = 1.0 / 240.0
@@ -79,6 +81,7 @@ class SimOptions:
     vhacd_concavity: float = VHACD_CONCAVITY
     shake_amplitude_mm: float = 10.0
     shake_hz: float = 2.0
+    up: tuple | None = None
 
     def validate(self) -> "SimOptions":
         for name in ("timestep_s", "lift_mm", "lift_speed_mm_s", "lip_friction", "grid_mm"):
@@ -92,6 +95,8 @@ class SimOptions:
                 raise InputError(f"simulation option {name} must be >= 0, got {value}")
         if not 10_000 <= self.vhacd_resolution <= 64_000_000 or not 0 < self.vhacd_concavity <= 1:
             raise InputError("V-HACD resolution must be 1e4..6.4e7 voxels and concavity in (0, 1]")
+        if self.up is not None and (len(self.up) != 3 or not np.isfinite(self.up).all() or not np.any(self.up)):
+            raise InputError(f"simulation option up must be three finite numbers, not all zero, got {self.up}")
         if self.decomposition not in ("vhacd", "coacd"):
             raise InputError(f"unknown convex decomposition {self.decomposition!r} (vhacd or coacd)")
         return self
@@ -254,6 +259,7 @@ class PartWorld:
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
         self.p.setPhysicsEngineParameter(fixedTimeStep=self.options.timestep_s, numSolverIterations=WORLD_SOLVER_ITERATIONS)
         self.p.setGravity(0, 0, -G)
+        self.lift_axis = np.array([0.0, 0.0, 1.0])  # world up: gravity along -lift_axis (see place)
         self.mass_kg = part.mass * KG_PER_G
         self.com_m = np.asarray(part.centre_of_mass, dtype=float) * M_PER_MM
         moments, self.principal = principal_frame(part.inertia)
@@ -303,6 +309,10 @@ class PartWorld:
         """Put the part at rest so that the tool frame (origin_mm, r_tool) is the world frame at the anchor."""
         self.r_world_part = r_tool.T
         self.t_world_part = -r_tool.T @ (np.asarray(origin_mm, float) * M_PER_MM) + [0, 0, ANCHOR_HEIGHT_M]
+        if self.options.up is not None:  # the pose's up, seen from the tool: gravity turns with it
+            up = self.r_world_part @ np.asarray(self.options.up, dtype=float)
+            self.lift_axis = up / np.linalg.norm(up)
+            self.p.setGravity(*(-G * self.lift_axis))
         com_world = self.r_world_part @ self.com_m + self.t_world_part
         q = quaternions_from_matrices((self.r_world_part @ self.principal)[None])[0]
         self.p.resetBasePositionAndOrientation(self.body, com_world.tolist(), q.tolist())
