@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 from OCP.BRep import BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
 from OCP.BRepGProp import BRepGProp, BRepGProp_Face
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
@@ -15,11 +16,14 @@ from OCP.ShapeAnalysis import ShapeAnalysis_Surface
 from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
 from OCP.GProp import GProp_GProps
 from OCP.IntTools import IntTools_FClass2d
-from OCP.TopAbs import TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED
+from OCP.TopAbs import TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED, TopAbs_SOLID
 from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS
+from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as \
+    TopTools_IndexedDataMapOfShapeListOfShape
 from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as TopTools_IndexedMapOfShape
+from OCP.collections import List_TopoDS_Shape as TopTools_ListOfShape
 
 
 @dataclass
@@ -50,6 +54,30 @@ def faces_of(shape) -> list:
     face_map = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, TopAbs_FACE, face_map)
     return [TopoDS.Face(face_map.FindKey(i)) for i in range(1, face_map.Extent() + 1)]
+
+
+def merged_body(solids: list):
+    """The solids of one rigid body split where they meet (OpenCASCADE's general fuse), and the faces
+    of its outside: ``(shape, faces)``, or None when the fuse fails.
+
+    Where two solids touch face to face, or overlap, the faces between them bound two solids and lie
+    inside the body; every other face bounds one. The shape counts overlapping material once.
+    """
+    arguments = TopTools_ListOfShape()
+    for solid in solids:
+        arguments.Append(solid)
+    fuse = BRepAlgoAPI_BuilderAlgo()
+    fuse.SetArguments(arguments)
+    fuse.SetRunParallel(False)  # deterministic, and the machine's cores belong to the batch workers
+    fuse.Build()
+    if not fuse.IsDone():
+        return None
+    shape = fuse.Shape()
+    owners = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_FACE, TopAbs_SOLID, owners)
+    faces = [TopoDS.Face(owners.FindKey(i)) for i in range(1, owners.Extent() + 1)
+             if owners.FindFromIndex(i).Size() == 1]
+    return (shape, faces) if faces else None
 
 
 def tessellate(shape, faces: list, linear_deflection: float, angular_deflection: float):
@@ -117,13 +145,13 @@ class FaceEvaluator:
         geometry = FaceGeometry(index=index, is_plane=adaptor.GetType() == GeomAbs_Plane,
                                 uv_bounds=(u0, u1, v0, v1))
         if geometry.is_plane:
+            # The adaptor's plane already carries the face's location (its placement in the file).
             position = adaptor.Plane().Position()
-            trsf = adaptor.Trsf()
             to_np = lambda d: np.array([d.X(), d.Y(), d.Z()])  # noqa: E731
-            origin = position.Location().Transformed(trsf)
-            x_dir = position.XDirection().Transformed(trsf)
-            y_dir = position.YDirection().Transformed(trsf)
-            normal = position.Direction().Transformed(trsf)
+            origin = position.Location()
+            x_dir = position.XDirection()
+            y_dir = position.YDirection()
+            normal = position.Direction()
             sign = -1.0 if face.Orientation() == TopAbs_REVERSED else 1.0
             geometry.plane_origin = to_np(origin)
             geometry.plane_u, geometry.plane_v = to_np(x_dir), to_np(y_dir)

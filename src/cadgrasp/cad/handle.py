@@ -1,26 +1,40 @@
 """An opaque handle on a loaded B-rep, the one OCP object that travels with a Part."""
 from __future__ import annotations
 
-from .brep import FaceEvaluator, faces_of, mass_properties, tessellate
-from .reader import read_step
+from .brep import FaceEvaluator, faces_of, mass_properties, merged_body, tessellate
+from .reader import StepFile, read_step
 
 
 class BRepHandle:
-    """Faces of a loaded STEP solid set, evaluated on request; nothing outside ``cad`` looks inside."""
+    """Faces of a loaded STEP solid set, evaluated on request; nothing outside ``cad`` looks inside.
 
-    def __init__(self, step):
+    Several solids are one rigid body: their faces are those of its outside (``brep.merged_body``),
+    so faces where two solids touch are neither sampled nor meshed, and overlapping material is
+    weighed once.
+    """
+
+    def __init__(self, step: StepFile):
         self._step = step
-        self._faces = faces_of(step.shape)
+        self._shape = step.shape
+        self.warnings: list[str] = []
+        merged = merged_body(step.solids) if len(step.solids) > 1 else None
+        if merged is not None:
+            self._shape, self._faces = merged
+        else:
+            self._faces = faces_of(step.shape)
+            if len(step.solids) > 1:
+                self.warnings.append(f"its {len(step.solids)} solids could not be merged into one body; faces "
+                                     "where they touch are treated as outside")
         self.evaluator = FaceEvaluator(self._faces)
         self.file_unit = step.file_unit
         self.n_solids = len(step.solids)
         self.n_faces = len(self._faces)
 
     def mass_properties(self):
-        return mass_properties(self._step.shape)
+        return mass_properties(self._shape)
 
     def tessellate(self, linear_deflection: float, angular_deflection: float):
-        return tessellate(self._step.shape, self._faces, linear_deflection, angular_deflection)
+        return tessellate(self._shape, self._faces, linear_deflection, angular_deflection)
 
 
 def open_step(path: str, unit_override: str | None = None, allow_assembly: bool = False) -> BRepHandle:
