@@ -34,7 +34,8 @@ class MassProperties:
     area: float                   # mm^2, total face area
 
 
-def mass_properties(shape) -> MassProperties:
+def mass_properties(shape, faces: list | None = None) -> MassProperties:
+    """Volume, centre of mass and inertia of ``shape``; area of ``faces`` (default: all its faces)."""
     volume_props = GProp_GProps()
     BRepGProp.VolumeProperties_s(shape, volume_props)
     volume = volume_props.Mass()
@@ -43,10 +44,13 @@ def mass_properties(shape) -> MassProperties:
     inertia = np.array([[matrix.Value(i, j) for j in (1, 2, 3)] for i in (1, 2, 3)])
     if volume < 0:  # a solid stored inside out: same body, reversed signs
         volume, inertia = -volume, -inertia
-    surface_props = GProp_GProps()
-    BRepGProp.SurfaceProperties_s(shape, surface_props)
+    area = 0.0
+    for face in faces_of(shape) if faces is None else faces:
+        surface_props = GProp_GProps()
+        BRepGProp.SurfaceProperties_s(face, surface_props)
+        area += surface_props.Mass()
     return MassProperties(volume=float(volume), centre_of_mass=np.array([com.X(), com.Y(), com.Z()]),
-                          inertia_per_density=inertia, area=float(surface_props.Mass()))
+                          inertia_per_density=inertia, area=float(area))
 
 
 def faces_of(shape) -> list:
@@ -148,14 +152,11 @@ class FaceEvaluator:
             # The adaptor's plane already carries the face's location (its placement in the file).
             position = adaptor.Plane().Position()
             to_np = lambda d: np.array([d.X(), d.Y(), d.Z()])  # noqa: E731
-            origin = position.Location()
-            x_dir = position.XDirection()
-            y_dir = position.YDirection()
-            normal = position.Direction()
             sign = -1.0 if face.Orientation() == TopAbs_REVERSED else 1.0
-            geometry.plane_origin = to_np(origin)
-            geometry.plane_u, geometry.plane_v = to_np(x_dir), to_np(y_dir)
-            geometry.plane_normal = sign * to_np(normal)
+            geometry.plane_origin = to_np(position.Location())
+            geometry.plane_u, geometry.plane_v = to_np(position.XDirection()), to_np(position.YDirection())
+            # The surface's own normal is u x v; a mirrored plane's axis (Direction) points the other way.
+            geometry.plane_normal = sign * np.cross(geometry.plane_u, geometry.plane_v)
             geometry.flat_normal = geometry.plane_normal
         else:
             # Exporters often write flat faces as B-spline patches; they are planes all the same, and

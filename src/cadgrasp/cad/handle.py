@@ -31,7 +31,7 @@ class BRepHandle:
         self.n_faces = len(self._faces)
 
     def mass_properties(self):
-        return mass_properties(self._shape)
+        return mass_properties(self._shape, self._faces)
 
     def tessellate(self, linear_deflection: float, angular_deflection: float):
         return tessellate(self._shape, self._faces, linear_deflection, angular_deflection)

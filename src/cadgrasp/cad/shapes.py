@@ -1,4 +1,5 @@
-"""Analytic solids and a STEP writer, for the bundled examples and for tests with known answers.
+"""Analytic solids and STEP writers (parts and assemblies), for the bundled examples and for tests
+with known answers.
 
 Every builder takes millimetres and returns an opaque solid that only ``write_step`` and the other
 builders here understand.
@@ -8,6 +9,9 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakePolygon, BRepBuilderAPI_NurbsConvert, \
@@ -17,7 +21,15 @@ from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder, BRepP
 from OCP.IFSelect import IFSelect_RetDone
 from OCP.Interface import Interface_Static
 from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec
+from OCP.STEPCAFControl import STEPCAFControl_Writer
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
+from OCP.TCollection import TCollection_ExtendedString
+from OCP.TDataStd import TDataStd_Name
+from OCP.TDocStd import TDocStd_Document
+from OCP.TopLoc import TopLoc_Location
+from OCP.XCAFDoc import XCAFDoc_DocumentTool
+
+from . import reader  # noqa: F401 - its import silences OpenCASCADE's messages on stdout
 
 
 def box(dx: float, dy: float, dz: float, x: float = 0.0, y: float = 0.0, z: float = 0.0):
@@ -91,19 +103,86 @@ def translated(shape, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0):
 
 def write_step(shape, path: str, unit: str = "MM") -> str:
     """Write a shape to a STEP AP214 file, numbers in ``unit`` (MM, INCH, M), atomically."""
+    writer = STEPControl_Writer()
+    return _write(path, unit, lambda: writer.Transfer(shape, STEPControl_AsIs), writer.Write)
+
+
+@dataclass(eq=False)
+class Product:
+    """A named solid, placed in assemblies as often as wanted (every placement one instance)."""
+
+    name: str
+    shape: object
+
+
+@dataclass(eq=False)
+class Assembly:
+    """A named product made of components: (Product or Assembly, (4, 4) placement matrix, mm)."""
+
+    name: str
+    components: list = field(default_factory=list)
+
+
+def placement(axis=(0.0, 0.0, 1.0), degrees: float = 0.0, translation=(0.0, 0.0, 0.0),
+              mirror_normal=None) -> np.ndarray:
+    """(4, 4) matrix, mm: an optional mirror in the plane through the origin normal to
+    ``mirror_normal``, then a rotation about ``axis`` through the origin, then a translation."""
+    matrix = np.eye(4)
+    if mirror_normal is not None:
+        n = np.asarray(mirror_normal, dtype=float) / np.linalg.norm(mirror_normal)
+        matrix[:3, :3] = np.eye(3) - 2.0 * np.outer(n, n)
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    t = math.radians(degrees)
+    rotation = np.eye(3) + math.sin(t) * k + (1 - math.cos(t)) * k @ k
+    matrix[:3, :3] = rotation @ matrix[:3, :3]
+    matrix[:3, 3] = translation
+    return matrix
+
+
+def write_assembly_step(root: Assembly, path: str, unit: str = "MM") -> str:
+    """Write an assembly to STEP AP214 as the CAD systems do: one product per Product (its solid in
+    its own frame), assembly links carrying the placements, product names as given."""
+    document = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
+    tool = XCAFDoc_DocumentTool.ShapeTool_s(document.Main())
+    labels: dict[int, object] = {}
+
+    def label_of(node):
+        if id(node) not in labels:
+            if isinstance(node, Product):
+                label = tool.AddShape(node.shape, False)
+            else:
+                label = tool.NewShape()
+                for child, matrix in node.components:
+                    trsf = gp_Trsf()
+                    trsf.SetValues(*map(float, np.asarray(matrix, dtype=float)[:3].ravel()))
+                    tool.AddComponent(label, label_of(child), TopLoc_Location(trsf))
+            TDataStd_Name.Set_s(label, TCollection_ExtendedString(node.name))
+            labels[id(node)] = label
+        return labels[id(node)]
+
+    label_of(root)
+    tool.UpdateAssemblies()
+    writer = STEPCAFControl_Writer()
+    writer.SetNameMode(True)
+    return _write(path, unit, lambda: writer.Transfer(document, STEPControl_AsIs), writer.Write)
+
+
+def _write(path: str, unit: str, transfer, write) -> str:
     Interface_Static.SetCVal_s("write.step.unit", unit.upper())
     Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
-    writer = STEPControl_Writer()
-    writer.Transfer(shape, STEPControl_AsIs)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(suffix=".step", dir=directory)
-    os.close(fd)
     try:
-        if writer.Write(tmp) != IFSelect_RetDone:
-            raise OSError(f"could not write {path}")
-        os.replace(tmp, path)
+        transfer()
+        directory = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(suffix=".step", dir=directory)
+        os.close(fd)
+        try:
+            if write(tmp) != IFSelect_RetDone:
+                raise OSError(f"could not write {path}")
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    Interface_Static.SetCVal_s("write.step.unit", "MM")
+        Interface_Static.SetCVal_s("write.step.unit", "MM")
     return path
