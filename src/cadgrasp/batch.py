@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import glob
 import io
 import json
 import os
+import re
 import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -29,8 +31,9 @@ from .atomic import write_text_atomic
 from .errors import EXIT_SOME_FAILED, CadGraspError, InputError
 
 STEP_SUFFIXES = (".step", ".stp")
+_GRASPS_SUFFIX = "_grasps.json"
 MANIFEST_COLUMNS = ("path", "material", "density", "unit")
-SUMMARY_COLUMNS = ("path", "output", "status", "error", "mass_g", "samples", "seconds", "best_tool",
+SUMMARY_COLUMNS = ("path", "solid", "output", "status", "error", "mass_g", "samples", "seconds", "best_tool",
                    "qualifying_tools", "resumed")
 
 
@@ -42,15 +45,63 @@ def plan_document(part_path, tools, spacing: float | None = None, options=None, 
     The one definition of "what ``plan`` writes", shared by ``cadgrasp plan`` and the batch
     workers, so a batch file is byte-for-byte what ``plan`` would write (up to the export time).
     """
-    from .export import to_document
     from .pipeline import plan
+
+    return _documented(plan(part_path, tools, spacing=spacing, options=options, **part_kwargs))
+
+
+def solid_documents(part_path, tools, spacing: float | None = None, options=None, **part_kwargs) -> list:
+    """``plan_document`` for each solid of a multi-solid file as its own part (``--per-solid``):
+    ``[(name, result, selection, document)]`` in file order, ``name`` from ``solid_file_names``."""
+    from .pipeline import plan_solids
+
+    part_kwargs.pop("allow_assembly", None)  # each solid is a part of its own, never an assembly
+    results = plan_solids(part_path, tools, spacing=spacing, options=options, **part_kwargs)
+    names = solid_file_names([result.part.solid for result in results])
+    return [(name, *_documented(result)) for name, result in zip(names, results)]
+
+
+def _documented(result) -> tuple:
+    from .export import to_document
     from .reach import select_in_pose
     from .selection import select_tools
 
-    result = plan(part_path, tools, spacing=spacing, options=options, **part_kwargs)
     selection = select_tools(result)
     pose_selections = [select_in_pose(result, selection, entry) for entry in result.poses or []]
     return result, selection, to_document(result, selection=selection, pose_selections=pose_selections)
+
+
+#: Characters kept from a product name in a file name; every other run becomes one underscore.
+_UNSAFE_IN_FILE_NAME = re.compile(r"[^A-Za-z0-9._-]+")
+_MAX_NAME_CHARS = 64
+
+
+def solid_file_names(solids) -> list[str]:
+    """One file-name-safe name per solid (``part.SolidOrigin``): its product name, or ``solid_<k>``
+    (k from 1) when it has none; a name several solids share gets ``_1``, ``_2``... in file order.
+    Unique whatever the case of the letters, so no two grasp files collide on any file system."""
+    base = []
+    for solid in solids:
+        safe = _UNSAFE_IN_FILE_NAME.sub("_", solid.name or "").strip("._-")[:_MAX_NAME_CHARS]
+        base.append(safe or f"solid_{solid.index + 1}")
+    counts: dict[str, int] = {}
+    for name in base:
+        counts[name.lower()] = counts.get(name.lower(), 0) + 1
+    seen: dict[str, int] = {}
+    names = []
+    for name in base:
+        if counts[name.lower()] > 1:
+            seen[name.lower()] = seen.get(name.lower(), 0) + 1
+            name = f"{name}_{seen[name.lower()]}"
+        names.append(name)
+    if len({n.lower() for n in names}) < len(names):  # a product named like another's numbered copy
+        names = [f"solid_{solid.index + 1}_{name}" for solid, name in zip(solids, names)]
+    return names
+
+
+def solid_output(output: str, name: str) -> str:
+    """``<stem>_grasps.json`` -> ``<stem>_<name>_grasps.json``: the grasp file of one solid."""
+    return output[:-len(_GRASPS_SUFFIX)] + f"_{name}" + _GRASPS_SUFFIX
 
 
 def _one_line(error: BaseException) -> str:
@@ -64,18 +115,29 @@ def document_of(part_path, tools, spacing, options, part_kwargs: dict) -> dict:
     return plan_document(part_path, tools, spacing=spacing, options=options, **part_kwargs)[2]
 
 
+def solid_documents_of(part_path, tools, spacing, options, part_kwargs: dict) -> list:
+    """Only ``[(name, document)]`` of ``solid_documents`` (what a child process can send back)."""
+    return [(name, document) for name, _, _, document in
+            solid_documents(part_path, tools, spacing=spacing, options=options, **part_kwargs)]
+
+
 def plan_task(task: dict) -> dict:
     """Worker entry point (top level so it pickles for processes and Dask).
 
     The part is planned in a child of the worker (``isolate.run_isolated``): a native crash or the
     time limit (``task["time_limit_s"]``) ends the child, and the worker goes on with the next part.
     Catches every Exception: a corrupt part, an assembly, a bug tripped by one odd part - each is
-    that part's error, not the batch's. Returns ``{"document", "seconds"}`` or ``{"error", "seconds"}``.
+    that part's error, not the batch's. Returns ``{"document", "seconds"}`` (``{"documents": [(name,
+    document)], "seconds"}`` for ``task["per_solid"]``) or ``{"error", "seconds"}``.
     """
     from .isolate import run_isolated
 
     t0 = time.perf_counter()
     try:
+        if task.get("per_solid"):
+            planned = run_isolated(solid_documents_of, task["path"], task["tools"], task["spacing"], task["options"],
+                                   task["part_kwargs"], time_limit_s=task.get("time_limit_s"), subject=task["path"])
+            return {"documents": planned, "seconds": time.perf_counter() - t0}
         document = run_isolated(document_of, task["path"], task["tools"], task["spacing"], task["options"],
                                 task["part_kwargs"], time_limit_s=task.get("time_limit_s"), subject=task["path"])
     except Exception as error:  # noqa: BLE001 - see the docstring
@@ -183,7 +245,7 @@ def output_paths(parts: list[str], out_dir: str, source: str | None = None) -> l
     for part in parts:
         rel = os.path.relpath(os.path.abspath(part), os.path.abspath(root)) if root else os.path.basename(part)
         stem, _ = os.path.splitext(rel)
-        out = os.path.join(out_dir, stem + "_grasps.json")
+        out = os.path.join(out_dir, stem + _GRASPS_SUFFIX)
         key = os.path.normcase(os.path.abspath(out))
         if key in seen:
             # plate.step and plate.STP (or a part listed twice) would overwrite each other's file.
@@ -243,12 +305,47 @@ def _still_current(output: str, part: str, tools_mtime: float, task: dict) -> di
         return None
 
 
+def _earlier_solid_files(output: str, part: str) -> dict[str, dict]:
+    """The per-solid grasp files of ``part`` already beside ``output`` (``solid_output`` names,
+    made from this part): path -> document."""
+    found = {}
+    pattern = glob.escape(output[:-len(_GRASPS_SUFFIX)]) + "_*" + _GRASPS_SUFFIX
+    for path in sorted(glob.glob(pattern)):
+        try:
+            with open(path, encoding="utf-8") as handle:
+                document = json.load(handle)
+            if "solid" in document["meta"] and _key(document["cad_file_path"]) == _key(part):
+                found[path] = document
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return found
+
+
+def _solid_files_current(output: str, part: str, tools_mtime: float, task: dict) -> list | None:
+    """``[(name, path, document)]`` in solid order when every solid of ``part`` has a grasp file that
+    ``_still_current`` keeps, else None."""
+    found = []
+    for path in _earlier_solid_files(output, part):
+        document = _still_current(path, part, tools_mtime, task)
+        if document is None:
+            return None
+        stem = os.path.basename(output)[:-len(_GRASPS_SUFFIX)]
+        name = os.path.basename(path)[len(stem) + 1:-len(_GRASPS_SUFFIX)]  # solid_output's inverse
+        found.append((document["meta"]["solid"]["index"], name, path, document))
+    found.sort(key=lambda item: item[0])
+    count = found[0][3]["meta"]["solid"]["count"] if found else 0
+    if not found or [item[0] for item in found] != list(range(count)):
+        return None
+    return [(name, path, document) for _, name, path, document in found]
+
+
 # --------------------------------------------------------------------------- rows and summaries
 
 @dataclass
 class PartRow:
     path: str
     output: str
+    solid: str | None = None         # --per-solid: the solid's name in its file name (one row each)
     status: str = "error"            # "ok" or "error"
     error: str | None = None         # one line
     mass_g: float | None = None
@@ -450,15 +547,17 @@ def default_jobs() -> int:
 def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = None, options=None,
               part_kwargs: dict | None = None, manifest=None, jobs: int | None = None, scheduler=None,
               resume: bool = False, source: str | None = None, progress=None,
-              time_limit_s: float | None = None) -> BatchReport:
+              time_limit_s: float | None = None, per_solid: bool = False) -> BatchReport:
     """Plan every part into ``out_dir`` and write ``summary.csv`` / ``summary.json`` there.
 
     ``tools``: a list of ToolSpec, a tool file/folder path, or None (built-in catalogue).
     ``part_kwargs``: load options for every part (density, material, unit, allow_assembly);
     ``manifest``: a CSV path or a ``read_manifest`` dict of per-part overrides.
     ``source``: the folder the parts were found in, so outputs mirror its sub-folders.
-    ``progress(row)`` is called as each part is done (in completion order).
     ``time_limit_s``: seconds one part may take; a part that takes longer is an error row.
+    ``per_solid``: plan each solid of a file as its own part, one grasp file and one row per solid
+    (``solid_output``). ``progress(row)`` is called as each part is done (in completion order;
+    with ``per_solid``, with the part's first row).
     """
     from .export import write_json
     from .part import resolve_density
@@ -477,44 +576,76 @@ def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = Non
     outputs = output_paths(parts, out_dir, source)
     tools_mtime = _tools_mtime(os.fspath(tools_source) if tools_source is not None else None) if resume else 0.0
 
-    rows = [PartRow(path=p, output=o) for p, o in zip(parts, outputs)]
+    # One group of rows per part: one row, or with per_solid one row per solid once it is planned.
+    groups = [[PartRow(path=p, output=o)] for p, o in zip(parts, outputs)]
+    written: dict[str, str] = {}  # grasp file -> the part it belongs to, against clashes between parts
     tasks = []
     for i, (part, output) in enumerate(zip(parts, outputs)):
         task = {"index": i, "path": part, "tools": tool_list, "spacing": spacing, "options": options,
-                "part_kwargs": {**base_kwargs, **overrides.get(_key(part), {})}, "time_limit_s": time_limit_s}
-        previous = _still_current(output, part, tools_mtime, task) if resume else None
+                "part_kwargs": {**base_kwargs, **overrides.get(_key(part), {})}, "time_limit_s": time_limit_s,
+                "per_solid": per_solid}
+        if per_solid:
+            previous = _solid_files_current(output, part, tools_mtime, task) if resume else None
+        else:
+            kept = _still_current(output, part, tools_mtime, task) if resume else None
+            previous = None if kept is None else [(None, output, kept)]
         if previous is not None:
-            row_from_document(rows[i], previous)
-            rows[i].resumed = True
-            rows[i].seconds = sum(previous["meta"]["run"].get("timings_s", {}).values())
+            groups[i] = []
+            for solid_name, path, document in previous:
+                row = row_from_document(PartRow(path=part, output=path, solid=solid_name), document)
+                row.resumed = True
+                row.seconds = sum(document["meta"]["run"].get("timings_s", {}).values())
+                groups[i].append(row)
+                written[_key(path)] = part
             if progress:
-                progress(rows[i])
+                progress(groups[i][0])
         else:
             tasks.append(task)
 
     def deliver(task: dict, outcome: dict) -> None:
-        row = rows[task["index"]]
-        row.seconds = outcome.get("seconds")
-        if "document" in outcome:
-            os.makedirs(os.path.dirname(row.output) or ".", exist_ok=True)
-            write_json(outcome["document"], row.output)
-            row_from_document(row, outcome["document"])
+        part, output = task["path"], outputs[task["index"]]
+        row = PartRow(path=part, output=output, seconds=outcome.get("seconds"))
+        group = [row]
+        planned = outcome.get("documents")
+        if planned is None and "document" in outcome:
+            planned = [(None, outcome["document"])]
+        if planned is not None:
+            files = [(name, output if name is None else solid_output(output, name), document)
+                     for name, document in planned]
+            clash = next((written[_key(path)] for _, path, _ in files
+                          if written.get(_key(path), part) != part), None)
+            if clash is not None:
+                planned = None
+                row.error = f"its grasp file would overwrite the one of {clash}; rename one of the parts"
+        if planned is not None:
+            group = []
+            for name, path, document in files:
+                os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+                write_json(document, path)
+                written[_key(path)] = part
+                group.append(row_from_document(PartRow(path=part, output=path, solid=name,
+                                                       seconds=outcome.get("seconds")), document))
+            keep = {_key(path) for _, path, _ in files}
         else:
-            row.error = outcome["error"]
-            # A grasp file left from an earlier run would contradict this row; a consumer reading the
-            # folder must not pick up grasps for a part that no longer plans.
-            if os.path.exists(row.output):
-                os.unlink(row.output)
+            row.error = row.error or outcome["error"]
+            keep = set()
+        # A grasp file left from an earlier run would contradict this run's rows; a consumer reading
+        # the folder must not pick up grasps for a part (or a solid) that no longer plans.
+        stale = [output] + (list(_earlier_solid_files(output, part)) if task.get("per_solid") else [])
+        for path in stale:
+            if _key(path) not in keep and os.path.exists(path) and written.get(_key(path), part) == part:
+                os.unlink(path)
+        groups[task["index"]] = group
         if progress:
-            progress(row)
+            progress(group[0])
 
     if tasks:
         if scheduler is not None:
             _run_dask(tasks, scheduler, deliver)
         else:
             _run_local(tasks, max(1, min(jobs or default_jobs(), len(tasks))), deliver)
-    report = BatchReport(rows=rows, tool_names=[t.name for t in tool_list], out_dir=out_dir,
-                         seconds=time.perf_counter() - t_start)
+    report = BatchReport(rows=[row for group in groups for row in group], tool_names=[t.name for t in tool_list],
+                         out_dir=out_dir, seconds=time.perf_counter() - t_start)
     report.write_summaries()
     return report
 

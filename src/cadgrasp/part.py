@@ -40,6 +40,7 @@ class Part:
     n_solids: int
     brep: object = field(repr=False)  # cad.BRepHandle: opaque outside the cad subpackage
     warnings: list = field(default_factory=list)
+    solid: "SolidOrigin | None" = None  # set when the Part is one solid of a multi-solid file
 
     @property
     def mass_kg(self) -> float:
@@ -65,30 +66,78 @@ def resolve_density(density: float | None, material: str | None) -> float:
     return float(density)
 
 
+@dataclass
+class SolidOrigin:
+    """Which solid of a multi-solid file a Part is (``load_solids``), and where the file puts it."""
+
+    index: int              # 0-based, in the file's order
+    count: int              # solids in the file
+    name: str | None        # the product's name in the file
+    placement: np.ndarray   # (4, 4) rigid motion, mm: this Part's frame -> the file's frame
+
+
 def load_part(path: str | os.PathLike, density: float | None = None, material: str | None = None,
               unit: str | None = None, allow_assembly: bool = False,
               linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
               angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> Part:
     """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable."""
-    from . import isolate
     from .cad.handle import open_step  # OCP is imported only when a part is loaded
 
     path = os.fspath(path)
     rho = resolve_density(density, material)
-    isolate.note_native_work()
-    # Everything up to the mesh runs OpenCASCADE on the file: a crash here is the file's.
-    isolate.mark(isolate.READING, path)
+    _reading(path)
     try:
         handle = open_step(path, unit_override=unit, allow_assembly=allow_assembly)
     except InputError as error:
         error.subject = error.subject or path
         raise
+    return _part_of(path, handle, rho, linear_deflection, angular_deflection)
+
+
+def load_solids(path: str | os.PathLike, density: float | None = None, material: str | None = None,
+                unit: str | None = None, linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
+                angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> list[Part]:
+    """Every solid of a STEP file (an assembly, a kit of separate parts) as its own Part, in its
+    product's frame, with ``Part.solid`` saying which solid it is and where the file places it."""
+    from .cad.handle import open_step_solids
+
+    path = os.fspath(path)
+    rho = resolve_density(density, material)
+    _reading(path)
+    try:
+        handles = open_step_solids(path, unit_override=unit)
+    except InputError as error:
+        error.subject = error.subject or path
+        raise
+    parts = []
+    for index, (handle, solid) in enumerate(handles):
+        label = f"solid {index + 1} of {len(handles)}" + (f" ({solid.name})" if solid.name else "")
+        part = _part_of(path, handle, rho, linear_deflection, angular_deflection, label)
+        part.solid = SolidOrigin(index=index, count=len(handles), name=solid.name, placement=solid.placement)
+        parts.append(part)
+    return parts
+
+
+def _reading(path: str) -> None:
+    from . import isolate
+
+    isolate.note_native_work()
+    # Everything up to the mesh runs OpenCASCADE on the file: a crash here is the file's.
+    isolate.mark(isolate.READING, path)
+
+
+def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
+             label: str | None = None) -> Part:
+    from . import isolate
+
+    where = path if label is None else f"{path}: {label}"
+    isolate.mark(isolate.READING, path)  # each solid's mesh is OpenCASCADE's work on the file
     props = handle.mass_properties()
     if props.volume <= 1e-9:
-        raise InputError("has solids with no volume", subject=path)
+        raise InputError("has solids with no volume", subject=where)
     vertices, triangles, triangle_face = handle.tessellate(linear_deflection, angular_deflection)
     if len(triangles) == 0:
-        raise InputError("could not be tessellated", subject=path)
+        raise InputError("could not be tessellated", subject=where)
     mesh = trimesh.Trimesh(vertices, triangles, process=True, validate=False)
     # process=True merges duplicate vertices but keeps triangle order, so face ids still line up.
     if len(mesh.faces) != len(triangle_face):
@@ -101,7 +150,8 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
     part = Part(path=path, mesh=mesh, triangle_face=triangle_face, density=rho,
                 volume=props.volume, area=props.area, mass=props.volume * rho_g_per_mm3,
                 centre_of_mass=props.centre_of_mass, inertia=props.inertia_per_density * rho_g_per_mm3,
-                file_unit=handle.file_unit, n_solids=handle.n_solids, brep=handle)
+                file_unit=handle.file_unit, n_solids=handle.n_solids, brep=handle,
+                warnings=list(handle.warnings))
     if float(part.extent.max()) > _LARGEST_PLAUSIBLE_PART_MM:
         part.warnings.append(
             f"part is {part.extent.max():.0f} mm long; if the file's unit ({handle.file_unit}) is wrong, "

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import cluster, isolate, rank, reach
 from .grasps import GraspSet
-from .part import Part, load_part
+from .part import Part, load_part, load_solids
 from .planners import PLANNERS, VERIFIERS
 from .planners.base import PlanContext, PlanOptions
 from .raycast import RayCaster
@@ -98,11 +98,32 @@ def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | 
          **load_options) -> PlanResult:
     """Plan grasps for a STEP file. ``tools``: a list of ToolSpec, a tool file/folder path, or None
     for the built-in catalogue. ``load_options`` go to ``load_part`` (density, material, unit...)."""
-    if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
-        tools = load_tools(tools)
+    tools = _tool_list(tools)
     t0 = time.perf_counter()
     part = load_part(path, **load_options)
     load_time = time.perf_counter() - t0
-    result = plan_part(part, list(tools), spacing=spacing, options=options)
+    result = plan_part(part, tools, spacing=spacing, options=options)
     result.timings = {"load": load_time, **result.timings}
     return result
+
+
+def plan_solids(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,
+                **load_options) -> list[PlanResult]:
+    """``plan`` for each solid of a STEP file as its own part (``load_solids``), in file order; each
+    result's load time is its share of reading the file."""
+    tools = _tool_list(tools)
+    t0 = time.perf_counter()
+    parts = load_solids(path, **load_options)
+    load_time = (time.perf_counter() - t0) / len(parts)
+    results = []
+    for part in parts:
+        result = plan_part(part, tools, spacing=spacing, options=options)
+        result.timings = {"load": load_time, **result.timings}
+        results.append(result)
+    return results
+
+
+def _tool_list(tools) -> list[ToolSpec]:
+    if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
+        tools = load_tools(tools)
+    return list(tools)

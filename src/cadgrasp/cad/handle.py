@@ -1,6 +1,8 @@
 """An opaque handle on a loaded B-rep, the one OCP object that travels with a Part."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 from .brep import FaceEvaluator, faces_of, mass_properties, merged_body, tessellate
 from .reader import StepFile, read_step
 
@@ -39,3 +41,11 @@ class BRepHandle:
 
 def open_step(path: str, unit_override: str | None = None, allow_assembly: bool = False) -> BRepHandle:
     return BRepHandle(read_step(path, unit_override=unit_override, allow_assembly=allow_assembly))
+
+
+def open_step_solids(path: str, unit_override: str | None = None) -> list:
+    """Each solid of a STEP file as its own part: ``[(BRepHandle, StepSolid)]`` in file order, each
+    handle in its solid's product frame (``StepSolid.placement`` puts it back in the file's frame)."""
+    step = read_step(path, unit_override=unit_override, allow_assembly=True)
+    return [(BRepHandle(replace(step, shape=part.solid, solids=[part.solid], parts=[part])), part)
+            for part in step.parts]

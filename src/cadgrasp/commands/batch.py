@@ -42,7 +42,7 @@ def run(args) -> int:
     parts = find_parts(args.parts)
     kwargs = dict(tools=args.tools, spacing=args.spacing, options=plan_options(args), part_kwargs=part_kwargs(args),
                   manifest=args.manifest, jobs=args.jobs, scheduler=args.scheduler, resume=args.resume,
-                  source=args.parts, time_limit_s=args.time_limit)
+                  source=args.parts, time_limit_s=args.time_limit, per_solid=args.per_solid)
     if args.quiet or not sys.stderr.isatty():
         report = run_batch(parts, args.output, **kwargs)
     else:

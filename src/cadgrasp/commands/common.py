@@ -39,6 +39,10 @@ def add_time_limit(parser: argparse.ArgumentParser) -> None:
 def add_plan_options(parser: argparse.ArgumentParser) -> None:
     add_part_options(parser)
     group = parser.add_argument_group("planning")
+    group.add_argument("--per-solid", action="store_true",
+                       help="plan each solid of a multi-solid file (an assembly, a kit of parts) as its own part: "
+                            "one grasp file per solid, PART_<solid>_grasps.json, in the solid's own frame with "
+                            "its placement recorded")
     group.add_argument("--tools", help="tool file (one tool or a list, native or thesis format) or a folder "
                                        "of them; default: the built-in catalogue")
     group.add_argument("--spacing", type=float, help="surface sample spacing in mm (default: part diagonal "

@@ -11,7 +11,8 @@ from .common import add_plan_options, add_time_limit, part_kwargs, plan_options
 def register(subparsers) -> None:
     parser = subparsers.add_parser("plan", help="plan grasps for one STEP part and write them as JSON")
     parser.add_argument("part", help="STEP file (.step / .stp)")
-    parser.add_argument("-o", "--output", help="output JSON (default: PART_grasps.json beside the part)")
+    parser.add_argument("-o", "--output", help="output JSON (default: PART_grasps.json beside the part); "
+                                               "with --per-solid, the folder of the grasp files")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--export", help="also write these robot formats beside the JSON, comma-separated: "
                                          "csv, ros2-yaml, ros2-bag (see cadgrasp export)")
@@ -30,6 +31,8 @@ def run(args) -> int:
     from ..isolate import run_isolated
     from ..tools import load_tools
 
+    if args.per_solid:
+        return run_per_solid(args)
     output = args.output or default_output(args.part)
     folder = os.path.dirname(os.path.abspath(output))
     if not os.path.isdir(folder):  # fail before the work, not after it
@@ -56,21 +59,63 @@ def run(args) -> int:
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
     """The grasp document and the printed summary (text; empty when not ``summarise``)."""
-    import io
-
-    from rich.console import Console
-
     from ..batch import plan_document
 
     result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,
                                                 **part_kwargs)
-    if not summarise:
-        return document, ""
+    return document, _summary(result, output, selection, document) if summarise else ""
+
+
+def _summary(result, output: str, selection: dict, document: dict) -> str:
+    """What ``print_summary`` prints, as text (a child process sends it to the parent)."""
+    import io
+
+    from rich.console import Console
+
     buffer = io.StringIO()
     width = Console(file=sys.stdout).width  # what printing straight to stdout would use
     print_summary(result, output, selection, document,
                   Console(file=buffer, highlight=False, width=width, force_terminal=sys.stdout.isatty()))
-    return document, buffer.getvalue()
+    return buffer.getvalue()
+
+
+def run_per_solid(args) -> int:
+    """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
+    from ..batch import solid_output
+    from ..export import write_json
+    from ..isolate import run_isolated
+    from ..tools import load_tools
+
+    folder = args.output or os.path.dirname(os.path.abspath(args.part))
+    if not os.path.isdir(folder):  # fail before the work, not after it
+        raise FileNotFoundError(f"output folder does not exist: {folder}")
+    base = os.path.join(folder, os.path.basename(default_output(args.part)))
+    formats = export.parse_formats(args.export) if args.export is not None else []
+    tools = load_tools(args.tools)
+    planned = run_isolated(plan_solids_and_summarise, args.part, tools, base, args.spacing, plan_options(args),
+                           part_kwargs(args), not args.quiet, time_limit_s=args.time_limit, subject=args.part)
+    outputs = [solid_output(base, name) for name, _, _ in planned]
+    exports = [{fmt: export.default_output(output, fmt) for fmt in formats} for output in outputs]
+    for targets in exports:  # every solid planned and every target checked before any file is written
+        export.check_outputs(targets, "mcap")
+    for (_, document, summary), output, targets in zip(planned, outputs, exports):
+        write_json(document, output)
+        written = export.write_exports(document, output, targets, args)
+        sys.stdout.write(summary)
+        if not args.quiet:
+            for path in written:
+                print(f"wrote {path}")
+    sys.stdout.flush()
+    return 0
+
+
+def plan_solids_and_summarise(part_path, tools, base, spacing, options, part_kwargs: dict, summarise: bool):
+    """``[(name, document, summary text)]`` for each solid, as ``plan_and_summarise`` for one part."""
+    from ..batch import solid_documents, solid_output
+
+    planned = solid_documents(part_path, tools, spacing=spacing, options=options, **part_kwargs)
+    return [(name, document, _summary(result, solid_output(base, name), selection, document) if summarise else "")
+            for name, result, selection, document in planned]
 
 
 def print_summary(result, output: str, selection: dict | None = None, document: dict | None = None,
@@ -83,7 +128,9 @@ def print_summary(result, output: str, selection: dict | None = None, document: 
     for warning in part.warnings:
         console.print(f"warning: {warning}")
     size = " x ".join(f"{v:.1f}" for v in part.extent)
-    console.print(f"{part.path}: {size} mm, {part.mass:.1f} g, {len(result.samples)} samples "
+    which = part.path if part.solid is None else \
+        f"{part.path} solid {part.solid.index + 1} of {part.solid.count}" + (f" ({part.solid.name})" if part.solid.name else "")
+    console.print(f"{which}: {size} mm, {part.mass:.1f} g, {len(result.samples)} samples "
                   f"at {result.samples.spacing:.2f} mm")
     table = Table("tool", "family", "grasps", "best score", "best torque N*m", "rejected (samples)")
     for grasp_set in result.grasp_sets:

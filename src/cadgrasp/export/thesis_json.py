@@ -135,6 +135,15 @@ def to_document(result, selection: dict | None = None, pose_selections: list | N
         },
         "point_sets": point_sets,
     }
+    if part.solid is not None:
+        document["meta"]["solid"] = {
+            "index": part.solid.index, "count": part.solid.count, "name": part.solid.name,
+            "placement": [[float(c) for c in row] for row in part.solid.placement]}
+        document["meta"]["descriptions"]["coordinate_frame"] = "solid_frame"
+        document["meta"]["descriptions"]["solid_placement"] = (
+            "meta.solid.placement (4 x 4, mm) maps this file's frame (the solid's own product frame) to the "
+            "STEP file's frame: p_file = R p + t for positions and normals (R only); quaternions q_file = "
+            "quat(R) * q.")
     if selection is not None:
         document["tool_selection"] = selection
     if result.poses is not None:
