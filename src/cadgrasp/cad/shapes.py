@@ -28,6 +28,7 @@ from OCP.TDataStd import TDataStd_Name
 from OCP.TDocStd import TDocStd_Document
 from OCP.TopLoc import TopLoc_Location
 from OCP.XCAFDoc import XCAFDoc_DocumentTool
+from OCP.collections import List_TopoDS_Shape as TopTools_ListOfShape
 
 from . import reader  # noqa: F401 - its import silences OpenCASCADE's messages on stdout
 
@@ -89,6 +90,20 @@ def fuse(a, b):
     return BRepAlgoAPI_Fuse(a, b).Shape()
 
 
+def fuse_all(solids: list):
+    """All solids fused into one shape by a single Boolean fuse."""
+    arguments, tools = TopTools_ListOfShape(), TopTools_ListOfShape()
+    arguments.Append(solids[0])
+    for solid in solids[1:]:
+        tools.Append(solid)
+    fuse = BRepAlgoAPI_Fuse()
+    fuse.SetArguments(arguments)
+    fuse.SetTools(tools)
+    fuse.SetRunParallel(False)
+    fuse.Build()
+    return fuse.Shape()
+
+
 def rotated(shape, axis=(0.0, 0.0, 1.0), degrees: float = 0.0, centre=(0.0, 0.0, 0.0)):
     trsf = gp_Trsf()
     trsf.SetRotation(gp_Ax1(gp_Pnt(*centre), gp_Dir(*axis)), math.radians(degrees))
@@ -99,6 +114,18 @@ def translated(shape, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0):
     trsf = gp_Trsf()
     trsf.SetTranslation(gp_Vec(dx, dy, dz))
     return BRepBuilderAPI_Transform(shape, trsf, True).Shape()
+
+
+def located(shape, matrix):
+    """The same solid placed by a location ((4, 4) rigid matrix, mm), its geometry left in its own
+    frame: what a STEP reader hands over for an instance of a product."""
+    return shape.Moved(_location(matrix))
+
+
+def _location(matrix) -> TopLoc_Location:
+    trsf = gp_Trsf()
+    trsf.SetValues(*map(float, np.asarray(matrix, dtype=float)[:3].ravel()))
+    return TopLoc_Location(trsf)
 
 
 def write_step(shape, path: str, unit: str = "MM") -> str:
@@ -154,9 +181,7 @@ def write_assembly_step(root: Assembly, path: str, unit: str = "MM") -> str:
             else:
                 label = tool.NewShape()
                 for child, matrix in node.components:
-                    trsf = gp_Trsf()
-                    trsf.SetValues(*map(float, np.asarray(matrix, dtype=float)[:3].ravel()))
-                    tool.AddComponent(label, label_of(child), TopLoc_Location(trsf))
+                    tool.AddComponent(label, label_of(child), _location(matrix))
             TDataStd_Name.Set_s(label, TCollection_ExtendedString(node.name))
             labels[id(node)] = label
         return labels[id(node)]
