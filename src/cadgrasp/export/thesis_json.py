@@ -139,8 +139,11 @@ def to_document(result, selection: dict | None = None, pose_selections: list | N
         document["meta"]["solid"] = {
             "index": part.solid.index, "count": part.solid.count, "name": part.solid.name,
             "placement": [[float(c) for c in row] for row in part.solid.placement]}
-        document["meta"]["descriptions"]["coordinate_frame"] = "solid_frame"
-        document["meta"]["descriptions"]["solid_placement"] = (
+        descriptions = document["meta"]["descriptions"]
+        descriptions["coordinate_frame"] = descriptions["tool_origin"] = "solid_frame"
+        descriptions["position"] = descriptions["position"].replace(
+            "Global coordinate using step file coordinate space", "Coordinate in the solid's own frame")
+        descriptions["solid_placement"] = (
             "meta.solid.placement (4 x 4, mm) maps this file's frame (the solid's own product frame) to the "
             "STEP file's frame: p_file = R p + t for positions and normals (R only); quaternions q_file = "
             "quat(R) * q.")
