@@ -92,6 +92,8 @@ def fuse(a, b):
 
 def fuse_all(solids: list):
     """All solids fused into one shape by a single Boolean fuse."""
+    if len(solids) == 1:
+        return solids[0]
     arguments, tools = TopTools_ListOfShape(), TopTools_ListOfShape()
     arguments.Append(solids[0])
     for solid in solids[1:]:
