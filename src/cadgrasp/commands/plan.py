@@ -27,7 +27,6 @@ def default_output(part_path: str) -> str:
 
 
 def run(args) -> int:
-    from ..export import write_json
     from ..isolate import run_isolated
     from ..tools import load_tools
 
@@ -47,14 +46,21 @@ def run(args) -> int:
     document, summary = run_isolated(plan_and_summarise, args.part, tools, output, args.spacing,
                                      plan_options(args), part_kwargs(args), not args.quiet,
                                      time_limit_s=args.time_limit, subject=args.part)
+    _write(document, output, exports, summary, args)
+    sys.stdout.flush()
+    return 0
+
+
+def _write(document: dict, output: str, exports: dict, summary: str, args) -> None:
+    """The grasp file, its robot formats, and what the child's summary and the writes print."""
+    from ..export import write_json
+
     write_json(document, output)
     written = export.write_exports(document, output, exports, args)
     sys.stdout.write(summary)
     if not args.quiet:
         for path in written:
             print(f"wrote {path}")
-    sys.stdout.flush()
-    return 0
 
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
@@ -82,7 +88,6 @@ def _summary(result, output: str, selection: dict, document: dict) -> str:
 def run_per_solid(args) -> int:
     """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
     from ..batch import solid_output
-    from ..export import write_json
     from ..isolate import run_isolated
     from ..tools import load_tools
 
@@ -99,12 +104,7 @@ def run_per_solid(args) -> int:
     for targets in exports:  # every solid planned and every target checked before any file is written
         export.check_outputs(targets, "mcap")
     for (_, document, summary), output, targets in zip(planned, outputs, exports):
-        write_json(document, output)
-        written = export.write_exports(document, output, targets, args)
-        sys.stdout.write(summary)
-        if not args.quiet:
-            for path in written:
-                print(f"wrote {path}")
+        _write(document, output, targets, summary, args)
     sys.stdout.flush()
     return 0
 
