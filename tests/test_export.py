@@ -438,3 +438,59 @@ def test_schema_has_no_key_twice():
         return dict(pairs)
 
     json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(), object_pairs_hook=unique)
+
+
+def _smallest_real_parts(k):
+    from conftest import real_parts
+
+    return sorted(real_parts(), key=lambda p: (p.stat().st_size, p.name))[:k]
+
+
+@pytest.mark.skipif(not _smallest_real_parts(1), reason="../shared/cad is absent")
+@pytest.mark.parametrize("path", _smallest_real_parts(2), ids=lambda p: p.name)
+def test_real_part_robot_targets_and_outputs(path, tmp_path):
+    """Every grasp of every catalogue tool on a real part: the TCP frame is the grasp frame turned
+    about +X, pressed in by the tool's press depth, pre-grasp and retreat 50 mm out; all three
+    formats read back with one row, Grasp and pose per grasp."""
+    from rosbags.highlevel import AnyReader
+
+    from cadgrasp.batch import plan_document
+    from cadgrasp.commands.export import write_exports
+    from cadgrasp.tools import builtin_catalogue
+    from cadgrasp.viewer.data import read_document
+
+    tools = builtin_catalogue()
+    _, _, document = plan_document(str(path), tools, material="abs", allow_assembly=True)
+    grasps = tmp_path / "part_grasps.json"
+    grasps.write_text(json.dumps(document))
+    document = read_document(str(grasps))  # the schema holds
+    n = 0
+    for tool, entry in zip(tools, document["point_sets"].values()):
+        for point in entry["points"].values():
+            n += 1
+            grasp = Rotation.from_quat(_q(point["quaternion"]))
+            tcp = Rotation.from_quat(_q(point["tcp"]["quaternion"]))
+            assert (grasp.inv() * tcp).magnitude() == pytest.approx(np.pi)                  # a half turn ...
+            assert np.allclose((grasp.inv() * tcp).apply([1, 0, 0]), [1, 0, 0], atol=1e-6)  # ... about +X
+            z = tcp.apply([0, 0, 1])
+            assert np.allclose(z, -_v(point["normal"]), atol=1e-6)
+            assert np.allclose(_v(point["tcp"]["position"]), _v(point["position"]) + tool.tcp_press_mm() * z,
+                               atol=1e-6)
+            for name in ("pre_grasp", "retreat"):
+                assert np.allclose(_v(point[name]["position"]), _v(point["tcp"]["position"]) - 50 * z, atol=1e-6)
+    assert n > 0
+    outputs = {"csv": tmp_path / "g.csv", "ros2-yaml": tmp_path / "g.yaml", "ros2-bag": tmp_path / "g_bag"}
+    write_exports(document, str(grasps), {k: str(v) for k, v in outputs.items()}, argparse_namespace())
+    assert len(_csv_rows(outputs["csv"])) == n
+    assert len(yaml.safe_load(outputs["ros2-yaml"].read_text()) or []) == n
+    with AnyReader([outputs["ros2-bag"]], default_typestore=typestore()) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        poses = sum(len(reader.deserialize(raw, c.msgtype).poses) for c, _, raw in reader.messages()
+                    if c.msgtype == "geometry_msgs/msg/PoseArray")
+    assert poses == n and sum(v for k, v in counts.items() if k.endswith("/grasps")) == n
+
+
+def argparse_namespace(**options):
+    import argparse
+
+    return argparse.Namespace(**options)
