@@ -335,6 +335,76 @@ def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_pos
         assert z_mm > 0
 
 
+@pytest.fixture(scope="module")
+def planned_with_poses(planned):
+    """The same box and tools planned with its stable resting poses (plan's default)."""
+    folder, _, _ = planned
+    grasps = folder / "box_posed_grasps.json"
+    result = run("plan", folder / "box.step", "--tools", folder / "tools.json", "-o", grasps, "--density", "1.0",
+                 "--spacing", "5", "--quiet")
+    assert result.returncode == 0, result.stderr
+    return grasps, json.loads(grasps.read_text())
+
+
+def check_world_rows(rows, document, pose, max_tilt_deg=60.0):
+    """CSV rows exported with --pose and --world: reachability as the pose lists it; each reachable
+    TCP points down within the tilt limit; every retreat goes straight up; positions are the pose
+    transform of the grasp file's."""
+    transform = np.array(pose["transform"])
+    reachable = {(k, p) for k, points in pose["reachable"].items() for p in points}
+    distance = document["meta"]["run"]["retreat_distance"]
+    for row in rows:
+        point = document["point_sets"][row["tool_key"]]["points"][row["point"]]
+        assert row["frame"] == "world" and row["pose"] == str(pose["id"])
+        assert row["reachable"] == ("yes" if (row["tool_key"], row["point"]) in reachable else "no")
+        tcp = np.array([float(row[f"tcp_{k}_mm"]) for k in "xyz"])
+        expected = transform[:3, :3] @ _v(point["tcp"]["position"]) + transform[:3, 3]
+        assert np.allclose(tcp, expected, atol=1e-3)
+        retreat = np.array([float(row[f"retreat_{k}_mm"]) for k in "xyz"])
+        assert np.allclose(retreat - tcp, [0, 0, distance], atol=2e-4)
+        if row["reachable"] == "yes":
+            q = [float(row[k]) for k in ("qx", "qy", "qz", "qw")]
+            tool_z = Rotation.from_quat(q).apply([0, 0, 1])
+            assert tool_z[2] <= -np.cos(np.radians(max_tilt_deg)) + 1e-6, row
+
+
+def test_stable_poses_export_in_world_frame(planned_with_poses, tmp_path):
+    grasps, document = planned_with_poses
+    assert len(document["poses"]) >= 2
+    for pose in document["poses"][:2]:
+        out = tmp_path / f"pose_{pose['id']}.csv"
+        result = run("export", grasps, "-f", "csv", "--pose", pose["id"], "--world", "-o", out)
+        assert result.returncode == 0, result.stderr
+        rows = _csv_rows(out)
+        assert len(rows) == sum(len(s["points"]) for s in document["point_sets"].values())
+        assert any(r["reachable"] == "yes" for r in rows)
+        check_world_rows(rows, document, pose)
+
+
+def test_bag_with_a_pose_holds_only_its_reachable_grasps(planned_with_poses, tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    grasps, document = planned_with_poses
+    pose = document["poses"][0]
+    out = tmp_path / "pose_bag"
+    result = run("export", grasps, "-f", "ros2-bag", "--pose", pose["id"], "-o", out)
+    assert result.returncode == 0, result.stderr
+    names = dict(zip(document["point_sets"], topic_names([s["tool_name"] for s in document["point_sets"].values()])))
+    with AnyReader([out], default_typestore=typestore()) as reader:
+        for connection, _, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            if connection.msgtype == "geometry_msgs/msg/PoseArray":
+                key = next(k for k, n in names.items() if connection.topic == f"/cadgrasp/{n}/poses")
+                wanted = pose["reachable"].get(key, [])
+                assert len(message.poses) == len(wanted)
+                for got, point_key in zip(message.poses, wanted):  # in the pose's order
+                    tcp = _v(document["point_sets"][key]["points"][point_key]["tcp"]["position"]) / 1000
+                    assert np.allclose([got.position.x, got.position.y, got.position.z], tcp, atol=1e-12)
+            else:
+                up = message.post_grasp_retreat.direction.vector
+                assert np.allclose([up.x, up.y, up.z], pose["up"], atol=1e-9)  # part frame: world up
+
+
 def _listing(folder):
     return sorted(str(p.relative_to(folder)) for p in Path(folder).rglob("*"))
 
@@ -488,6 +558,11 @@ def test_real_part_robot_targets_and_outputs(path, tmp_path):
         poses = sum(len(reader.deserialize(raw, c.msgtype).poses) for c, _, raw in reader.messages()
                     if c.msgtype == "geometry_msgs/msg/PoseArray")
     assert poses == n and sum(v for k, v in counts.items() if k.endswith("/grasps")) == n
+    if document.get("poses"):  # the part as it lies in its most probable resting pose
+        pose = document["poses"][0]
+        out = tmp_path / "world.csv"
+        write_exports(document, str(grasps), {"csv": str(out)}, argparse_namespace(pose=str(pose["id"]), world=True))
+        check_world_rows(_csv_rows(out), document, pose, document["meta"]["run"]["max_tilt"])
 
 
 def argparse_namespace(**options):
