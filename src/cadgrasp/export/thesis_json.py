@@ -135,6 +135,18 @@ def to_document(result, selection: dict | None = None, pose_selections: list | N
         },
         "point_sets": point_sets,
     }
+    if part.solid is not None:
+        document["meta"]["solid"] = {
+            "index": part.solid.index, "count": part.solid.count, "name": part.solid.name,
+            "placement": [[float(c) for c in row] for row in part.solid.placement]}
+        descriptions = document["meta"]["descriptions"]
+        descriptions["coordinate_frame"] = descriptions["tool_origin"] = "solid_frame"
+        descriptions["position"] = descriptions["position"].replace(
+            "Global coordinate using step file coordinate space", "Coordinate in the solid's own frame")
+        descriptions["solid_placement"] = (
+            "meta.solid.placement (4 x 4, mm) maps this file's frame (the solid's own product frame) to the "
+            "STEP file's frame: p_file = R p + t for positions and normals (R only); quaternions q_file = "
+            "quat(R) * q.")
     if selection is not None:
         document["tool_selection"] = selection
     if result.poses is not None:
