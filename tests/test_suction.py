@@ -142,3 +142,38 @@ def test_same_inputs_same_grasps_in_same_order(write_part):
     for a, b in zip(first, second):
         np.testing.assert_array_equal(a.positions, b.positions)
         np.testing.assert_array_equal(a.score, b.score)
+
+
+@pytest.mark.parametrize("boss", [18.0, 20.0, 24.0, 30.0])
+def test_small_boss_gets_a_cup_exactly_where_it_fits_with_room(write_part, boss):
+    # A 200 x 200 mm plate (default spacing 4.7 mm, more than a quarter of the smaller bosses) with a
+    # round boss of diameter `boss` standing 8 mm on it. A cup fits on the boss top with (boss - D) / 2
+    # of room all round: with >= 1 mm it must be found there, with <= 0 never. The lattice allowance
+    # (1.12 mm) plus the 0.5 mm minimum margin alone rejected every cup with less than ~1.6 mm.
+    plate = shapes.fuse(shapes.box(200, 200, 10, -100, -100, 0), shapes.cylinder(boss / 2, 8, (37.0, -21.0, 10)))
+    cups = [cup(15, rated_force_n=100, rated_torque_nm=10), cup(20, rated_force_n=100, rated_torque_nm=10)]
+    part, sets = grasps(write_part(plate), cups, spacing=None, density=0.01)
+    for tool, g in zip(cups, sets):
+        room = (boss - tool.diameter_mm) / 2
+        on_top = np.isclose(g.positions[:, 2], 18.0) & (g.approach[:, 2] > 0.99)
+        if room >= 1.0:
+            assert on_top.any(), (boss, tool.diameter_mm)
+            centre = g.positions[on_top][:, :2] - [37.0, -21.0]
+            # every grasp there leaves the cup inside the boss by at least the minimum margin
+            assert np.hypot(centre[:, 0], centre[:, 1]).max() <= room - 0.5 + 1e-6
+        else:
+            assert not on_top.any(), (boss, tool.diameter_mm)
+
+
+def test_pole_of_a_plane_face_is_sampled(write_part):
+    from cadgrasp.sampling import sample_surface
+
+    # An L-shaped top (60 x 60 with a 40 x 40 notch): the largest circle inside touches both outer
+    # edges at the corner and the notch's inner corner (20, 20): centre c (1, 1) with
+    # c = sqrt(2) (20 - c), c = 20 sqrt(2) / (1 + sqrt(2)) = 11.716 mm. No grid point lies there.
+    ell = shapes.prism([(0, 0), (60, 0), (60, 20), (20, 20), (20, 60), (0, 60)], 10)
+    part = load_part(write_part(ell))
+    samples = sample_surface(part, spacing=7.0)
+    top = samples.points[np.isclose(samples.points[:, 2], 10.0) & (samples.normals[:, 2] > 0.99)]
+    c = 20 * np.sqrt(2) / (1 + np.sqrt(2))
+    assert np.hypot(top[:, 0] - c, top[:, 1] - c).min() < 0.05

@@ -4,7 +4,10 @@ Each face gets a grid in its UV parameters whose steps are ``spacing`` mm long o
 (from the face's mean iso-line lengths), cell-centred, so a face of area A gets about A / spacing^2
 points. Points outside the face's trimmed boundary (holes, cut-outs) are dropped by OpenCASCADE's
 classifier. On each flat face the foot of the centre of mass is added when it lies on the face: that
-is where suction torque is least, so the best grasp is never lost between grid points.
+is where suction torque is least, so the best grasp is never lost between grid points. On each plane
+face the pole of inaccessibility of its outline (the centre of the largest circle inside it) is
+added too: the point with the most room for a cup, which grid points on a small boss or pad miss.
+A face smaller than ``SMALL_FACE_CELLS`` spacings across both ways is sampled that much finer.
 """
 from __future__ import annotations
 
@@ -20,6 +23,11 @@ MIN_DEFAULT_SPACING = 1.0
 MAX_DEFAULT_SPACING = 5.0
 DEFAULT_SAMPLE_BUDGET = 150_000
 _MAX_GRID_PER_FACE = 250_000
+#: A face less than this many spacings across (both ways) is sampled at its size / this, at most this
+#: many times finer than the part's spacing: up to this many squared points, wherever the face is small.
+SMALL_FACE_CELLS = 4
+#: polylabel stops when the largest inscribed circle is known to this (mm).
+POLE_TOLERANCE_MM = 0.01
 
 
 @dataclass
@@ -50,6 +58,46 @@ def _axis_centres(lo: float, hi: float, length_mm: float, spacing: float) -> np.
     return lo + (np.arange(count) + 0.5) * step
 
 
+def small_face_spacing(spacing: float, length_u: float, length_v: float) -> float:
+    """Sample spacing (mm) on a face whose UV extents are ``length_u`` x ``length_v`` mm: ``spacing``,
+    or on a face less than SMALL_FACE_CELLS spacings across both ways, its larger extent over that
+    (never finer than spacing / SMALL_FACE_CELLS)."""
+    across = max(length_u, length_v)
+    if across >= SMALL_FACE_CELLS * spacing:
+        return spacing
+    return max(across / SMALL_FACE_CELLS, spacing / SMALL_FACE_CELLS)
+
+
+def face_polygon(part: Part, index: int, e1: np.ndarray, e2: np.ndarray, origin=None):
+    """The region of a flat face in the in-plane coordinates (points - origin) @ (e1, e2), mm: the union
+    of the face's mesh triangles (holes and cut-outs excluded), a shapely (Multi)Polygon, empty when
+    the face has no triangle. Its outline lies on the B-rep edges within the mesh's chord tolerance."""
+    import shapely
+
+    triangles = part.mesh.faces[part.triangle_face == index]
+    if len(triangles) == 0:
+        return shapely.Polygon()
+    corners = part.mesh.vertices[triangles] - (0.0 if origin is None else np.asarray(origin, float))
+    flat = np.stack([corners @ np.asarray(e1, float), corners @ np.asarray(e2, float)], axis=-1)  # (T, 3, 2)
+    return shapely.union_all(shapely.polygons(flat)).buffer(0)
+
+
+def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
+    """(0 or 1, 2) in-plane coordinates of the pole of inaccessibility of a plane face (of its largest
+    piece): the centre of the largest circle inside its outline."""
+    from shapely.ops import polylabel
+
+    region = face_polygon(part, index, e1, e2, origin)
+    if region.is_empty:
+        return np.zeros((0, 2))
+    pieces = getattr(region, "geoms", [region])
+    largest = max(pieces, key=lambda g: g.area)
+    if largest.area <= 0:
+        return np.zeros((0, 2))
+    pole = polylabel(largest, tolerance=POLE_TOLERANCE_MM)
+    return np.array([[pole.x, pole.y]])
+
+
 def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
     """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``)."""
     spacing = default_spacing(part) if spacing is None else float(spacing)
@@ -64,15 +112,17 @@ def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
             length_u, length_v = u1 - u0, v1 - v0  # a plane's parameters are lengths in mm
         else:
             length_u, length_v = evaluator.iso_lengths(index)
-        if length_u * length_v / spacing ** 2 > _MAX_GRID_PER_FACE:
-            scale = np.sqrt(length_u * length_v / spacing ** 2 / _MAX_GRID_PER_FACE)
+        face_spacing = small_face_spacing(spacing, length_u, length_v)
+        if length_u * length_v / face_spacing ** 2 > _MAX_GRID_PER_FACE:
+            scale = np.sqrt(length_u * length_v / face_spacing ** 2 / _MAX_GRID_PER_FACE)
             length_u, length_v = length_u / scale, length_v / scale
-        uu, vv = np.meshgrid(_axis_centres(u0, u1, length_u, spacing),
-                             _axis_centres(v0, v1, length_v, spacing), indexing="ij")
+        uu, vv = np.meshgrid(_axis_centres(u0, u1, length_u, face_spacing),
+                             _axis_centres(v0, v1, length_v, face_spacing), indexing="ij")
         uv = np.column_stack([uu.ravel(), vv.ravel()])
         if geometry.is_plane:
             foot = part.centre_of_mass - geometry.plane_origin
-            uv = np.vstack([uv, [[foot @ geometry.plane_u, foot @ geometry.plane_v]]])
+            uv = np.vstack([uv, [[foot @ geometry.plane_u, foot @ geometry.plane_v]],
+                            plane_face_pole(part, index, geometry.plane_origin, geometry.plane_u, geometry.plane_v)])
         elif geometry.is_flat:
             uv = np.vstack([uv, evaluator.uv_of(index, part.centre_of_mass)[None]])
         uv = uv[evaluator.inside(index, uv)]

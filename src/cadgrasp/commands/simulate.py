@@ -2,7 +2,9 @@
 
 With a folder of parts, GRASPS is a folder of grasp files named ``<part stem>_grasps.json`` (what
 ``cadgrasp plan`` writes); parts without one are skipped. Writes PREFIX.csv and PREFIX.json (the
-per-part, per-tool table) and PREFIX_trials.csv (one row per trial).
+per-part, per-tool table) and PREFIX_trials.csv (one row per trial). Each part runs in an isolated child, whose trials run on
+``--jobs`` worker processes; Ctrl-C writes the trials done so far (the JSON says ``"complete":
+false``) and exits 130.
 """
 from __future__ import annotations
 
@@ -14,6 +16,11 @@ import time
 from .common import add_part_options, add_time_limit
 
 STEP_SUFFIXES = (".step", ".stp")
+#: Our grasps simulated per tool by default (the best ranked), and random baseline grasps per part.
+DEFAULT_MAX_GRASPS = 10
+DEFAULT_RANDOM = 32
+#: Terminal width from which the summary shows every column (below it: tool, lift %, N).
+WIDE_COLUMNS = 120
 
 
 def register(subparsers) -> None:
@@ -23,13 +30,21 @@ def register(subparsers) -> None:
                                                   "or a folder of <stem>_grasps.json when PART is a folder")
     parser.add_argument("-o", "--output", help="output prefix (default: beside the grasp file, <stem>_sim)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--wide", action="store_true",
+                        help=f"print the full table (the default from {WIDE_COLUMNS} terminal columns)")
+    parser.add_argument("--jobs", type=int, help="worker processes for the trials (default: the usable cores)")
     group = parser.add_argument_group("trials")
-    group.add_argument("--random", type=int, default=64, help="random baseline grasps per part and tool (default 64)")
+    group.add_argument("--tool", action="append", metavar="NAME",
+                       help="simulate only this tool (repeatable; default: every tool of the grasp file)")
+    group.add_argument("--random", type=int, default=DEFAULT_RANDOM,
+                       help=f"random baseline grasps per part and tool (default {DEFAULT_RANDOM})")
     group.add_argument("--seed", type=int, default=0, help="seed of the random baseline and pose noise")
     group.add_argument("--noise-mm", type=float, default=2.0, help="pose-noise offset of our grasps, mm (default 2)")
     group.add_argument("--noise-deg", type=float, default=3.0, help="pose-noise tilt of our grasps, deg (default 3)")
     group.add_argument("--no-noise", action="store_true", help="skip the pose-noise trials")
-    group.add_argument("--max-grasps", type=int, help="simulate at most this many of our grasps per tool (best first)")
+    group.add_argument("--max-grasps", type=_count_or_all, default=DEFAULT_MAX_GRASPS,
+                       help=f"simulate at most this many of our grasps per tool, best first "
+                            f"(default {DEFAULT_MAX_GRASPS}; 'all' for every one)")
     group.add_argument("--pose", metavar="K",
                        help="the part as it lies in resting pose K of each grasp file: only the grasps reachable "
                             "there, gravity along the pose's down, lifted along its up; no random baseline")
@@ -82,60 +97,115 @@ def run(args) -> int:
 
     if args.random < 0 or (args.max_grasps is not None and args.max_grasps < 0):
         raise InputError("--random and --max-grasps must be >= 0")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError("--jobs must be >= 1")
     pairs = _pairs(args)
     folder_mode = len(pairs) > 1 or os.path.isdir(args.part)
     prefix = args.output or (os.path.join(args.part, "simulation") if folder_mode
                              else os.path.splitext(pairs[0][1])[0] + "_sim")
     started = time.perf_counter()
     all_rows, summary, notes = [], [], []
-    for part_path, grasp_path in pairs:
-        if args.total_time_limit is not None and time.perf_counter() - started > args.total_time_limit:
-            notes.append(f"{part_path}: not simulated, --total-time-limit {args.total_time_limit:g} s reached")
-            continue
-        if not os.path.exists(grasp_path):
-            if not folder_mode:
-                raise InputError("grasp file not found (run `cadgrasp plan` first)", subject=grasp_path)
-            notes.append(f"{part_path}: skipped, no grasp file {os.path.basename(grasp_path)}")
-            continue
+    complete = True
+    with _FirstInterruptWaits():
         try:
-            # One child per part: a crash or --time-limit ends that part, and the files are written here.
-            rows, part_summary, part_notes = run_isolated(simulate_part, args, part_path, grasp_path,
-                                                          time_limit_s=args.time_limit, subject=part_path)
-        except InputError as error:
-            if not folder_mode:
-                raise
-            notes.append(f"skipped: {error}")
-            continue
-        all_rows.extend(rows)
-        summary.extend(part_summary)
-        notes.extend(part_notes)
+            for part_path, grasp_path in pairs:
+                if not complete:
+                    break
+                if args.total_time_limit is not None and time.perf_counter() - started > args.total_time_limit:
+                    notes.append(f"{part_path}: not simulated, --total-time-limit {args.total_time_limit:g} s reached")
+                    continue
+                if not os.path.exists(grasp_path):
+                    if not folder_mode:
+                        raise InputError("grasp file not found (run `cadgrasp plan` first)", subject=grasp_path)
+                    notes.append(f"{part_path}: skipped, no grasp file {os.path.basename(grasp_path)}")
+                    continue
+                try:
+                    # One child per part: a crash or --time-limit ends that part, and the files are written here.
+                    rows, part_summary, part_notes, complete = run_isolated(
+                        simulate_part, args, part_path, grasp_path, time_limit_s=args.time_limit, subject=part_path)
+                except InputError as error:
+                    if not folder_mode:
+                        raise
+                    notes.append(f"skipped: {error}")
+                    continue
+                all_rows.extend(rows)
+                summary.extend(part_summary)
+                notes.extend(part_notes)
+        except KeyboardInterrupt:  # a second Ctrl-C: the parts done before are still written
+            complete = False
 
+    seconds = time.perf_counter() - started
+    if args.tool and folder_mode and not any(r["tool"] in args.tool for r in summary):
+        notes.append(f"no grasp file has a tool named {', '.join(map(repr, args.tool))}")
     document = {"command": "cadgrasp " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("cadgrasp")
-                else None, "seed": args.seed, "pose": args.pose, "summary": summary, "totals": report.totals(summary),
-                "notes": notes, "seconds": round(time.perf_counter() - started, 2)}
+                else None, "seed": args.seed, "pose": args.pose, "complete": complete, "summary": summary,
+                "totals": report.totals(summary), "notes": notes, "seconds": round(seconds, 2),
+                "trials_per_s": round(len(all_rows) / seconds, 1) if seconds > 0 else None}
     write_text_atomic(prefix + ".json", json.dumps(document, indent=1, allow_nan=False) + "\n")
     write_text_atomic(prefix + ".csv", report.summary_csv(summary))
     write_text_atomic(prefix + "_trials.csv", _trials_csv(all_rows))
     if not args.quiet:
-        report.print_table(summary)
+        from rich.console import Console
+
+        console = Console(highlight=False)
+        report.print_table(summary, console, wide=args.wide or console.width >= WIDE_COLUMNS)
         for note in notes:
             print(f"note: {note}")
-        print(f"wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv ({document['seconds']} s)")
-    return 0
+        state = "" if complete else "interrupted: the trials done so far are "
+        print(f"{state}wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv "
+              f"({len(all_rows)} trials in {seconds:.1f} s)")
+    return 0 if complete else 130
+
+
+def _count_or_all(text: str) -> int | None:
+    import argparse
+
+    if text.strip().lower() == "all":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'all', got {text!r}") from None
+
+
+class _FirstInterruptWaits:
+    """While the parts run, the first Ctrl-C does not stop this process: the part's child gets it too
+    (one process group), stops its trials and returns those done, which are then written. A second
+    Ctrl-C stops at once."""
+
+    def __enter__(self):
+        import signal
+
+        def first(signum, frame):
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            print("interrupted: writing the trials done so far (Ctrl-C again to stop now)", file=sys.stderr)
+
+        self._signal = signal
+        try:
+            self._previous = signal.signal(signal.SIGINT, first)
+        except ValueError:  # not the main thread: leave Ctrl-C as it is
+            self._previous = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            self._signal.signal(self._signal.SIGINT, self._previous)
 
 
 def simulate_part(args, part_path: str, grasp_path: str):
-    """One part's trials: ``(rows, summary rows, notes)``; progress lines go to stdout as they come."""
+    """One part's trials: ``(rows, summary rows, notes, complete)``; a progress bar per tool on a
+    terminal, one line per tool otherwise. ``complete`` is False when Ctrl-C stopped the trials."""
     from ..errors import InputError
     from ..part import load_part
-    from ..sim import report
+    from ..sim import report, runner
     from ..sim.world import SimOptions
 
-    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
     vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
                                ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
     document = report.read_grasp_file(grasp_path)
+    if args.tool and not os.path.isdir(args.part):
+        _check_tool_names(args.tool, document, grasp_path)
     up = None
     if args.pose is not None:
         document, up = as_it_lies(document, args.pose, grasp_path)
@@ -159,12 +229,89 @@ def simulate_part(args, part_path: str, grasp_path: str):
                                 noise_deg=args.noise_deg,
                                 noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
                                 sim=sim)
-    say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
-    return report.simulate_document(
-        part, document, options, source=part_path,
-        log=lambda s: say(f"  {s['tool']}: ours {s['n_ours']} lift {report._cell(s['ours_lift_pct'])}% "
-                          f"+perturb {report._cell(s['ours_perturb_pct'])}%, random {s['n_random']} "
-                          f"lift {report._cell(s['random_lift_pct'])}% ({s['trials_per_s']} trials/s)"))
+    with _Display(args.quiet) as show, runner.Runner(args.jobs or runner.default_jobs()) as trial_runner:
+        show.say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
+        return report.simulate_document(part, document, options, source=part_path, trial_runner=trial_runner,
+                                        progress=show.progress(os.path.basename(part_path)), tools=args.tool,
+                                        log=show.tool_line)
+
+
+def _check_tool_names(names: list[str], document: dict, path: str) -> None:
+    from ..errors import InputError
+
+    known = [(entry.get("tool") or {}).get("name") or entry.get("tool_name") for entry in document["point_sets"].values()]
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise InputError(f"has no tool named {', '.join(map(repr, missing))} (it has: "
+                         f"{', '.join(repr(k) for k in known if k)})", subject=path)
+
+
+class _Display:
+    """What a part's run prints: a rich progress bar per tool on a terminal (trials/s, time left), one
+    line per tool otherwise."""
+
+    def __init__(self, quiet: bool):
+        from rich.console import Console
+
+        self.quiet = quiet
+        self.bars = None
+        console = Console(stderr=True)
+        if not quiet and console.is_terminal:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, \
+                TimeRemainingColumn
+            from rich.text import Text
+
+            class Rate(ProgressColumn):
+                def render(self, task):
+                    speed = task.finished_speed or task.speed
+                    return Text("" if speed is None else f"{speed:.1f} trials/s")
+
+            self.bars = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), Rate(),
+                                 TimeRemainingColumn(), console=console)
+
+    def __enter__(self):
+        if self.bars is not None:
+            self.bars.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.bars is not None:
+            self.bars.stop()
+
+    def say(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self.bars is not None:
+            self.bars.console.print(text, highlight=False)
+        else:
+            print(text, flush=True)
+
+    def progress(self, part_name: str):
+        bars = self.bars
+        if bars is None:
+            return None
+
+        class Bars:
+            def add(self, label: str, total: int):
+                return bars.add_task(f"{part_name} {label}", total=total)
+
+            def advance(self, task, n: int) -> None:
+                bars.update(task, advance=n)
+
+        return Bars()
+
+    def tool_line(self, row: dict) -> None:
+        if self.quiet or self.bars is not None:
+            return
+        from ..sim.report import _cell
+
+        if row.get("no_grasps"):
+            print(f"  {row['tool']}: no grasps ({row['no_grasps']}), random {row['n_random']} "
+                  f"lift {_cell(row['random_lift_pct'])}%", flush=True)
+            return
+        print(f"  {row['tool']}: ours {row['n_ours']} lift {_cell(row['ours_lift_pct'])}% "
+              f"+perturb {_cell(row['ours_perturb_pct'])}%, random {row['n_random']} "
+              f"lift {_cell(row['random_lift_pct'])}% ({row['trials_per_s']} trials/s)", flush=True)
 
 
 def _planned_unit(meta: dict) -> str | None:

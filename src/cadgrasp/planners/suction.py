@@ -10,6 +10,14 @@ Distances instead of per-cup masks: for each sample we find the distance to the 
 (|height| > d_p). A cup of radius r fits when that distance, less the largest gap a lattice can
 leave between a bad cell and a straight edge (sqrt(1.25) cells), is more than r; what is left over is the grasp's positional margin. One map thus serves every cup and
 gives the margin for free.
+
+On a flat face the lattice's allowance alone rejects cups with up to ~1.6 mm of room (allowance
+plus the minimum margin), exactly the small bosses and pads small cups are for. There the room is
+also measured exactly: the distance to the face's own outline (its mesh region, within the mesh's
+chord tolerance), or to the nearest cell standing more than d_p above the plane over the face
+(within the allowance of its outline), whichever is nearer. Any point outside the face is at least
+the outline distance away, so what lies beyond the outline, above or below, cannot come nearer. The
+larger of the two measures is the room: each is a lower bound of it.
 """
 from __future__ import annotations
 
@@ -29,14 +37,56 @@ _CHUNK = 1500
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 
 
+def _edge_slack(h: float) -> float:
+    """A bad cell centre can lie up to h beyond a straight edge and h/2 along it, so the edge itself may
+    be sqrt(h^2 + (h/2)^2) nearer than the nearest bad cell."""
+    return h * np.sqrt(1.25)
+
+
+def _outline_room(ctx: PlanContext, members: np.ndarray, pmap, ab: np.ndarray, penetrations) -> dict:
+    """For samples ``members`` of one plane group (in-plane coordinates ``ab``): {d_p: exact room (mm)},
+    the distance to their own face's outline or to the nearest cell over the face (within the lattice
+    allowance of its outline) standing more than d_p above the plane, whichever is nearer; -inf where
+    the face has no outline to measure."""
+    import shapely
+
+    from ..part import DEFAULT_LINEAR_DEFLECTION
+    from ..sampling import face_polygon
+
+    slack = _edge_slack(pmap.h)
+    out = {dp: np.full(len(members), -np.inf) for dp in penetrations}
+    faces = ctx.samples.face[members]
+    for face in np.unique(faces):
+        rows = np.flatnonzero(faces == face)
+        region = face_polygon(ctx.part, int(face), pmap.e1, pmap.e2)
+        if region.is_empty:
+            continue
+        points = shapely.points(ab[rows])
+        inside = shapely.contains_xy(region, ab[rows, 0], ab[rows, 1])
+        edge = np.where(inside, shapely.distance(region.boundary, points) - DEFAULT_LINEAR_DEFLECTION, -np.inf)
+        near_face = region.buffer(slack)
+        for dp in penetrations:
+            above = np.argwhere(np.isfinite(pmap.heights) & (pmap.heights > dp))
+            centres = pmap.cell_centres(above) if len(above) else np.zeros((0, 2))
+            if len(centres):
+                centres = centres[shapely.contains_xy(near_face, centres[:, 0], centres[:, 1])]
+            overhang = cKDTree(centres).query(ab[rows])[0] - slack if len(centres) else np.inf
+            out[dp][rows] = np.minimum(edge, overhang)
+    return out
+
+
 def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, penetrations):
-    """For samples on plane faces: {d_p: distance (mm) to the nearest bad cell, inf beyond reach}."""
+    """For samples on plane faces: {d_p: distance (mm) to the nearest bad cell, inf beyond reach} and
+    {d_p: exact room (mm), see ``_outline_room``}."""
     h = ctx.options.resolution_mm
     pts, nrm = ctx.samples.points, ctx.samples.normals
     out = {dp: np.full(len(pts), np.inf) for dp in penetrations}
+    room = {dp: np.full(len(pts), -np.inf) for dp in penetrations}
     for members, normal, offset in plane_groups(pts, nrm, index):
         pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h)
         ab = pmap.coords(pts[members])
+        for dp, exact in _outline_room(ctx, members, pmap, ab, penetrations).items():
+            room[dp][members] = exact
         own = pmap.cell_of(ab)
         for dp in penetrations:
             bad = ~(np.abs(pmap.heights) <= dp)
@@ -50,7 +100,7 @@ def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
             d, _ = cKDTree(pmap.cell_centres(cells)).query(ab, distance_upper_bound=reach)
             d[bad[own[:, 0], own[:, 1]]] = 0.0
             out[dp][members] = d
-    return out
+    return out, room
 
 
 def _curved_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, penetrations, r_min: float):
@@ -105,11 +155,9 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
     reach = r_max + opts.margin_cap_mm + 2 * h
     penetrations = sorted({t.penetration_mm for t in tools})
     all_index = np.arange(len(samples))
-    planar = _planar_bad_distance(ctx, all_index[samples.planar], reach, penetrations)
+    planar, room = _planar_bad_distance(ctx, all_index[samples.planar], reach, penetrations)
     curved = _curved_bad_distance(ctx, all_index[~samples.planar], reach, penetrations, r_min)
-    # A bad cell centre can lie up to h beyond a straight edge and h/2 along it, so the edge itself
-    # may be sqrt(h^2 + (h/2)^2) nearer than the nearest bad cell: subtract that to stay on the safe side.
-    edge_slack = h * np.sqrt(1.25)
+    edge_slack = _edge_slack(h)  # subtracted from lattice distances to stay on the safe side
 
     x_axes, _ = tangent_frames(samples.normals)
     quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
@@ -118,6 +166,7 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
         dp = tool.penetration_mm
         distance = np.where(samples.planar, planar[dp], curved[dp])
         margin = distance - edge_slack - tool.radius_mm
+        margin = np.where(samples.planar, np.maximum(margin, np.minimum(room[dp], distance) - tool.radius_mm), margin)
         # On curved faces the margin is measured in the sample's fixed tangent plane, where the
         # surface's own curvature reads as a failing height although a slid cup would follow it;
         # there the fit alone (margin > 0) is required, on planes the full minimum margin.

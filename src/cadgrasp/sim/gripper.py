@@ -304,6 +304,12 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         p.removeBody(gripper)
 
 
+def run_trials(world: PartWorld, caster, tool: GripperTool, midpoints, approach, closing, jaws) -> list[Trial]:
+    """Trials of the grasps (midpoints (n, 3) mm, approach (n, 3), closing (n, 3), part frame; jaws (n,)
+    mm), in order. ``caster`` is unused: a gripper needs no seal test."""
+    return [run_trial(world, tool, midpoints[i], approach[i], closing[i], jaws[i]) for i in range(len(midpoints))]
+
+
 def jaw_from_point(point: dict) -> float:
     """Jaw width (mm) of an exported gripper point: its ``jaw_width`` or the contacts' distance."""
     if point.get("jaw_width") is not None:

@@ -15,8 +15,8 @@ from ..errors import InputError
 from ..frames import matrices_from_quaternions
 from ..raycast import RayCaster
 from ..tools import parse_tool
-from . import baseline, gripper, vacuum
-from .world import PartWorld, SimOptions
+from . import baseline, gripper, runner, vacuum
+from .world import SimOptions, part_hulls
 
 VACUUM_FAMILIES = ("suction", "sponge")
 CODES = ("success", "insufficient_vacuum", "no_initial_contact", "torque_exceeded_lift", "lost_during_lift",
@@ -85,73 +85,120 @@ def _set_index(key: str) -> int:
         return 1 << 30
 
 
-def _vacuum_trials(world, caster, tool, points, axes, x_axes):
-    spec = vacuum.vacuum_tool(tool)
-    return [vacuum.run_trial(world, caster, spec, points[i], axes[i], x_axes[i]) for i in range(len(points))]
+class NoProgress:
+    """The progress interface ``simulate_document`` reports to: one task per tool, advanced by trials."""
+
+    def add(self, label: str, total: int):
+        return None
+
+    def advance(self, task, n: int) -> None:
+        pass
 
 
-def _gripper_trials(world, tool, mids, approach, closing, jaws):
-    spec = gripper.gripper_tool(tool)
-    return [gripper.run_trial(world, spec, mids[i], approach[i], closing[i], jaws[i]) for i in range(len(mids))]
+def _no_grasp_reasons(document: dict) -> dict:
+    """Tool name -> why the planner gave it no grasp (the tool selection's reason), where it says."""
+    tools = (document.get("tool_selection") or {}).get("tools") or []
+    return {t.get("tool"): t.get("reason") for t in tools if isinstance(t, dict) and t.get("reason")}
 
 
-def simulate_document(part, document: dict, options: RunOptions, source: str = "", log=None):
-    """All trials of one part. Returns (rows: one dict per trial, summary: one dict per tool, notes)."""
+def _trial_inputs(tool, points, caster, random_points, random_normals, rng, options: RunOptions):
+    """The family's adapter and spec, and per kind (ours, random, noisy) the arrays its trials take,
+    or None when the family has no simulation. Draws from ``rng`` in a fixed order."""
+    pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
+    rot = _rotations(points)
+    ax, xx = rot[:, :, 2], rot[:, :, 0]
+    if tool.family in VACUUM_FAMILIES:
+        rp, ra, rx = baseline.random_vacuum_grasps(random_points, random_normals, rng)
+        kinds = {"ours": (pos, ax, xx), "random": (rp, ra, rx)}
+        if options.noisy and len(pos):
+            kinds["noisy"] = baseline.jitter_poses(pos, ax, xx, rng, options.noise_mm, options.noise_deg)
+        return vacuum.run_trials, vacuum.vacuum_tool(tool), kinds, runner.VACUUM_CHUNK
+    if tool.family == "gripper":
+        jaws = np.array([gripper.jaw_from_point(p) for p in points], dtype=float)
+        kinds = {"ours": (pos, ax, xx, jaws),
+                 "random": baseline.random_gripper_grasps(caster, random_points, random_normals, rng)}
+        if options.noisy and len(pos):
+            npos, nax, nx = baseline.jitter_poses(pos, ax, xx, rng, options.noise_mm, options.noise_deg)
+            kinds["noisy"] = (npos, nax, nx, jaws)
+        return gripper.run_trials, gripper.gripper_tool(tool), kinds, runner.GRIPPER_CHUNK
+    return None
+
+
+def simulate_document(part, document: dict, options: RunOptions, source: str = "", log=None,
+                      trial_runner: "runner.Runner | None" = None, progress=None, tools=None):
+    """All trials of one part. Returns (rows: one dict per trial, summary: one dict per tool, notes,
+    complete). ``tools``: names to simulate (None = all). On Ctrl-C the trials done so far are kept,
+    their tools' summary rows say ``"incomplete": true`` and ``complete`` is False."""
     rng = np.random.default_rng(options.seed)
     caster = RayCaster(part.mesh)
+    progress = progress or NoProgress()
     rows, summary, notes = [], [], []
     sets = tool_sets(document, source or part.path)
     notes.extend(reason for _, tool, _, reason in sets if reason)
-    usable = [(k, t, pts) for k, t, pts, _ in sets if t is not None]
+    usable = [(k, t, pts) for k, t, pts, _ in sets if t is not None and (tools is None or t.name in tools)]
     if not usable:
-        return rows, summary, notes
+        return rows, summary, notes, True
     random_points, random_normals, _ = baseline.random_surface_points(part.mesh, options.n_random, rng)
     needs_friction = any(t.family == "gripper" for _, t, _ in usable)
-    with PartWorld(part, options.sim, friction=1.0 if needs_friction else 0.5) as world:
-        notes.extend(f"{source or part.path}: {w}" for w in world.warnings)
-        for key, tool, points in usable:
-            if options.max_grasps is not None:
-                points = points[:options.max_grasps]
-            t0 = time.perf_counter()
-            if tool.family in VACUUM_FAMILIES:
-                pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
-                rot = _rotations(points)
-                ax, xx = rot[:, :, 2], rot[:, :, 0]
-                ours = _vacuum_trials(world, caster, tool, pos, ax, xx)
-                rp, ra, rx = baseline.random_vacuum_grasps(random_points, random_normals, rng)
-                rand = _vacuum_trials(world, caster, tool, rp, ra, rx)
-                if options.noisy and len(pos):
-                    npos, nax, nx = baseline.jitter_poses(pos, ax, xx, rng, options.noise_mm, options.noise_deg)
-                    noisy = _vacuum_trials(world, caster, tool, npos, nax, nx)
-                else:
-                    noisy = []
-            elif tool.family == "gripper":
-                pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
-                rot = _rotations(points)
-                jaws = np.array([gripper.jaw_from_point(p) for p in points])
-                ours = _gripper_trials(world, tool, pos, rot[:, :, 2], rot[:, :, 0], jaws)
-                mids, app, clo, rj = baseline.random_gripper_grasps(caster, random_points, random_normals, rng)
-                rand = _gripper_trials(world, tool, mids, app, clo, rj)
-                if options.noisy and len(pos):
-                    npos, nax, nx = baseline.jitter_poses(pos, rot[:, :, 2], rot[:, :, 0], rng,
-                                                          options.noise_mm, options.noise_deg)
-                    noisy = _gripper_trials(world, tool, npos, nax, nx, jaws)
-                else:
-                    noisy = []
-            else:
-                notes.append(f"{source or part.path}: {key} ({tool.name}): no simulation for family {tool.family!r}")
-                continue
-            elapsed = time.perf_counter() - t0
-            n_trials = len(ours) + len(rand) + len(noisy)
-            for kind, trials in (("ours", ours), ("random", rand), ("noisy", noisy)):
-                for i, trial in enumerate(trials):
-                    rows.append({"part": os.path.basename(part.path), "tool": tool.name, "family": tool.family,
-                                 "kind": kind, "index": i, "code": trial.code, "lift_code": trial.lift_code,
-                                 **{k: _plain(v) for k, v in trial.detail.items()}})
-            summary.append(_summarise(os.path.basename(part.path), tool, ours, rand, noisy, elapsed, n_trials))
-            if log is not None:
-                log(summary[-1])
-    return rows, summary, notes
+    sim_part = runner.SimPart.of(part)
+    sim_part.hulls, warnings = part_hulls(part, options.sim)
+    notes.extend(f"{source or part.path}: {w}" for w in warnings)
+    part_key = sim_part.key()
+    reasons = _no_grasp_reasons(document)
+    planned, chunks = [], []
+    for key, tool, points in usable:
+        if options.max_grasps is not None:
+            points = points[:options.max_grasps]
+        inputs = _trial_inputs(tool, points, caster, random_points, random_normals, rng, options)
+        if inputs is None:
+            notes.append(f"{source or part.path}: {key} ({tool.name}): no simulation for family {tool.family!r}")
+            continue
+        run, spec, kinds, size = inputs
+        total = sum(len(arrays[0]) for arrays in kinds.values())
+        planned.append((key, tool, kinds, progress.add(tool.name, total)))
+        for kind, arrays in kinds.items():
+            for start, stop in runner.chunks_of(len(arrays[0]), size):
+                chunks.append(runner.Chunk(sim_part, part_key, options.sim, 1.0 if needs_friction else 0.5, run, spec,
+                                           tuple(a[start:stop] for a in arrays), (key, kind, start)))
+    results = {(key, kind): [None] * len(arrays[0]) for key, _, kinds, _ in planned for kind, arrays in kinds.items()}
+    seconds = {key: [0.0, 0.0] for key, *_ in planned}  # wall, CPU in the workers
+    tasks = {key: task for key, _, _, task in planned}
+
+    def on_done(done: "runner.Done") -> None:
+        key, kind, start = done.chunk.tag
+        results[key, kind][start:start + len(done.trials)] = done.trials
+        seconds[key][0] += done.seconds
+        seconds[key][1] += done.cpu_seconds
+        progress.advance(tasks[key], len(done.trials))
+
+    runner_ = trial_runner or runner.Runner(1)
+    complete = True
+    try:
+        runner_.run(chunks, on_done)
+    except KeyboardInterrupt:
+        complete = False
+    name = os.path.basename(part.path)
+    for key, tool, kinds, _ in planned:
+        done = {kind: [t for t in results[key, kind] if t is not None] for kind in kinds}
+        ours, rand, noisy = done["ours"], done["random"], done.get("noisy", [])
+        for kind, trials in (("ours", ours), ("random", rand), ("noisy", noisy)):
+            for i, trial in enumerate(results[key, kind] if kind in kinds else []):
+                if trial is None:
+                    continue
+                rows.append({"part": name, "tool": tool.name, "family": tool.family,
+                             "kind": kind, "index": i, "code": trial.code, "lift_code": trial.lift_code,
+                             **{k: _plain(v) for k, v in trial.detail.items()}})
+        n_trials = len(ours) + len(rand) + len(noisy)
+        row = _summarise(name, tool, ours, rand, noisy, seconds[key][0], n_trials)
+        row["cpu_seconds"] = round(seconds[key][1], 3)
+        if not len(kinds["ours"][0]):
+            row["no_grasps"] = reasons.get(tool.name) or "the planner found no grasp"
+        if n_trials < sum(len(a[0]) for a in kinds.values()):
+            row["incomplete"] = True
+        summary.append(row)
+        if log is not None and complete:
+            log(summary[-1])
+    return rows, summary, notes, complete
 
 
 def _plain(value):
@@ -193,7 +240,7 @@ def totals(summary: list[dict]) -> dict:
 
 SUMMARY_COLUMNS = ["part", "tool", "family", "n_ours", "ours_lift_pct", "ours_perturb_pct", "n_random",
                    "random_lift_pct", "random_perturb_pct", "n_noisy", "noisy_lift_pct", "noisy_perturb_pct",
-                   "ours_failures", "seconds", "trials_per_s"]
+                   "ours_failures", "seconds", "cpu_seconds", "trials_per_s", "no_grasps", "incomplete"]
 
 
 def _cell(value):
@@ -215,20 +262,44 @@ def summary_csv(summary: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def print_table(summary: list[dict], console=None) -> None:
+def _pct(value) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def print_table(summary: list[dict], console=None, wide: bool = True) -> None:
+    """The per-part, per-tool table. ``wide``: every column; else tool, lift % of ours / random /
+    noisy and N ours (fits 80 columns). A tool with no grasp shows "-" and the planner's reason."""
     from rich.console import Console
     from rich.table import Table
 
     console = console or Console(highlight=False)
-    table = Table("part", "tool", "N ours", "ours lift %", "ours +perturb %", "N rand", "rand lift %",
-                  "rand +perturb %", "noisy lift %", "noisy +perturb %", "ours failures")
-    for r in summary:
-        table.add_row(r["part"], r["tool"], str(r["n_ours"]), _cell(r["ours_lift_pct"]),
-                      _cell(r["ours_perturb_pct"]), str(r["n_random"]), _cell(r["random_lift_pct"]),
-                      _cell(r["random_perturb_pct"]), _cell(r["noisy_lift_pct"]), _cell(r["noisy_perturb_pct"]),
-                      _cell(r["ours_failures"]))
     t = totals(summary)
-    table.add_row("all", "", str(t["n_ours"]), _cell(t["ours_lift_pct"]), _cell(t["ours_perturb_pct"]),
-                  str(t["n_random"]), _cell(t["random_lift_pct"]), _cell(t["random_perturb_pct"]),
-                  _cell(t["noisy_lift_pct"]), _cell(t["noisy_perturb_pct"]), "")
+    several = len({r["part"] for r in summary}) > 1
+    reasons = [f"{r['part'] + ': ' if several else ''}{r['tool']}: no grasps ({r['no_grasps']})"
+               for r in summary if r.get("no_grasps")]
+    if wide:
+        table = Table("part", "tool", title="success % (lift, then lift and lateral push)")
+        for header in ("N", "lift %", "+push %", "N rand", "random %", "+push %", "noisy %", "+push %"):
+            table.add_column(header, no_wrap=True)
+        table.add_column("failures of ours")
+        for r in summary:
+            failures = _cell(r["ours_failures"]) or ("no grasps" if r.get("no_grasps") else "")
+            table.add_row(r["part"], r["tool"], str(r["n_ours"]), _pct(r["ours_lift_pct"]),
+                          _pct(r["ours_perturb_pct"]), str(r["n_random"]), _pct(r["random_lift_pct"]),
+                          _pct(r["random_perturb_pct"]), _pct(r["noisy_lift_pct"]), _pct(r["noisy_perturb_pct"]),
+                          failures)
+        table.add_row("all", "", str(t["n_ours"]), _pct(t["ours_lift_pct"]), _pct(t["ours_perturb_pct"]),
+                      str(t["n_random"]), _pct(t["random_lift_pct"]), _pct(t["random_perturb_pct"]),
+                      _pct(t["noisy_lift_pct"]), _pct(t["noisy_perturb_pct"]), "")
+    else:
+        table = Table("tool", title="success % at lift")
+        for header in ("ours lift %", "random lift %", "noisy lift %", "N"):
+            table.add_column(header, no_wrap=True)
+        for r in summary:
+            table.add_row(f"{r['part']}: {r['tool']}" if several else r["tool"], _pct(r["ours_lift_pct"]),
+                          _pct(r["random_lift_pct"]), _pct(r["noisy_lift_pct"]), str(r["n_ours"]))
+        table.add_row("all", _pct(t["ours_lift_pct"]), _pct(t["random_lift_pct"]), _pct(t["noisy_lift_pct"]),
+                      str(t["n_ours"]))
     console.print(table)
+    for reason in reasons:
+        console.print(f"- {reason}")

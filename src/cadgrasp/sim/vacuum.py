@@ -350,6 +350,11 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
         raise
 
 
+def run_trials(world: PartWorld, caster, tool: VacuumTool, points, axes, x_axes) -> list[Trial]:
+    """Trials of the grasps (points (n, 3) mm, axes (n, 3), x_axes (n, 3), part frame), in order."""
+    return [run_trial(world, caster, tool, points[i], axes[i], x_axes[i]) for i in range(len(points))]
+
+
 def _lift(options):
     from .world import lift_profile
 

@@ -40,6 +40,15 @@ WORLD_SOLVER_ITERATIONS = 100
 #: keeps GJK's rounded-shape contact robust (a zero margin loses ray hits) at a tenth of the error.
 COLLISION_MARGIN_M = 1e-4
 
+#: Contact breaking threshold (m): how far apart two shapes may drift, across or along their surfaces,
+#: and keep a point in their contact manifold. Bullet's 20 mm default suits metre-sized bodies; on mm
+#: parts it kept the points of pad cells 1-20 mm clear of the part, which the contact solver iterates
+#: over for nothing (a gripper trial on examples/mounting_plate.step: 50-80 points, 3.4 ms a step; at
+#: 0.5 mm 15-48 points, 1 ms), and it kept stale points while a pad slid up to 20 mm along the part, so
+#: a slipping grip held on them (caxif_b1_fork_lever, 2F-140 grasp 1: 0.48 mm of slip at 20 mm, lost
+#: after 5.2-5.3 mm at 0.5, 1 and 2 mm alike). It must exceed the collision margin.
+CONTACT_BREAKING_THRESHOLD_M = 5e-4
+
 #: V-HACD settings. At 1e5 voxels the hulls overfill inside corners by > 1 mm (caxif_as1_lbracket: a
 #: 2F-85 finger the planner clears by 5 mm on the exact mesh starts 1.3 mm inside a hull); 1e6 with a low
 #: concavity (PyBullet's own default is 0.0025) follows the mesh closely, at ~10x the (cached, once per
@@ -140,20 +149,44 @@ def principal_frame(inertia_gmm2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
-    """V-HACD prints its progress from C; silence file descriptor 1 while it runs."""
+def quiet_fds(fds=(1, 2)):
+    """Silence file descriptors (stdout, stderr) while C code prints to them: PyBullet's banner on
+    import and connect, V-HACD's progress. Python-level redirection cannot catch those."""
+    saved = []
     try:
-        fd = os.dup(1)
-    except OSError:  # no stdout to silence
-        yield
-        return
-    try:
+        for fd in fds:
+            try:
+                saved.append((fd, os.dup(fd)))
+            except OSError:  # nothing open there to silence
+                continue
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
+            for fd, _ in saved:
+                os.dup2(devnull.fileno(), fd)
             yield
     finally:
-        os.dup2(fd, 1)
-        os.close(fd)
+        _flush_c_stdio()  # what C buffered while silenced must not reach the terminal afterwards
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def _flush_c_stdio() -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to flush
+        pass
+
+
+def pybullet_module():
+    """``pybullet``, imported without its build-time banner on stderr."""
+    import sys
+
+    if "pybullet" not in sys.modules:
+        with quiet_fds():
+            import pybullet  # noqa: F401
+    return sys.modules["pybullet"]
 
 
 def _cache_dir() -> str:
@@ -175,9 +208,8 @@ def _vhacd(vertices_m: np.ndarray, faces: np.ndarray, resolution: int, concavity
     with tempfile.TemporaryDirectory(prefix="cadgrasp-vhacd-") as folder:
         source, target = os.path.join(folder, "in.obj"), os.path.join(folder, "out.obj")
         trimesh.Trimesh(vertices_m, faces, process=False).export(source)
-        import pybullet
-
-        with _quiet_stdout():
+        pybullet = pybullet_module()
+        with quiet_fds((1,)):
             pybullet.vhacd(source, target, os.path.join(folder, "log.txt"), resolution=int(resolution),
                            concavity=float(concavity), maxNumVerticesPerCH=64)
         if not os.path.exists(target):
@@ -246,26 +278,39 @@ def convex_hulls(mesh, method: str = "vhacd", resolution: int = VHACD_RESOLUTION
     return hulls, warnings
 
 
+def part_hulls(part, options: SimOptions) -> tuple[list[np.ndarray], list[str]]:
+    """The convex pieces (m, part frame) of a part's collision shape under ``options``, and warnings."""
+    return convex_hulls(part.mesh, options.decomposition, options.vhacd_resolution, options.vhacd_concavity)
+
+
 class PartWorld:
     """A DIRECT PyBullet client holding one part as a free rigid body, reused trial after trial."""
 
-    def __init__(self, part, options: SimOptions | None = None, friction: float = 1.0):
-        import pybullet
+    def __init__(self, part, options: SimOptions | None = None, friction: float = 1.0, hulls=None):
+        """``part``: a ``Part`` or a ``runner.SimPart`` (mesh, mass, centre_of_mass, inertia); ``hulls``:
+        its convex pieces (list of (k, 3) float, m) when already known, else decomposed (and cached) here."""
         import trimesh
+
+        pybullet = pybullet_module()
         from pybullet_utils.bullet_client import BulletClient
 
         self.options = (options or SimOptions()).validate()
         self.part = part
-        self.p = BulletClient(connection_mode=pybullet.DIRECT)
-        self.p.setPhysicsEngineParameter(fixedTimeStep=self.options.timestep_s, numSolverIterations=WORLD_SOLVER_ITERATIONS)
+        with quiet_fds():  # "argv[0]=" from C
+            self.p = BulletClient(connection_mode=pybullet.DIRECT)
+        self.p.setPhysicsEngineParameter(fixedTimeStep=self.options.timestep_s, numSolverIterations=WORLD_SOLVER_ITERATIONS,
+                                         contactBreakingThreshold=CONTACT_BREAKING_THRESHOLD_M)
         self.p.setGravity(0, 0, -G)
         self.lift_axis = np.array([0.0, 0.0, 1.0])  # world up: gravity along -lift_axis (see place)
         self.mass_kg = part.mass * KG_PER_G
         self.com_m = np.asarray(part.centre_of_mass, dtype=float) * M_PER_MM
         moments, self.principal = principal_frame(part.inertia)
         self.inertia_kgm2 = moments * KGM2_PER_GMM2
-        self.hulls, self.warnings = convex_hulls(part.mesh, self.options.decomposition,
-                                                 self.options.vhacd_resolution, self.options.vhacd_concavity)
+        if hulls is None:
+            hulls, self.warnings = part_hulls(part, self.options)
+        else:
+            self.warnings = []
+        self.hulls = hulls
         # All pieces in one OBJ, one object each: PyBullet makes a compound of one convex hull per
         # object. (createCollisionShapeArray keeps only the first 16 pieces: the fork lever's 39 hulls
         # became 16, and fingers closed through the missing ones.)

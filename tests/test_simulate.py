@@ -1,0 +1,137 @@
+"""`cadgrasp simulate`: trials on a pool give the trials of one process, tool selection, the table
+at 80 and 120 columns, nothing from PyBullet's C code on the terminal, Ctrl-C keeps what is done."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from cadgrasp.cad import shapes  # noqa: E402
+
+TOOLS = [{"name": "cup 30", "type": "suction", "diameter_mm": 30, "penetration_mm": 0.5},
+         {"name": "tiny cup", "type": "suction", "diameter_mm": 10, "penetration_mm": 0.5, "max_payload_kg": 0.001},
+         {"name": "jaws", "type": "gripper", "max_opening_mm": 85, "finger_width_mm": 20, "finger_depth_mm": 40,
+          "grip_force_n": 100, "friction_coefficient": 0.5}]
+FAST = ["--max-grasps", "2", "--random", "3", "--lift-mm", "20"]
+
+
+def run(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, **(env or {})})
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """A 60 x 40 x 20 mm box (48 g at 1 g/cm^3) and its grasp file for a cup, a cup rated for 1 g and jaws."""
+    folder = tmp_path_factory.mktemp("sim")
+    part = shapes.write_step(shapes.centred_box(60, 40, 20), os.fspath(folder / "box.step"), "MM")
+    tools = folder / "tools.json"
+    tools.write_text(json.dumps(TOOLS))
+    grasps = folder / "box_grasps.json"
+    result = run("plan", part, "--tools", tools, "--density", "1.0", "-o", grasps, "--quiet")
+    assert result.returncode == 0, result.stderr
+    return part, grasps, folder
+
+
+def test_pool_gives_the_trials_of_one_process(planned):
+    from cadgrasp.part import load_part
+    from cadgrasp.sim import report, runner
+
+    part_path, grasps, _ = planned
+    document = report.read_grasp_file(os.fspath(grasps))
+    part = load_part(part_path, density=1.0)
+    options = report.RunOptions(n_random=4, max_grasps=3)
+    results = []
+    for jobs in (1, 2):
+        with runner.Runner(jobs) as trial_runner:
+            rows, summary, _, complete = report.simulate_document(part, document, options, trial_runner=trial_runner,
+                                                                  tools=["cup 30"])
+        assert complete
+        results.append([(r["kind"], r["index"], r["code"], r.get("peel_nm")) for r in rows])
+    n_ours = sum(kind == "ours" for kind, *_ in results[0])
+    assert results[0] == results[1] and n_ours >= 1 and len(results[0]) == 2 * n_ours + 4
+
+
+def test_a_trial_does_not_depend_on_the_trials_before_it(planned):
+    from cadgrasp.part import load_part
+    from cadgrasp.sim import gripper
+    from cadgrasp.sim.world import PartWorld, SimOptions
+
+    part = load_part(planned[0], density=1.0)
+    tool = gripper.gripper_tool(__import__("cadgrasp.tools", fromlist=["parse_tool"]).parse_tool(TOOLS[2], "jaws"))
+    options = SimOptions(lift_mm=20.0, settle_s=0.05, hold_s=0.1, perturb_s=0.2)
+    grasps = [([0, 0, 5.0], [0, 0, 1], [1, 0, 0], 40.0), ([10, 0, 0], [0, 0, 1], [0, 1, 0], 40.0)]
+    with PartWorld(part, options, friction=1.0) as world:
+        in_sequence = [gripper.run_trial(world, tool, *g) for g in grasps]
+    with PartWorld(part, options, friction=1.0) as world:
+        alone = gripper.run_trial(world, tool, *grasps[1])
+    assert in_sequence[1].code == alone.code and in_sequence[1].detail == alone.detail
+
+
+def test_simulate_one_tool_compact_table_and_no_pybullet_banner(planned, tmp_path):
+    part, grasps, _ = planned
+    out = tmp_path / "sim"
+    result = run("simulate", part, grasps, "-o", out, "--tool", "cup 30", "--tool", "tiny cup", *FAST,
+                 env={"COLUMNS": "80"})
+    assert result.returncode == 0, result.stderr
+    text = result.stdout + result.stderr
+    assert "pybullet build time" not in text and "argv[0]" not in text
+    table = [line for line in result.stdout.splitlines() if line[:1] in "┏┃┡│└"]
+    assert table and max(len(line) for line in table) <= 80
+    document = json.loads((tmp_path / "sim.json").read_text())
+    assert document["complete"] is True
+    assert [r["tool"] for r in document["summary"]] == ["cup 30", "tiny cup"]
+    tiny = document["summary"][1]
+    assert tiny["n_ours"] == 0 and "payload" in tiny["no_grasps"]
+    header = next(line for line in result.stdout.splitlines() if "ours lift" in line)
+    assert "random lift" in header and "+push" not in header
+    tiny_line = next(line for line in result.stdout.splitlines() if "tiny cup" in line and "│" in line)
+    assert tiny_line.split("│")[2].strip() == "-"
+    assert any("tiny cup: no grasps" in line and "payload" in line for line in result.stdout.splitlines())
+
+
+def test_simulate_wide_table_from_120_columns(planned, tmp_path):
+    part, grasps, _ = planned
+    result = run("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "cup 30", *FAST, env={"COLUMNS": "120"})
+    assert result.returncode == 0, result.stderr
+    header = [line for line in result.stdout.splitlines() if line[:1] == "┃"]
+    assert len(header) == 1 and "+push %" in header[0] and "failures of ours" in header[0]
+
+
+def test_unknown_tool_name_is_a_one_line_error(planned, tmp_path):
+    part, grasps, _ = planned
+    result = run("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "no such tool")
+    assert result.returncode == 2
+    assert "no such tool" in result.stderr and "cup 30" in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not (tmp_path / "sim.json").exists()
+
+
+def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path):
+    import signal
+    import time
+
+    part, grasps, _ = planned
+    out = tmp_path / "sim"
+    # Ctrl-C on a terminal interrupts the whole process group: the command and its part's child.
+    process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "simulate", part, grasps, "-o", out, "--jobs", "1",
+                                "--tool", "cup 30", "--random", "5000", "--lift-mm", "20"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    first = process.stdout.readline()  # "PART: 48.0 g, 3 tools": the trials are starting
+    assert "48.0 g" in first
+    time.sleep(3.0)
+    os.killpg(process.pid, signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stdout + stderr
+    document = json.loads((tmp_path / "sim.json").read_text())
+    assert document["complete"] is False
+    row = document["summary"][0]
+    assert row["incomplete"] is True
+    trials = (tmp_path / "sim_trials.csv").read_text().splitlines()
+    assert len(trials) - 1 == row["n_ours"] + row["n_random"] + row["n_noisy"] < 5000 + 2 * row["n_ours"]
