@@ -338,7 +338,8 @@ def test_cli_pose_options(write_part, tmp_path, capsys):
 # --------------------------------------------------------------------------- drawn as it lies
 
 def test_render_and_view_draw_the_part_as_it_lies(write_part, tmp_path, capsys):
-    from cadgrasp.viewer.data import as_it_lies, read_document, tool_grasps
+    from cadgrasp.grasp_file import read_grasp_file
+    from cadgrasp.viewer.data import as_it_lies, tool_grasps
     from cadgrasp.viewer.html import read_page_data
 
     path = write_part(shapes.box(100, 60, 40), "box")
@@ -346,7 +347,7 @@ def test_render_and_view_draw_the_part_as_it_lies(write_part, tmp_path, capsys):
     tools.write_text(json.dumps([CUP.model_dump(), GRIPPER.model_dump()]))
     grasps = tmp_path / "box.json"
     assert main(["plan", path, "--tools", str(tools), "-o", str(grasps), "--density", "0.5", "--quiet"]) == 0
-    document = read_document(str(grasps))
+    document = read_grasp_file(str(grasps))
     pose = document["poses"][2]  # on a 100 x 40 side face
     part, sets = as_it_lies(cadgrasp.load_part(path, density=0.5), tool_grasps(document), pose)
     assert part.mesh.bounds[0][2] == pytest.approx(0.0, abs=1e-9)

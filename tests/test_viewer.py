@@ -12,7 +12,8 @@ from PIL import Image
 from cadgrasp.cad import shapes
 from cadgrasp.part import load_part
 from cadgrasp.viewer import render as render_module
-from cadgrasp.viewer.data import decimate, read_document, tool_grasps
+from cadgrasp.grasp_file import read_grasp_file
+from cadgrasp.viewer.data import decimate, tool_grasps
 from cadgrasp.viewer.html import decode_mesh, read_page_data
 
 CUP = {"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}
@@ -53,7 +54,7 @@ def _has_colour_near(pixels, xy, colours, radius=3, tolerance=12):
 def test_render_draws_each_grasp_where_it_projects(planned, tmp_path):
     _, part_path, grasps = planned
     part = load_part(part_path)
-    sets = tool_grasps(read_document(str(grasps)))
+    sets = tool_grasps(read_grasp_file(str(grasps)))
     out = tmp_path / "box.png"
     result = render_module.render(part, sets, str(out), view="iso", size=(900, 760))
     image = Image.open(out)

@@ -84,7 +84,7 @@ def write_exports(document: dict, source: str, outputs: dict, args) -> list[str]
 
 
 def run(args) -> int:
-    from ..viewer.data import read_document
+    from ..grasp_file import read_grasp_file
 
     formats = parse_formats(args.format)
     if len(formats) != 1:
@@ -92,7 +92,7 @@ def run(args) -> int:
     fmt = formats[0]
     output = args.output or default_output(args.grasps, fmt)
     check_outputs({fmt: output}, args.storage)
-    document = read_document(args.grasps)
+    document = read_grasp_file(args.grasps)
     written = write_exports(document, args.grasps, {fmt: output}, args)
     if not args.quiet:
         print(f"wrote {written[0]}")

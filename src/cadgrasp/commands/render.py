@@ -51,11 +51,12 @@ def load_inputs(args, posed: bool = True):
     from ..errors import InputError
     from ..part import load_part
     from ..export.picks import find_pose
-    from ..viewer.data import as_it_lies, mismatch_warnings, read_document, select_tools, tool_grasps
+    from ..grasp_file import read_grasp_file
+    from ..viewer.data import as_it_lies, mismatch_warnings, select_tools, tool_grasps
 
     if args.top < 0:
         raise InputError("--top must be >= 0")
-    document = read_document(args.grasps)  # before the part: a bad grasp file fails fast
+    document = read_grasp_file(args.grasps)  # before the part: a bad grasp file fails fast
     if not os.path.exists(args.part):
         raise InputError("part file not found", subject=args.part)
     sets = select_tools(tool_grasps(document), args.tool)  # an unknown --tool fails before the slow part

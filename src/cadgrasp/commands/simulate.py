@@ -196,6 +196,7 @@ def simulate_part(args, part_path: str, grasp_path: str):
     """One part's trials: ``(rows, summary rows, notes, complete)``; a progress bar per tool on a
     terminal, one line per tool otherwise. ``complete`` is False when Ctrl-C stopped the trials."""
     from ..errors import InputError
+    from ..grasp_file import read_grasp_file
     from ..part import load_part
     from ..sim import report, runner
     from ..sim.world import SimOptions
@@ -203,7 +204,7 @@ def simulate_part(args, part_path: str, grasp_path: str):
     # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
     vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
                                ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
-    document = report.read_grasp_file(grasp_path)
+    document = read_grasp_file(grasp_path, need_tools=True)
     if args.tool and not os.path.isdir(args.part):
         _check_tool_names(args.tool, document, grasp_path)
     up = None

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
 from ..frames import matrices_from_quaternions
 from ..raycast import RayCaster
 from ..tools import parse_tool
@@ -42,19 +40,6 @@ def _rotations(points) -> np.ndarray:
     """(K, 3, 3) tool frames of grasp-file points."""
     q = np.array([[p["quaternion"][k] for k in "xyzw"] for p in points], dtype=float).reshape(-1, 4)
     return matrices_from_quaternions(q)
-
-
-def read_grasp_file(path: str) -> dict:
-    try:
-        with open(path, encoding="utf-8") as handle:
-            document = json.load(handle)
-    except FileNotFoundError:
-        raise InputError("grasp file not found", subject=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(f"is not a JSON grasp file ({error})", subject=path) from None
-    if not isinstance(document, dict) or not isinstance(document.get("point_sets"), dict):
-        raise InputError("has no point_sets: not a cadgrasp grasp file", subject=path)
-    return document
 
 
 def tool_sets(document: dict, source: str):

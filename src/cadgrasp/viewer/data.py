@@ -1,12 +1,11 @@
 """What both viewers need: a checked grasp document, its grasps in pose form, and a lighter mesh.
 
-The PNG renderer and the HTML viewer read the same things: the grasp file (validated against the
-published schema, so a viewer never draws half a file), each tool's grasps best first with their
+The PNG renderer and the HTML viewer read the same things: the grasp file (``grasp_file.read_grasp_file``
+checks it against the published schema first, so a viewer never draws half a file), each tool's grasps best first with their
 rotation matrices, and the part's mesh cut down to a triangle budget.
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 
@@ -48,32 +47,6 @@ def _index(key: str) -> int:
         return int(key.rsplit("_", 1)[1])
     except (IndexError, ValueError):
         return 1 << 30
-
-
-def read_document(path: str) -> dict:
-    """The grasp file as a dict; InputError (one line, naming the file) unless it is valid JSON that
-    matches the grasp-file schema."""
-    import jsonschema
-
-    from ..export import load_schema
-
-    try:
-        with open(path, encoding="utf-8") as handle:
-            document = json.load(handle)
-    except FileNotFoundError:
-        raise InputError("grasp file not found", subject=path) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a grasp file", subject=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(f"is not valid JSON ({error})", subject=path) from None
-    error = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(load_schema()).iter_errors(document))
-    if error is not None:
-        where = "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
-        message = " ".join(str(error.message).split())  # one line even for long reprs
-        if len(message) > 160:
-            message = message[:157] + "..."
-        raise InputError(f"not a cadgrasp grasp file: {where}: {message}", subject=path)
-    return document
 
 
 def mismatch_warnings(document: dict, part, grasp_path: str) -> list[str]:
