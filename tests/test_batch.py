@@ -3,9 +3,11 @@ counts, resume, per-part manifest overrides, crash isolation and the Dask path."
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import jsonschema
 import pytest
@@ -191,14 +193,21 @@ def test_plan_task_turns_any_failure_into_a_message(tmp_path):
 
 
 def test_dask_cluster_gives_the_same_outputs(catalogue, tools_file, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    """A LocalCluster batch of 3 parts (Dask is in the test extra: this runs in CI, never skips). Each
+    part is planned in a child of the Dask worker, so a part that crashes the reader is that part's
+    error row, not a killed worker."""
+    from dask import distributed
+
+    crash = sorted((Path(__file__).resolve().parent / "data" / "crash_corpus").glob("*.step"))[0]
+    shutil.copy(crash, catalogue / "crashes.step")
     parts = find_parts(catalogue)
     local = run_batch(parts, tmp_path / "local", tools=tools_file, spacing=2.0, jobs=2, source=str(catalogue))
     with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         remote = run_batch(parts, tmp_path / "dask", tools=tools_file, spacing=2.0, scheduler=client,
                            source=str(catalogue))
-    assert [r.status for r in remote.rows] == ["ok", "error", "ok"]
+    assert [r.status for r in remote.rows] == ["ok", "error", "error", "ok"]
+    assert remote.rows[2].error.endswith("crashes.step: is a corrupt STEP file (the reader crashed on it)")
     for a, b in zip(local.rows, remote.rows):
         assert a.error == b.error
         if a.status == "ok":

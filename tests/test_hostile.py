@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -111,6 +112,21 @@ def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path):
 
 
 # ----------------------------------------------------------------------------- time limits
+
+HANGS = Path(__file__).resolve().parent / "data" / "reader_hang" / "mounting_plate_numbers_11000.step"
+
+
+def test_a_file_that_hangs_the_reader_is_stopped_by_the_time_limit(tmp_path):
+    """A mutated example part (tests/mutations.py, numbers, seed 11000) on which OpenCASCADE's reader
+    runs for more than 15 minutes: --time-limit ends it, names the stage, and nothing is written."""
+    out = tmp_path / "grasps.json"
+    result = run("plan", HANGS, "-o", out, "--time-limit", "10")
+    assert result.returncode == 2
+    # The stage is named once the child got that far (imports can take seconds on a loaded machine).
+    assert re.fullmatch(rf"cadgrasp: error: {re.escape(str(HANGS))}: took longer than --time-limit 10 s"
+                        r"( \(while reading\))?; stopped", one_line_error(result))
+    assert os.listdir(tmp_path) == []
+
 
 def test_plan_time_limit_exits_2_and_writes_nothing(tmp_path):
     out = tmp_path / "grasps.json"
