@@ -43,9 +43,6 @@ def _refuse(path):
 
 
 def _die_while(stage):
-    import faulthandler
-
-    faulthandler.disable()  # pytest's dump of the dying child would only be noise
     isolate.mark(stage, "part.step")
     os.kill(os.getpid(), signal.SIGSEGV)
 

@@ -16,6 +16,7 @@ never plans.
 """
 from __future__ import annotations
 
+import faulthandler
 import io
 import multiprocessing
 import os
@@ -112,6 +113,8 @@ def _child(conn, fn, args, kwargs, environment: dict, cwd: str) -> None:
     conn.send(("started",))  # the time limit counts from here, not from the fork server's start-up
     # A batch worker ignores Ctrl-C and leaves it to its parts: the part being planned stops here.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    if not os.environ.get("CADGRASP_DEBUG"):
+        faulthandler.disable()  # the parent reports a crash in one line; a dump of every thread is noise
     try:
         result = fn(*args, **kwargs)
         message = ("ok", result, _peak_rss_mb())
