@@ -527,13 +527,13 @@ def test_real_part_robot_targets_and_outputs(path, tmp_path):
     from cadgrasp.batch import plan_document
     from cadgrasp.commands.export import write_exports
     from cadgrasp.tools import builtin_catalogue
-    from cadgrasp.viewer.data import read_document
+    from cadgrasp.grasp_file import read_grasp_file
 
     tools = builtin_catalogue()
     _, _, document = plan_document(str(path), tools, material="abs", allow_assembly=True)
     grasps = tmp_path / "part_grasps.json"
     grasps.write_text(json.dumps(document))
-    document = read_document(str(grasps))  # the schema holds
+    document = read_grasp_file(str(grasps))  # the schema holds
     n = 0
     for tool, entry in zip(tools, document["point_sets"].values()):
         for point in entry["points"].values():
