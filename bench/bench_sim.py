@@ -93,6 +93,7 @@ def main() -> int:
     parser.add_argument("--no-profile", action="store_true")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "src"))
+    from cadgrasp.grasp_file import read_grasp_file
     from cadgrasp.part import load_part
     from cadgrasp.sim import report, runner
 
@@ -103,7 +104,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="cadgrasp-bench-sim-") as folder:
         planned = []
         for path in parts:
-            document = report.read_grasp_file(_plan(path, folder))
+            document = read_grasp_file(_plan(path, folder), need_tools=True)
             part = load_part(path, density=document["meta"].get("density"), allow_assembly=True)
             planned.append((part, document))
         if not args.no_profile:

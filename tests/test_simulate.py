@@ -41,10 +41,11 @@ def planned(tmp_path_factory):
 
 def test_pool_gives_the_trials_of_one_process(planned):
     from cadgrasp.part import load_part
+    from cadgrasp.grasp_file import read_grasp_file
     from cadgrasp.sim import report, runner
 
     part_path, grasps, _ = planned
-    document = report.read_grasp_file(os.fspath(grasps))
+    document = read_grasp_file(os.fspath(grasps), need_tools=True)
     part = load_part(part_path, density=1.0)
     options = report.RunOptions(n_random=4, max_grasps=3)
     results = []
