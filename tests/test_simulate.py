@@ -40,8 +40,8 @@ def planned(tmp_path_factory):
 
 
 def test_pool_gives_the_trials_of_one_process(planned):
-    from cadgrasp.part import load_part
     from cadgrasp.grasp_file import read_grasp_file
+    from cadgrasp.part import load_part
     from cadgrasp.sim import report, runner
 
     part_path, grasps, _ = planned
