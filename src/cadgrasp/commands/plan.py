@@ -150,20 +150,30 @@ def _cell(value, fmt: str, none: str = "-") -> str:
     return none if value is None else format(value, fmt)
 
 
-def print_selection(console, selection: dict) -> None:
-    """The tool-selection table: qualifying tools ranked first, then each rejected tool's reason."""
-    from rich.table import Table
+SELECTION_COLUMNS = ("rank", "tool", "grasps", "best safety factor", "best margin mm", "verdict")
 
-    table = Table("rank", "tool", "grasps", "best safety factor", "best margin mm", "verdict",
-                  title="tool selection")
+
+def selection_cells(selection: dict) -> list[tuple[str, ...]]:
+    """The tool-selection table as text cells (one tuple of ``SELECTION_COLUMNS`` per tool):
+    qualifying tools ranked first, then each rejected tool with its reason."""
+    rows = []
     for row in selection["tools"]:
         if row["best_force_safety_factor"] is None and row["grasps"]:
             sf = "not rated"
         else:
             sf = _cell(row["best_force_safety_factor"], ".2f")
         verdict = row["verdict"] if row["reason"] is None else f"{row['verdict']}: {row['reason']}"
-        table.add_row(_cell(row["rank"], "d"), row["tool"], str(row["grasps"]), sf,
-                      _cell(row["best_margin_mm"], ".1f"), verdict)
+        rows.append((_cell(row["rank"], "d"), row["tool"], str(row["grasps"]), sf,
+                     _cell(row["best_margin_mm"], ".1f"), verdict))
+    return rows
+
+
+def print_selection(console, selection: dict) -> None:
+    from rich.table import Table
+
+    table = Table(*SELECTION_COLUMNS, title="tool selection")
+    for cells in selection_cells(selection):
+        table.add_row(*cells)
     console.print(table)
     console.print(selection["summary"])
 
