@@ -12,27 +12,32 @@ import numpy as np
 from .grasps import GraspSet
 
 
-def _dbscan_labels(values: np.ndarray, eps: float) -> np.ndarray:
-    """DBSCAN with ``min_samples`` 1: the connected components of the graph joining points at most
-    ``eps`` apart, numbered in order of their first point (as DBSCAN, scanning points in order,
-    numbers them). A k-d tree finds the pairs: scikit-learn's DBSCAN costs about 0.1 s a call even
-    on a dozen points on a busy 2-core machine (its thread pool), and the per-pose tool selection
-    calls it for every tool in every pose."""
+def dbscan_labels(values: np.ndarray, eps: float) -> np.ndarray:
+    """DBSCAN labels with ``min_samples`` 1 of ``values`` (n, d), Euclidean distance ``eps``.
+
+    With ``min_samples`` 1 every point is a core point, so a cluster is a connected component of
+    the graph joining points at most ``eps`` apart. Labels are numbered in order of first
+    appearance, as DBSCAN numbers them. Equal points are merged first: they cost one tree node.
+    """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     values = np.asarray(values, dtype=float)
-    n = len(values)
-    if n <= 1:
-        return np.zeros(n, dtype=np.int64)
-    pairs = cKDTree(values).query_pairs(eps, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    labels = connected_components(graph, directed=False)[1]
-    _, first = np.unique(labels, return_index=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(len(first))
-    return rank[labels]
+    if len(values) <= 1:
+        return np.zeros(len(values), dtype=np.int64)
+    unique, inverse = np.unique(values, axis=0, return_inverse=True)
+    pairs = cKDTree(unique).query_pairs(eps, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(unique), len(unique)))
+    _, component = connected_components(graph, directed=False)
+    return _by_first_appearance(component[inverse.ravel()])
+
+
+def _by_first_appearance(labels: np.ndarray) -> np.ndarray:
+    """The same partition, labels renumbered 0, 1, ... in order of each label's first index."""
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inverse.ravel()].astype(np.int64)
 
 
 def two_stage_labels(directions: np.ndarray, positions: np.ndarray, angle_deg: float, eps_mm: float):
@@ -43,17 +48,15 @@ def two_stage_labels(directions: np.ndarray, positions: np.ndarray, angle_deg: f
     # first so that a large plane's thousand equal normals cost one point.
     chord = 2.0 * np.sin(np.radians(angle_deg) / 2.0)
     unique, inverse = np.unique(np.round(directions, 9), axis=0, return_inverse=True)
-    direction_label = _dbscan_labels(unique, chord)[inverse.ravel()]
+    direction_label = dbscan_labels(unique, chord)[inverse.ravel()]
     labels = np.empty(len(directions), dtype=np.int64)
     next_label = 0
     for d in np.unique(direction_label):
         members = np.flatnonzero(direction_label == d)
-        sub = _dbscan_labels(positions[members], eps_mm)
+        sub = dbscan_labels(positions[members], eps_mm)
         labels[members] = sub + next_label
         next_label += sub.max() + 1
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
-    rank_of = np.argsort(np.argsort(first))
-    return rank_of[inverse.ravel()]
+    return _by_first_appearance(labels)
 
 
 def best_per_cluster(grasps: GraspSet, labels: np.ndarray) -> np.ndarray:

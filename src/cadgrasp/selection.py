@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .cluster import _dbscan_labels
+from .cluster import dbscan_labels
 from .physics import required_force_n
 
 QUALIFIES, REJECTED = "qualifies", "rejected"
@@ -35,7 +35,7 @@ def count_directions(approach: np.ndarray, angle_deg: float) -> int:
         return 0
     unique = np.unique(np.round(approach, 9), axis=0)
     chord = 2.0 * np.sin(np.radians(angle_deg) / 2.0)
-    return int(len(np.unique(_dbscan_labels(unique, chord))))
+    return int(len(np.unique(dbscan_labels(unique, chord))))
 
 
 def qualifying_mask(grasp_set, safety_factor: float) -> np.ndarray:
