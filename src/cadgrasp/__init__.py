@@ -4,12 +4,27 @@
     result = cadgrasp.plan("part.step")              # built-in tool catalogue
     for grasp_set in result.grasp_sets:
         print(grasp_set.tool.name, len(grasp_set))
+
+The names below are imported on first use: ``import cadgrasp`` (and so every command, ``--help``
+and ``tools`` included) does not pay for trimesh, SciPy or OpenCASCADE until a part is loaded.
 """
 __version__ = "0.1.0"
 
-from .part import Part, load_part  # noqa: E402
-from .pipeline import PlanResult, plan, plan_part  # noqa: E402
-from .planners.base import PlanOptions  # noqa: E402
-from .tools import load_tools  # noqa: E402
+_PUBLIC = {
+    "Part": "part", "load_part": "part",
+    "PlanResult": "pipeline", "plan": "pipeline", "plan_part": "pipeline",
+    "PlanOptions": "planners.base",
+    "load_tools": "tools",
+}
 
-__all__ = ["Part", "PlanOptions", "PlanResult", "__version__", "load_part", "load_tools", "plan", "plan_part"]
+__all__ = sorted([*_PUBLIC, "__version__"])
+
+
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'cadgrasp' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{_PUBLIC[name]}", __name__), name)
+    globals()[name] = value
+    return value

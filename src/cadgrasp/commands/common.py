@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 
 from ..physics import DEFAULT_ACCELERATION, DEFAULT_SAFETY_FACTOR
-from ..planners.base import PlanOptions
 
 
 def add_part_options(parser: argparse.ArgumentParser) -> None:
@@ -87,7 +86,10 @@ def part_kwargs(args) -> dict:
             "allow_assembly": args.allow_assembly}
 
 
-def plan_options(args) -> PlanOptions:
+def plan_options(args):
+    """The PlanOptions of the parsed arguments (imported here: the planners pull in trimesh)."""
+    from ..planners.base import PlanOptions
+
     return PlanOptions(resolution_mm=args.resolution, safety_factor=args.safety, acceleration=args.accel,
                        min_margin_mm=args.min_margin,
                        cluster=not args.no_cluster, approach_mm=args.approach_mm,
