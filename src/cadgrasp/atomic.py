@@ -1,24 +1,34 @@
 """Atomic file writes: a reader never sees a half-written file, and a failure leaves none behind."""
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
 
 
-def write_text_atomic(path: str, text: str, suffix: str = "") -> str:
+@contextlib.contextmanager
+def atomic_path(path: str, suffix: str = "", make_folder: bool = False):
+    """A temporary file name beside ``path`` to write to; on leaving the block without an error it
+    replaces ``path``, on any error it is removed. The folder must exist (``make_folder``: made)."""
     directory = os.path.dirname(os.path.abspath(path)) or "."
+    if make_folder:
+        os.makedirs(directory, exist_ok=True)
     if not os.path.isdir(directory):
         raise FileNotFoundError(f"output folder does not exist: {directory}")
     fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=suffix, dir=directory)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
+        yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def write_text_atomic(path: str, text: str, suffix: str = "") -> str:
+    with atomic_path(path, suffix) as tmp, open(tmp, "w", encoding="utf-8", newline="") as handle:
+        handle.write(text)
     return path
 
 

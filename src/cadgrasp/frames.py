@@ -23,9 +23,14 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def matrices_from_axes(x_axes: np.ndarray, z_axes: np.ndarray) -> np.ndarray:
     """Rotation matrices (K, 3, 3) whose columns are the tool's x, y, z axes in the part frame."""
     z = z_axes / np.linalg.norm(z_axes, axis=1, keepdims=True)
-    x = x_axes - np.einsum("ij,ij->i", x_axes, z)[:, None] * z
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    x = orthogonal_unit(x_axes, z)
     return np.stack([x, np.cross(z, x), z], axis=2)
+
+
+def orthogonal_unit(x_axes: np.ndarray, z_axes: np.ndarray) -> np.ndarray:
+    """(K, 3) unit vectors: each x axis with its component along the unit z axis removed."""
+    x = x_axes - np.einsum("ij,ij->i", x_axes, z_axes)[:, None] * z_axes
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
 
 
 def quaternions_from_matrices(matrices: np.ndarray) -> np.ndarray:

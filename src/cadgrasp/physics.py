@@ -44,5 +44,10 @@ def vacuum_force_n(vacuum_kpa: float, area_mm2) -> np.ndarray:
     return vacuum_kpa * np.asarray(area_mm2) * 1e-3
 
 
+def friction_grip_n(friction_coefficient: float, grip_force_n: float) -> float:
+    """2 mu F, in N: what two pads pressed with F each can carry along their faces by friction."""
+    return 2.0 * friction_coefficient * grip_force_n
+
+
 def nm_to_gmm(torque_nm):
     return np.asarray(torque_nm) * NM_TO_GMM

@@ -5,6 +5,8 @@ import numpy as np
 import trimesh
 
 _CHUNK = 2_000_000
+#: Rays that must see the whole part start this far (mm) outside its bounding sphere.
+_OUTSIDE_MM = 1.0
 
 
 class RayCaster:
@@ -98,8 +100,15 @@ class RayCaster:
         return ray[order], distance[order], tri[order]
 
     def clearance_above(self, points: np.ndarray) -> np.ndarray:
-        """Distance (mm) from each point, along any direction, to a start point safely outside the part."""
-        return np.linalg.norm(points - self.bounding_centre, axis=1) + self.bounding_radius + 1.0
+        """Distance (mm) from each point (n, 3), along any direction, to a start point outside the
+        part's bounding sphere."""
+        return np.linalg.norm(points - self.bounding_centre, axis=1) + self.bounding_radius + _OUTSIDE_MM
+
+    def clearance_along(self, points: np.ndarray, axes: np.ndarray) -> np.ndarray:
+        """Distance (mm) along each unit axis (n, 3) from each point (n, 3) to the plane normal to it
+        that lies outside the part's bounding sphere: rays started there toward -axis see the part's
+        whole extent in every column beside the point."""
+        return np.einsum("kj,kj->k", self.bounding_centre - points, axes) + self.bounding_radius + _OUTSIDE_MM
 
 
 def height_samples(caster: RayCaster, origins_on_plane: np.ndarray, axes: np.ndarray, reference: np.ndarray,

@@ -44,8 +44,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..frames import matrices_from_axes, quaternions_from_matrices
+from ..frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
 from ..grasps import GraspSet
+from ..physics import friction_grip_n
 from ..tools.gripper import PRE_GRASP_CLEARANCE_MM, ParallelGripper
 from . import vacuum
 from .base import PlanContext
@@ -87,8 +88,7 @@ def _approach_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors spanning the plane normal to each closing axis; the first is world +Z
     projected onto it (world +X for nearly vertical axes)."""
     ref = np.where((np.abs(axis[:, 2]) > 0.99)[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
-    e1 = ref - np.einsum("ij,ij->i", ref, axis)[:, None] * axis
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e1 = orthogonal_unit(ref, axis)
     return e1, np.cross(axis, e1)
 
 
@@ -96,9 +96,8 @@ def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, local) -> np.
     """Height (mm, along +Z from the contact plane) of the part's topmost surface in each column
     through the tool-local points ``local`` (K, C, 2 as x, y); -inf where the column is empty."""
     caster = ctx.caster
-    # Columns start beyond the bounding sphere; X and Y are normal to Z, so one start per pose.
-    start = (caster.bounding_centre - origin) @ np.eye(3)
-    start = np.einsum("kj,kj->k", start, z_axis) + caster.bounding_radius + 1.0
+    # X and Y are normal to Z, so one start beyond the bounding sphere serves every column of a pose.
+    start = caster.clearance_along(origin, z_axis)
     far = origin + start[:, None] * z_axis
     cells = far[:, None, :] + local[..., :1] * x_axis[:, None, :] + local[..., 1:] * y_axis[:, None, :]
     down = np.broadcast_to(-z_axis[:, None, :], cells.shape)
@@ -200,7 +199,7 @@ def _twist_capacity_nm(tool: ParallelGripper) -> float:
     x = ((np.arange(n) + 0.5) / n - 0.5) * tool.finger_width_mm
     y = ((np.arange(n) + 0.5) / n - 0.5) * tool.pad_mm
     mean_radius_mm = float(np.hypot(x[:, None], y[None, :]).mean())
-    return 2.0 * tool.friction_coefficient * tool.grip_force_n * mean_radius_mm / 1000.0
+    return friction_grip_n(tool.friction_coefficient, tool.grip_force_n) * mean_radius_mm / 1000.0
 
 
 def _torque_limit_nm(ctx: PlanContext, tool: ParallelGripper) -> float:
@@ -214,7 +213,7 @@ def _torque_limit_nm(ctx: PlanContext, tool: ParallelGripper) -> float:
 
 def _capacity_n(tool: ParallelGripper) -> float:
     """Friction capacity of the two contacts against a pull along the pads, N."""
-    return 2.0 * tool.friction_coefficient * tool.grip_force_n
+    return friction_grip_n(tool.friction_coefficient, tool.grip_force_n)
 
 
 def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet:

@@ -38,7 +38,7 @@ from ..frames import matrices_from_axes, matrices_from_quaternions, quaternions_
     tangent_frames
 from ..grasps import GraspSet
 from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from ..physics import lift_load_n, vacuum_force_n
+from ..physics import required_force_n, vacuum_force_n
 from ..tools.sponge import FoamPad
 from . import vacuum
 from .base import PlanContext
@@ -259,7 +259,7 @@ def _force_coverage(ctx: PlanContext, pad: FoamPad) -> float:
     """Coverage the force check needs when the force is vacuum x covered area (else 0)."""
     if pad.rated_force_n is not None or pad.vacuum_kpa is None:
         return 0.0
-    required = lift_load_n(ctx.part.mass, ctx.options.acceleration) * ctx.options.safety_factor
+    required = required_force_n(ctx.part.mass, ctx.options.acceleration, ctx.options.safety_factor)
     return float(required / vacuum_force_n(pad.vacuum_kpa, pad.area_mm2))
 
 
@@ -325,7 +325,7 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
     groups = None
     x0, _ = tangent_frames(samples.normals)
     results = []
-    required = lift_load_n(ctx.part.mass, opts.acceleration) * opts.safety_factor
+    required = required_force_n(ctx.part.mass, opts.acceleration, opts.safety_factor)
     for pad in tools:
         dp = pad.penetration_mm
         # A part over the payload, or over a fixed force rating, fails at every sample: skip the maps.

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomic import atomic_path
 from .data import ToolGrasps, decimate
 
 #: Colours. The marker colour is a saturated vermilion that no shade of the grey-blue part takes.
@@ -490,15 +490,5 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
 
 
 def _save_atomic(fig, path: str) -> None:
-    directory = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(directory):
-        raise FileNotFoundError(f"output folder does not exist: {directory}")
-    fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=".png", dir=directory)
-    os.close(fd)
-    try:
+    with atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, dpi=DPI, format="png", facecolor="white")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
