@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,6 +11,22 @@ import pytest
 from cadgrasp.cad import shapes
 
 SHARED_CAD = Path(__file__).resolve().parents[1].parent / "shared" / "cad"
+
+
+def run_cli(*args, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m cadgrasp ARGS`` in a fresh process; exit code, stdout and stderr as text."""
+    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def private_cache(tmp_path_factory):
+    """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's; child
+    processes inherit it through the environment."""
+    folder = tmp_path_factory.mktemp("cadgrasp-cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("CADGRASP_CACHE", os.fspath(folder))
+        yield folder
 
 
 def real_parts() -> list[Path]:

@@ -17,6 +17,7 @@ from cadgrasp.cad import shapes
 from cadgrasp.errors import InputError
 from cadgrasp.export import load_schema
 from cadgrasp.planners.base import PlanOptions
+from conftest import run_cli
 
 CUP = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}]
 
@@ -38,11 +39,6 @@ def catalogue(tmp_path, write_part):
     (root / "broken.stp").write_text("ISO-10303-21;\nHEADER;\nthis is not a STEP body\n")
     (root / "notes.txt").write_text("not a part")
     return root
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 def comparable(path):

@@ -1,7 +1,5 @@
 """The command line: output document, JSON Schema, and one-line errors with exit code 2."""
 import json
-import subprocess
-import sys
 
 import jsonschema
 import numpy as np
@@ -9,14 +7,10 @@ import pytest
 
 from cadgrasp.cad import shapes
 from cadgrasp.export import load_schema
+from conftest import run_cli as run
 
 CUPS = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5},
         {"name": "cup 45", "type": "suction", "diameter_mm": 45, "penetration_mm": 0.5}]
-
-
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 @pytest.fixture

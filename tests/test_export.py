@@ -3,8 +3,6 @@ YAML and ROS 2 bag read back with independent tools (scipy, yaml, rosbags)."""
 import csv
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from cadgrasp.cad import shapes
 from cadgrasp.export.picks import topic_names
 from cadgrasp.export.ros2 import OWN_TYPES, plain, typestore
+from conftest import run_cli as run
 
 CUP = {"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 0.5, "rated_torque_nm": 0.5,
        "tcp_offset_mm": 120}
@@ -23,11 +22,6 @@ FOAM = {"name": "foam 30 x 20", "type": "sponge", "width_mm": 30, "height_mm": 2
 GRIPPER = {"name": "gripper 85", "type": "gripper", "max_opening_mm": 85, "finger_width_mm": 20,
            "finger_depth_mm": 40, "grip_force_n": 100}
 TOP_Z = 20.0  # the 100 x 60 x 40 box is centred on the origin
-
-
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 @pytest.fixture(scope="module")

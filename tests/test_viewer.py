@@ -1,7 +1,6 @@
 """The viewers: the PNG shows each grasp where it projects, the HTML page carries the data, bad files exit 2."""
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,13 +14,9 @@ from cadgrasp.viewer import render as render_module
 from cadgrasp.grasp_file import read_grasp_file
 from cadgrasp.viewer.data import decimate, tool_grasps
 from cadgrasp.viewer.html import decode_mesh, read_page_data
+from conftest import run_cli as run
 
 CUP = {"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}
-
-
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 @pytest.fixture(scope="module")
