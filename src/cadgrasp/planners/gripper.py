@@ -204,8 +204,8 @@ def _twist_capacity_nm(tool: ParallelGripper) -> float:
 
 def _torque_limit_nm(ctx: PlanContext, tool: ParallelGripper) -> float:
     """The rated torque when the tool has one, else the pads' twisting friction divided by the safety
-    factor (the same margin the force check asks of friction): the simulation showed parts turning
-    out between the fingers when nothing limited the weight's moment about the closing axis."""
+    factor (the same margin the force check asks of friction): without a limit on the weight's
+    moment about the closing axis a part turns out between the fingers."""
     if tool.rated_torque_nm is not None:
         return tool.rated_torque_nm
     return _twist_capacity_nm(tool) / ctx.options.safety_factor
@@ -283,11 +283,9 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
                          _pad_overlap(ctx, tool, b[p], -x_axis, y_axis, z_axis)) if len(p) else np.zeros(0)
     checks = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in checks_all.items()}
     if tool.rated_torque_nm is None and len(p):
-        # Twisting friction acts over the area that touches. Uniform pressure would shrink it with the
-        # patch's mean radius, about as the square root of the touching share; the simulation holds
-        # less (a bar touching half of each pad turned out between 0.35 and 0.5 of the full pad's
-        # capacity, where the square root put the limit at S = 2 at 0.354), so the capacity is scaled
-        # by the share itself.
+        # Twisting friction acts over the area that touches; a partly touching pad holds less than
+        # uniform pressure's square-root law says, so the capacity scales with the touching share
+        # itself (docs/history.md has the simulation that set this).
         limit = _torque_limit_nm(ctx, tool) * np.maximum(overlap, 1e-9)
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit

@@ -16,8 +16,7 @@ def load_checks(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, holding_
     """
     part, opts = ctx.part, ctx.options
     lever = physics.lever_mm(points, axes, part.centre_of_mass)
-    # The lift's acceleration loads the seal's peel moment as much as its pull (simulation showed
-    # grasps within m g lever but not m (g + a) lever peeling off), so both checks use g + a.
+    # The lift's acceleration loads the seal's peel moment as much as its pull, so both checks use g + a.
     torque = physics.peel_torque_nm(part.mass, lever, opts.acceleration)
     if rated_torque_nm is None:
         torque_ratio = lever / max(ctx.caster.bounding_radius, 1e-9)

@@ -1,8 +1,7 @@
 """The thesis's tool-file template (one object per tool: name, type, specification).
 
-A foam pad's ``min_coverage`` sits inside ``specification`` in the thesis's own files; an earlier
-version of the template put it at the top level, so both places are read and two different values
-are refused.
+A foam pad's ``min_coverage`` sits inside ``specification`` in the thesis's own files; files that put
+it at the top level are read too, and two different values are refused.
 """
 from __future__ import annotations
 
