@@ -11,8 +11,8 @@ import numpy as np
 
 from . import cluster, isolate, rank, reach
 from .grasps import GraspSet
+from .families import FOOTPRINT, family
 from .part import Part, load_part, load_solids
-from .planners import PLANNERS, VERIFIERS
 from .planners.base import PlanContext, PlanOptions
 from .raycast import RayCaster
 from .sampling import SurfaceSamples, sample_surface
@@ -46,9 +46,8 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     for i, tool in enumerate(tools):
         by_family.setdefault(tool.family, []).append(i)
     candidates: list[GraspSet | None] = [None] * len(tools)
-    for family, members in by_family.items():
-        planner, _ = PLANNERS[family]
-        for i, grasp_set in zip(members, planner(ctx, [tools[i] for i in members])):
+    for name, members in by_family.items():
+        for i, grasp_set in zip(members, family(name).plan(ctx, [tools[i] for i in members])):
             candidates[i] = grasp_set
     timings["evaluate"] = time.perf_counter() - t0
 
@@ -56,16 +55,15 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     eps = options.position_eps_mm or 1.5 * samples.spacing
     final = []
     for tool, grasp_set in zip(tools, candidates):
-        verify = VERIFIERS.get(tool.family)
-        if verify is not None:
-            grasp_set = _verified(ctx, grasp_set, verify, options, eps)
+        fam = family(tool.family)
+        if fam.verifies:
+            grasp_set = _verified(ctx, grasp_set, fam.verify, options, eps)
         elif options.cluster:
-            _, clustering = PLANNERS[tool.family]
-            if clustering == "dbscan":
-                grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
-            else:
+            if fam.thinning == FOOTPRINT:
                 # Grasps closer than one footprint width overlap on the part: keep the better one.
                 grasp_set = cluster.thin_by_distance(grasp_set, max(eps, 2.0 * tool.footprint_radius_mm()))
+            else:
+                grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
         final.append(rank.rank(grasp_set))
     timings["cluster_rank"] = time.perf_counter() - t0
 

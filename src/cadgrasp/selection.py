@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from .cluster import dbscan_labels
+from .families import family
 from .physics import required_force_n
 
 QUALIFIES, REJECTED = "qualifies", "rejected"
@@ -52,26 +53,6 @@ def qualifying_mask(grasp_set, safety_factor: float) -> np.ndarray:
     return force_ok & torque_ok & (np.asarray(parts["margin_mm"], dtype=float) > 0)
 
 
-def _mm(value: float) -> str:
-    return f"{value:g}"
-
-
-def _geometry_reason(tool, part) -> str:
-    family = tool.family
-    if family == "sponge":
-        dims = sorted(part.extent)[-2:]
-        need = tool.min_coverage * tool.area_mm2
-        pad = f"{_mm(tool.width_mm)} x {_mm(tool.height_mm)} mm pad"
-        if dims[0] * dims[1] < need:
-            return (f"part too small for the {pad}: its largest side ({dims[1]:.0f} x {dims[0]:.0f} mm) "
-                    f"is under {tool.min_coverage:.0%} of the pad")
-        return f"no area gives the {pad} {tool.min_coverage:.0%} coverage within {_mm(tool.penetration_mm)} mm"
-    if family == "suction":
-        return (f"no flat area for a {_mm(tool.diameter_mm)} mm cup "
-                f"(within {_mm(tool.penetration_mm)} mm over its whole disk)")
-    return "no valid grasp geometry"
-
-
 def _reason(grasp_set, part, options) -> str:
     """Why a tool does not qualify, in plain words, from the filter counts."""
     tool, rejected = grasp_set.tool, grasp_set.rejected
@@ -84,7 +65,7 @@ def _reason(grasp_set, part, options) -> str:
         return f"too heavy: part {part.mass_kg:.2f} kg > max payload {getattr(tool, 'max_payload_kg', 0):g} kg"
     geometry = sum(v for k, v in rejected.items() if k not in ("torque", "force", "payload"))
     if geometry >= n:
-        return _geometry_reason(tool, part)
+        return family(tool.family).no_geometry_reason(tool, part)
     rated = getattr(tool, "rated_force_n", None)
     required = required_force_n(part.mass, options.acceleration, options.safety_factor)
     force_text = (f"force: holds {rated:g} N, needs {required:.1f} N (m (g + a) S, S = {options.safety_factor:g})"
@@ -125,7 +106,9 @@ def select_tools(result, angle_deg: float | None = None) -> dict:
             for key, name, pick in (("best_force_safety_factor", "force_safety_factor", np.nanmax),
                                     ("best_torque_ratio", "torque_ratio", np.nanmin),
                                     ("best_margin_mm", "margin_mm", np.nanmax)):
-                values = np.asarray(parts.get(name, []), dtype=float)[pool]
+                if name not in parts:  # a family that does not measure it
+                    continue
+                values = np.asarray(parts[name], dtype=float)[pool]
                 row[key] = _finite(pick(values)) if len(values) and not np.isnan(values).all() else None
         if not ok.any():
             row["reason"] = _reason(grasp_set, part, options)

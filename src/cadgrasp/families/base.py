@@ -1,0 +1,51 @@
+"""What a tool family provides. Everything outside ``families/`` asks one of these, never a name."""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from ..tools.base import ToolSpec
+
+#: How the pipeline thins a family's candidates: two-stage DBSCAN (approach directions, then
+#: positions; the best grasp per cluster), or the thesis's f5 (best first, drop any grasp closer
+#: than one footprint width with the same approach).
+DBSCAN, FOOTPRINT = "dbscan", "footprint"
+
+
+class Family:
+    """One kind of tool: its spec model, planner, thinning rule, exact re-test, verdict wording,
+    simulation and drawing. A subclass sets ``name`` (the tool files' ``type``) and ``spec`` and
+    implements ``plan``; the other methods have defaults a simple family can keep."""
+
+    name: ClassVar[str]
+    spec: ClassVar[type[ToolSpec]]
+    thinning: ClassVar[str] = DBSCAN
+    #: True when ``verify`` re-tests cluster representatives exactly (the planner approximates).
+    verifies: ClassVar[bool] = False
+
+    def plan(self, ctx, tools: list) -> list:
+        """Candidate grasps, one GraspSet per tool (before thinning)."""
+        raise NotImplementedError
+
+    def verify(self, ctx, grasps) -> np.ndarray:
+        """(n,) bool: which grasps pass the exact re-test (only called when ``verifies``)."""
+        return np.ones(len(grasps), dtype=bool)
+
+    def no_geometry_reason(self, tool, part) -> str:
+        """Plain words for a part where no sample passed the family's geometric filters."""
+        return "no valid grasp geometry"
+
+    def caption(self, tool) -> str:
+        """A short description of a tool (its spec model) for figure titles."""
+        return self.name
+
+    def drawing(self, tool) -> dict:
+        """Shape data the PNG and the HTML viewer draw at every grasp (see ``families.drawing``)."""
+        from .drawing import disk
+
+        return disk(tool.footprint_radius_mm())
+
+    def simulation(self):
+        """The simulation adapter (``sim.adapters``), or None when the family has no simulation."""
+        return None

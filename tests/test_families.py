@@ -1,0 +1,104 @@
+"""A tool family plugs in from outside cadgrasp: a spec, a planner and a Family, registered at run time,
+and the tool files, pipeline, tool selection, grasp file and viewers take it without any other change."""
+from __future__ import annotations
+
+import json
+from typing import Literal
+
+import jsonschema
+import numpy as np
+import pytest
+from pydantic import Field
+
+from cadgrasp import families
+from cadgrasp.cad import shapes
+from cadgrasp.export import load_schema, to_document
+from cadgrasp.frames import matrices_from_axes, quaternions_from_matrices, tangent_frames
+from cadgrasp.grasps import GraspSet
+from cadgrasp.pipeline import plan
+from cadgrasp.planners import vacuum
+from cadgrasp.selection import select_tools
+from cadgrasp.tools import load_tools
+from cadgrasp.tools.base import ToolSpec
+
+
+class MagnetDisk(ToolSpec):
+    """An electromagnet: a disk that holds with its rated force on any plane face."""
+
+    family = "magnet"
+    type: Literal["magnet"] = "magnet"
+    diameter_mm: float = Field(gt=0)
+    rated_force_n: float = Field(gt=0)
+    max_payload_kg: float | None = None
+
+    def footprint_radius_mm(self) -> float:
+        return self.diameter_mm / 2
+
+    def thesis_specifications(self) -> dict:
+        return {"name": self.name, "type": "magnet", "max_width": self.diameter_mm}
+
+
+class MagnetFamily(families.Family):
+    name = "magnet"
+    spec = MagnetDisk
+
+    def plan(self, ctx, tools):
+        samples = ctx.samples
+        x_axes, _ = tangent_frames(samples.normals)
+        quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
+        out = []
+        for tool in tools:
+            checks = vacuum.load_checks(ctx, samples.points, samples.normals, tool.rated_force_n, None,
+                                        tool.max_payload_kg)
+            ok = samples.planar & checks["force_ok"] & checks["payload_ok"]
+            keep = np.flatnonzero(ok)
+            out.append(GraspSet(tool=tool, positions=samples.points[keep], approach=samples.normals[keep],
+                                quaternions=quaternions[keep], torque_nm=checks["torque_nm"][keep],
+                                score=1.0 - checks["torque_ratio"][keep], face=samples.face[keep],
+                                score_parts={"force_safety_factor": checks["force_safety_factor"][keep]},
+                                rejected=vacuum.rejection_counts({"not_plane": int((~samples.planar).sum())},
+                                                                 checks["payload_ok"], len(samples)),
+                                n_samples=len(samples)))
+        return out
+
+    def no_geometry_reason(self, tool, part) -> str:
+        return f"no plane face for the {tool.diameter_mm:g} mm magnet"
+
+
+@pytest.fixture
+def magnet(tmp_path):
+    families.register(MagnetFamily())
+    path = tmp_path / "magnet.json"
+    path.write_text(json.dumps({"name": "Magnet 30", "type": "magnet", "diameter_mm": 30, "rated_force_n": 200}))
+    yield load_tools(path)
+    families.unregister("magnet")
+
+
+def test_a_registered_family_plans_through_the_pipeline(magnet, write_part):
+    (tool,) = magnet
+    assert isinstance(tool, MagnetDisk)
+    result = plan(write_part(shapes.centred_box(80, 60, 40)), magnet, spacing=4.0, density=1.0)
+    (grasps,) = result.grasp_sets
+    # Clustered like any DBSCAN family: one grasp per face of the box, each on the face's centre line.
+    approach = np.round(grasps.approach).astype(int)
+    assert sorted(map(tuple, approach)) == sorted(map(tuple, np.vstack([np.eye(3), -np.eye(3)]).astype(int)))
+    np.testing.assert_allclose(np.abs(grasps.positions[np.abs(approach[:, 2]) == 1, 2]), 20.0)
+    selection = select_tools(result)
+    assert selection["recommended"] == "Magnet 30"
+    document = to_document(result, selection=selection)
+    jsonschema.validate(document, load_schema())
+    assert document["point_sets"]["tool_0"]["family"] == "magnet"
+    assert len(document["point_sets"]["tool_0"]["points"]) == 6
+
+
+def test_the_family_words_its_own_verdict(magnet, write_part):
+    result = plan(write_part(shapes.sphere(20.0)), magnet, spacing=4.0, density=1.0)
+    (row,) = select_tools(result)["tools"]
+    assert row["verdict"] == "rejected" and row["reason"] == "no plane face for the 30 mm magnet"
+
+
+def test_an_unregistered_family_is_an_unknown_tool_type(tmp_path):
+    path = tmp_path / "magnet.json"
+    path.write_text(json.dumps({"name": "Magnet 30", "type": "magnet", "diameter_mm": 30, "rated_force_n": 200}))
+    with pytest.raises(Exception, match="unknown tool type 'magnet'"):
+        load_tools(path)
