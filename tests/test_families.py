@@ -102,3 +102,62 @@ def test_an_unregistered_family_is_an_unknown_tool_type(tmp_path):
     path.write_text(json.dumps({"name": "Magnet 30", "type": "magnet", "diameter_mm": 30, "rated_force_n": 200}))
     with pytest.raises(Exception, match="unknown tool type 'magnet'"):
         load_tools(path)
+
+
+def test_the_viewers_draw_the_family_from_its_shape_data(magnet, write_part, tmp_path):
+    from cadgrasp.export import write_json
+    from cadgrasp.part import load_part
+    from cadgrasp.viewer.data import tool_grasps
+    from cadgrasp.viewer.html import page_data
+    from cadgrasp.viewer.render import grasp_marker
+
+    path = write_part(shapes.centred_box(80, 60, 40))
+    result = plan(path, magnet, spacing=4.0, density=1.0)
+    grasp_file = write_json(to_document(result), str(tmp_path / "grasps.json"))
+    document = json.loads(open(grasp_file).read())
+    (tool,) = tool_grasps(document)
+    assert tool.caption == "magnet" and tool.shape["pieces"][0]["plane"] == ["x", "y"]
+    marker = grasp_marker(tool, tool.grasps[0], arrow_mm=10.0)
+    radius = np.linalg.norm(marker.outlines[0] - tool.grasps[0].position, axis=1)
+    np.testing.assert_allclose(radius, 15.0)  # the default drawing: a disk of the footprint radius
+    data = page_data(load_part(path), document, ["tool_0"], 10, grasp_file)
+    assert data["shapes"]["tool_0"] == tool.shape
+
+
+def test_the_page_script_places_shapes_as_the_png_does():
+    import re
+    import shutil
+    import subprocess
+    from importlib import resources
+
+    from cadgrasp.families import drawing
+    from cadgrasp.frames import matrices_from_quaternions
+
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node (JavaScript) is not installed")
+    script = (resources.files("cadgrasp.viewer") / "template.html").read_text(encoding="utf-8")
+    script = re.findall(r"<script>(.*?)</script>", script, re.S)[-1]
+    functions = re.search(r"const add = .*\n", script).group(0) + \
+        script[script.index("function rotation("):script.index("const TOP = DATA.top;")]
+    quaternion = {"x": 0.2, "y": -0.4, "z": 0.1, "w": 0.9}
+    points = [{"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion},
+              {"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion, "jaw_width": 30,
+               "contact_a": {"x": -14, "y": 2, "z": 3.5}}]
+    shapes_ = [drawing.disk(7.5), drawing.rectangle(60, 40), drawing.two_fingers(20, 10, 40, 20)]
+    cases = [[s, p] for s in shapes_ for p in points]
+    code = (f"const arrowMM = 10;\n{functions}\nconst cases = {json.dumps(cases)};\n"
+            "console.log(JSON.stringify(cases.map(([s, p]) => marker(s, p))));")
+    out = json.loads(subprocess.run([node, "-e", code], capture_output=True, text=True, check=True).stdout)
+    for (shape, point), js in zip(cases, out):
+        position = np.array([point["position"][k] for k in "xyz"], dtype=float)
+        rotation = matrices_from_quaternions([quaternion[k] for k in "xyzw"])[0]
+        py = drawing.place(shape, position, rotation, point)
+        assert len(js["pieces"]) == len(py["pieces"])
+        for j, p in zip(js["pieces"], py["pieces"]):
+            np.testing.assert_allclose(j["poly"], p["outline"], atol=1e-9)
+            np.testing.assert_allclose(j["dot"], p["anchor"], atol=1e-9)
+            np.testing.assert_allclose(j["facing"], p["facing"], atol=1e-9)
+            assert ("pad" in j) == (p["pad"] is not None)
+        np.testing.assert_allclose(js["arrow"][1], py["arrow"], atol=1e-9)
+        assert (js["line"] is None) == (py["line"] is None)

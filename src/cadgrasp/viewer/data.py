@@ -37,6 +37,8 @@ class ToolGrasps:
     family: str
     spec: dict               # native tool spec (sizes in mm), possibly rebuilt from the thesis block
     grasps: list             # Grasp, best first
+    shape: dict | None = None  # what the viewers draw at a grasp (families.drawing); None: size unknown
+    caption: str = ""          # a short description of the tool
 
     def top(self, k: int | None) -> list:
         return self.grasps if k is None else self.grasps[:k]
@@ -89,6 +91,21 @@ def _spec(entry: dict) -> dict:
             **({"diameter_mm": width} if width else {})}
 
 
+def tool_drawing(family_name: str, spec: dict) -> tuple[dict | None, str]:
+    """The family's shape data and caption for a tool spec from a grasp file. A spec the family does
+    not accept (an older file, or one rebuilt from the thesis block) is drawn as a disk of its
+    width, and a family this cadgrasp does not know as nothing (None)."""
+    from ..families import drawing, family
+
+    try:
+        fam = family(family_name)
+        tool = fam.spec.model_validate(spec)
+    except (KeyError, ValueError):  # pydantic's ValidationError is a ValueError
+        width = spec.get("diameter_mm") or spec.get("width_mm")
+        return (drawing.disk(float(width) / 2) if width else None), family_name
+    return fam.drawing(tool), fam.caption(tool)
+
+
 def tool_grasps(document: dict) -> list[ToolGrasps]:
     """Every point set of the document in file order, each tool's grasps sorted by rank."""
     out = []
@@ -100,8 +117,10 @@ def tool_grasps(document: dict) -> list[ToolGrasps]:
             grasps.append(Grasp(key=point_key, rank=int(point["rank"]), score=float(point["score"]),
                                 position=position, rotation=rotation_from_quaternion(quaternion), raw=point))
         grasps.sort(key=lambda g: (g.rank, _index(g.key)))
+        spec = _spec(entry)
+        shape, caption = tool_drawing(str(entry["family"]), spec)
         out.append(ToolGrasps(key=key, name=str(entry["tool_name"]), family=str(entry["family"]),
-                              spec=_spec(entry), grasps=grasps))
+                              spec=spec, grasps=grasps, shape=shape, caption=caption))
     return out
 
 

@@ -15,7 +15,7 @@ from importlib import resources
 import numpy as np
 
 from ..atomic import write_text_atomic
-from .data import decimate
+from .data import decimate, tool_grasps
 
 #: Triangles embedded at most: ~1.2 MB of base64 and still smooth to rotate on a 2-D canvas.
 MESH_BUDGET = 50_000
@@ -44,6 +44,7 @@ def page_data(part, document: dict, tools: list[str], top: int | None, grasp_fil
         "grasp_file": os.path.basename(grasp_file),
         "top": int(top) if top else 1 << 30,
         "tools": tools,
+        "shapes": {t.key: t.shape for t in tool_grasps(document)},
         "warnings": list(warnings or []),
         "pose": None if pose is None else str(pose),
         "grasps": document,

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..atomic import atomic_path
+from ..families import drawing
 from .data import ToolGrasps, decimate
 
 #: Colours. The marker colour is a saturated vermilion that no shade of the grey-blue part takes.
@@ -110,21 +111,6 @@ class RenderResult:
 
 # --- geometry of the overlay -------------------------------------------------------------------------
 
-def _circle(centre, x, y, radius, n=48):
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    return centre + radius * (np.cos(t)[:, None] * x + np.sin(t)[:, None] * y)
-
-
-def _rect(centre, u, v, u_lo, u_hi, v_lo, v_hi):
-    return np.array([centre + u * a + v * b for a, b in ((u_lo, v_lo), (u_hi, v_lo), (u_hi, v_hi), (u_lo, v_hi))])
-
-
-def _xyz(value, fallback):
-    if isinstance(value, dict) and all(k in value for k in "xyz"):
-        return np.array([value[k] for k in "xyz"], dtype=float)
-    return fallback
-
-
 @dataclass
 class Marker:
     """One grasp's overlay in 3-D: filled outlines, an optional open line, contact dots and the arrow."""
@@ -139,50 +125,16 @@ class Marker:
 
 
 def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float) -> Marker:
-    """The tool's footprint at a grasp, from its native spec: a circle of the cup diameter, the pad
-    rectangle (tool +X along its width), or the two finger rectangles at the contacts."""
-    spec, family = tool.spec, tool.family
-    p = grasp.position
-    x, y, z = grasp.rotation.T
+    """The tool's footprint at a grasp, from the shape data its family gives (``families.drawing``):
+    a cup's circle, a pad's rectangle, a gripper's fingers at the contacts."""
+    shape = tool.shape or drawing.disk(arrow_mm / 4)  # a file that does not say the tool's size
+    placed = drawing.place(shape, grasp.position, grasp.rotation, grasp.raw)
+    pieces, head, z = placed["pieces"], placed["arrow"], grasp.rotation[:, 2]
     eps = 0.05 + 2e-4 * arrow_mm
-    if family == "gripper":
-        width = float(spec.get("finger_width_mm") or 20.0)
-        depth = float(spec.get("finger_depth_mm") or 2 * width)
-        pad = float(spec.get("pad_length_mm") or min(width, depth))
-        jaw = float(grasp.raw.get("jaw_width") or 0.0)
-        a = _xyz(grasp.raw.get("contact_a"), p - x * jaw / 2)
-        b = _xyz(grasp.raw.get("contact_b"), p + x * jaw / 2)
-        tip, palm = -pad / 2, depth - pad / 2  # along +Z from the contact, as tools.gripper plans them
-        fingers = [_rect(c, y, z, -width / 2, width / 2, tip, palm) for c in (a, b)]
-        pads = [_rect(c, y, z, -width / 2, width / 2, -pad / 2, pad / 2) for c in (a, b)]
-        palm_line = np.array([a + z * palm, b + z * palm])
-        head = (a + b) / 2 + z * palm
-        return Marker(fingers, pads, [palm_line], np.array([a, b]), (head + z * arrow_mm, head),
-                      np.array([a - x * eps, b + x * eps]), fill=False)
-    if family == "sponge" and spec.get("width_mm") and spec.get("height_mm"):
-        w, h = float(spec["width_mm"]), float(spec["height_mm"])
-        outline = _rect(p, x, y, -w / 2, w / 2, -h / 2, h / 2)
-    else:
-        diameter = float(spec.get("diameter_mm") or spec.get("width_mm") or arrow_mm / 2)
-        outline = _circle(p, x, y, diameter / 2)
-    return Marker([outline], [], [], p[None, :], (p + z * arrow_mm, p), (p + z * eps)[None, :])
-
-
-def tool_caption(tool: ToolGrasps) -> str:
-    spec = tool.spec
-
-    def mm(key):
-        value = spec.get(key)
-        return None if value is None else f"{float(value):g}"
-
-    if tool.family == "suction" and mm("diameter_mm"):
-        return f"suction cup \u00d8{mm('diameter_mm')} mm"
-    if tool.family == "sponge" and mm("width_mm"):
-        return f"foam pad {mm('width_mm')} x {mm('height_mm')} mm"
-    if tool.family == "gripper" and mm("max_opening_mm"):
-        return (f"gripper, stroke {mm('min_opening_mm') or '0'}\u2013{mm('max_opening_mm')} mm, "
-                f"fingers {mm('finger_width_mm')} mm")
-    return tool.family
+    return Marker([p["outline"] for p in pieces], [p["pad"] for p in pieces if p["pad"] is not None],
+                  [] if placed["line"] is None else [placed["line"]], np.array([p["anchor"] for p in pieces]),
+                  (head + z * arrow_mm, head), np.array([p["anchor"] + p["facing"] * eps for p in pieces]),
+                  fill=placed["fill"])
 
 
 # --- the part ----------------------------------------------------------------------------------------
@@ -447,9 +399,9 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
                 if pose is not None:
                     count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
                 hidden = f", {n_hidden} on the far side" if n_hidden else ""
-                line = f"{tool_caption(tool)}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
+                line = f"{tool.caption}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
             else:
-                line = f"{tool_caption(tool)}  \u00b7  no grasps"
+                line = f"{tool.caption}  \u00b7  no grasps"
             fig.text((x0 + 4) / width_px, title_y - 20 / height_px, line, ha="left", va="top", fontsize=9.5,
                      color="#444444")
         result.panels.append(Panel(tool=None if tool is None else tool.name, bbox_px=(x0, y0, x1, y1),
