@@ -19,7 +19,7 @@ from cadgrasp.pipeline import plan
 from cadgrasp.planners import vacuum
 from cadgrasp.selection import select_tools
 from cadgrasp.tools import load_tools
-from cadgrasp.tools.base import ToolSpec
+from cadgrasp.tools.base import ToolSpec, in_part_frame, prism_corners
 
 
 class MagnetDisk(ToolSpec):
@@ -36,6 +36,12 @@ class MagnetDisk(ToolSpec):
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "magnet", "max_width": self.diameter_mm}
+
+    def swept_points(self, grasps) -> np.ndarray:
+        """The magnet is a 20 mm high cylinder on its face; an octagon around its disk bounds it."""
+        angle = np.arange(8) * np.pi / 4
+        octagon = np.column_stack([np.cos(angle), np.sin(angle)]) * self.diameter_mm / 2 / np.cos(np.pi / 8)
+        return in_part_frame(grasps, prism_corners(octagon, 0.0, 20.0))
 
 
 class MagnetFamily(families.Family):
