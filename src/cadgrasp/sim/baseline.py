@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..frames import tangent_frames
+from ..frames import orthogonal_unit, tangent_frames
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -75,5 +75,4 @@ def jitter_poses(points: np.ndarray, axes: np.ndarray, x_axes: np.ndarray, rng: 
     radius = noise_mm * np.sqrt(rng.random(len(axes)))
     offset = (radius * np.cos(phi))[:, None] * x + (radius * np.sin(phi))[:, None] * y
     tilted = tilt(axes, noise_deg, rng)
-    x_new = np.asarray(x_axes, float) - tilted * np.einsum("ij,ij->i", x_axes, tilted)[:, None]
-    return points + offset, tilted, _unit(x_new)
+    return points + offset, tilted, orthogonal_unit(np.asarray(x_axes, float), tilted)

@@ -27,14 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics import G
+from ..frames import orthogonal_unit
+from ..physics import G, friction_grip_n
+from ..tools.gripper import PRE_GRASP_CLEARANCE_MM
 from .vacuum import Trial
 from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
 
 _PALM_MM = 10.0
 _PAD_CELLS = 3           # pad collision cells along each side (see gripper_urdf)
 _TABLE_FRICTION = 0.5    # friction coefficient of the surface the part rests on while the fingers close
-_CLEARANCE_MM = 5.0
 _CLOSE_SPEED_M_S = 0.05
 #: Closing speed (m/s) asked of the finger motors once they hold the part: any positive value keeps them
 #: saturated at the grip force while the part is held; a small one limits what a slipping finger does.
@@ -51,7 +52,7 @@ _PALM_KG = 0.5
 #: Solver iterations during a gripper trial. Bullet's sequential-impulse solver converges slowly on
 #: friction grasps: with 50 g fingers on a kg part, 100 iterations let a box held at half the friction
 #: capacity creep 1-2 mm under the lateral push, where 500 held it with < 0.05 mm slip
-#: (tests/test_sim.py). Measured before the fingers took the part's mass; kept, as the test still asks.
+#: (tests/test_sim.py; docs/history.md says when this was measured).
 _SOLVER_ITERATIONS = 500
 
 
@@ -135,7 +136,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
     """One gripper trial; ``midpoint_mm``, ``approach`` (+Z) and ``closing`` (+X) in the part frame."""
     p, options = world.p, world.options
     detail = {"jaw_mm": None if not np.isfinite(jaw_mm) else round(float(jaw_mm), 3),
-              "capacity_n": round(2 * tool.friction * tool.grip_force_n, 4),
+              "capacity_n": round(friction_grip_n(tool.friction, tool.grip_force_n), 4),
               "weight_n": round(world.mass_kg * G, 4)}
     if not np.isfinite(jaw_mm) or jaw_mm <= 0:
         return Trial("no_initial_contact", "no_initial_contact", detail)
@@ -143,8 +144,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         detail["reason"] = "jaw width outside the stroke"
         return Trial("no_initial_contact", "no_initial_contact", detail)
     z = np.asarray(approach, float) / np.linalg.norm(approach)
-    x = np.asarray(closing, float) - z * (np.asarray(closing, float) @ z)
-    x /= np.linalg.norm(x)
+    x = orthogonal_unit(np.asarray(closing, float)[None], z[None])[0]
     r_tool = np.column_stack([x, np.cross(z, x), z])
     world.place(np.asarray(midpoint_mm, float), r_tool)
     anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
@@ -164,7 +164,7 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
                              collisionMargin=COLLISION_MARGIN_M)
             p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
         p.changeDynamics(gripper, -1, lateralFriction=tool.friction, collisionMargin=COLLISION_MARGIN_M)
-        start_open = min(jaw_mm + 2 * _CLEARANCE_MM, tool.max_opening_mm)
+        start_open = min(jaw_mm + 2 * PRE_GRASP_CLEARANCE_MM, tool.max_opening_mm)
         q0 = (tool.max_opening_mm - start_open) / 2 * M_PER_MM
         for j in (0, 1):
             p.resetJointState(gripper, j, q0)
@@ -251,9 +251,6 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
             # Along the closing axis the fingers move together with the part: that is not slip.
             drift = grasp_point_in_palm() - reference
             slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
-            if os.environ.get("CADGRASP_SIM_TRACE"):
-                print("slip", np.round(drift / M_PER_MM, 3), [round(p.getJointState(gripper, j)[0] / M_PER_MM, 2)
-                                                                for j in (0, 1)])
             peak_slip[0] = max(peak_slip[0], slip)
             held = all(p.getContactPoints(gripper, world.body, j, -1) for j in (0, 1))
             return slip > slip_mm or not held

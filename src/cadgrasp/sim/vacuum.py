@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physics import G
+from ..frames import orthogonal_unit
+from ..physics import G, vacuum_force_n
 from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 
 _BIG_FORCE_N = 1e7
@@ -119,7 +120,7 @@ def _heights(caster, mesh, point, x_axis, y_axis, axis, uv):
     """Surface height (mm, along ``axis``, above the plane through ``point``) under footprint points,
     -inf where the ray misses, and the unit normal of the triangle hit."""
     origins = point + uv[:, :1] * x_axis + uv[:, 1:2] * y_axis
-    start = float(np.linalg.norm(point - caster.bounding_centre) + caster.bounding_radius + 1.0)
+    start = float(caster.clearance_above(point[None])[0])
     distance, triangle = caster.first_hit(origins + axis * start, -axis)
     height = np.where(np.isfinite(distance), start - distance, -np.inf)
     normals = np.zeros((len(uv), 3))
@@ -142,9 +143,7 @@ def _projected_area(cell_area: float, normals: np.ndarray, axis: np.ndarray, ont
 def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) -> Seal:
     """Where the tool lands coming down ``axis`` onto ``point`` (part frame, mm) and whether it seals."""
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    x_axis = np.asarray(x_axis, float)
-    x_axis = x_axis - axis * (x_axis @ axis)
-    x_axis /= np.linalg.norm(x_axis)
+    x_axis = orthogonal_unit(np.asarray(x_axis, float)[None], axis[None])[0]
     y_axis = np.cross(axis, x_axis)
     frame = np.column_stack([x_axis, y_axis, axis])
     cells, cell_area, rim = _footprint(tool, options.grid_mm)
@@ -177,8 +176,7 @@ def evaluate_seal(caster, mesh, tool: VacuumTool, point, axis, x_axis, options) 
     cos_tilt = 1.0 / math.sqrt(1.0 + a * a + b * b)  # heights along the axis -> along the lip normal
     res_rim = (h_rim - plane_rim) * cos_tilt
     res_cells = (h_cells - plane_cells) * cos_tilt
-    lip_x = x_axis - lip_normal * (x_axis @ lip_normal)
-    lip_x /= np.linalg.norm(lip_x)
+    lip_x = orthogonal_unit(x_axis[None], lip_normal[None])[0]
     lip = np.column_stack([lip_x, np.cross(lip_normal, lip_x), lip_normal])
     centre = point + axis * c
     spread = float(res_rim.max() - res_rim.min())
@@ -235,7 +233,7 @@ def limits(tool: VacuumTool, seal: Seal) -> tuple[float, float]:
     if tool.rated_force_n is not None:
         forces.append(tool.rated_force_n)
     if tool.vacuum_kpa is not None:
-        forces.append(tool.vacuum_kpa * seal.area_mm2 * 1e-3)  # kPa * mm^2 = 1e-3 N
+        forces.append(float(vacuum_force_n(tool.vacuum_kpa, seal.area_mm2)))
     force = min(forces) if forces else math.inf
     if tool.rated_torque_nm is not None:
         torque = tool.rated_torque_nm
@@ -281,8 +279,7 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
         return Trial("insufficient_vacuum", "insufficient_vacuum", detail)
 
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    x_tool = seal.lip[:, 0] - axis * (seal.lip[:, 0] @ axis)
-    x_tool /= np.linalg.norm(x_tool)
+    x_tool = orthogonal_unit(seal.lip[None, :, 0], axis[None])[0]
     r_tool = np.column_stack([x_tool, np.cross(axis, x_tool), axis])
     world.place(seal.centre_mm, r_tool)
     lip_world = world.r_world_part @ seal.lip

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import InputError
 from ..frames import quaternions_from_matrices
 from ..physics import DEFAULT_ACCELERATION, G
@@ -252,7 +253,8 @@ def convex_hulls(mesh, method: str = "vhacd", resolution: int = VHACD_RESOLUTION
     warnings = []
     vertices_m = np.asarray(mesh.vertices, dtype=float) * M_PER_MM
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    # The first release's settings (1e5, PyBullet's 0.0025) keep their old key, so those caches stay valid.
+    # Resolution 1e5 with PyBullet's concavity 0.0025 is keyed by the method alone (as the caches made
+    # before the settings were part of the key are).
     old = method == "coacd" or (resolution == 100000 and concavity == 0.0025)
     tag = method if old else f"{method}-{int(resolution)}-{concavity:g}"
     key = _mesh_key(vertices_m, faces, tag)
@@ -268,11 +270,8 @@ def convex_hulls(mesh, method: str = "vhacd", resolution: int = VHACD_RESOLUTION
         warnings.append(f"{method} gave no convex pieces; the part collides as its convex hull")
         hulls = [vertices_m]
     try:
-        os.makedirs(os.path.dirname(cache), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=".npz", dir=os.path.dirname(cache))
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **{f"h{i}": h for i, h in enumerate(hulls)})
-        os.replace(tmp, cache)
+        with atomic_path(cache, ".npz", make_folder=True) as tmp:
+            np.savez(tmp, **{f"h{i}": h for i, h in enumerate(hulls)})
     except OSError:
         pass  # the cache is an optimisation only
     return hulls, warnings
