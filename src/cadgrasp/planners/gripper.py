@@ -216,49 +216,40 @@ def _capacity_n(tool: ParallelGripper) -> float:
     return friction_grip_n(tool.friction_coefficient, tool.grip_force_n)
 
 
-def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet:
-    samples, opts = ctx.samples, ctx.options
-    n = len(samples)
-    capacity_n = _capacity_n(tool)
+def _graspable_pairs(pairs: dict, tool: ParallelGripper) -> np.ndarray:
+    """Indices of the contact pairs within the friction cone and the stroke."""
     cone = np.cos(np.arctan(tool.friction_coefficient))
-    ok = ((pairs["cos_b"] >= cone) & (pairs["width"] >= tool.min_opening_mm)
-          & (pairs["width"] <= tool.max_opening_mm))
-    sel = np.flatnonzero(ok)
-    paired_samples = np.unique(pairs["sample"][sel])
-    rejected = {"no_pair": int(n - len(paired_samples)), "collision": 0, "torque": 0}
-    if len(sel) == 0:
-        return GraspSet.empty(tool, rejected, n)
+    return np.flatnonzero((pairs["cos_b"] >= cone) & (pairs["width"] >= tool.min_opening_mm)
+                          & (pairs["width"] <= tool.max_opening_mm))
 
-    a, b, axis, width = pairs["a"][sel], pairs["b"][sel], pairs["axis"][sel], pairs["width"][sel]
-    sample = pairs["sample"][sel]
-    mid = 0.5 * (a + b)
+
+def _approach_poses(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair x every approach angle, pair-major: the pair of each pose and its unit approach."""
     e1, e2 = _approach_basis(axis)
     angles = np.radians(np.arange(0.0, 360.0, APPROACH_STEP_DEG))
-    # Every pair x every approach angle, pair-major.
-    pair_of = np.repeat(np.arange(len(sel)), len(angles))
-    ang = np.tile(angles, len(sel))
-    z_all = np.cos(ang)[:, None] * e1[pair_of] + np.sin(ang)[:, None] * e2[pair_of]
+    pair_of = np.repeat(np.arange(len(axis)), len(angles))
+    ang = np.tile(angles, len(axis))
+    return pair_of, np.cos(ang)[:, None] * e1[pair_of] + np.sin(ang)[:, None] * e2[pair_of]
 
-    # Torque needs no rays: a pose that fails it is never cast, and within a neighbourhood the
-    # lowest-torque pose is tried first. Poses of a neighbourhood whose first try collided get
-    # further tries (random order, so they spread over it) up to _TRIES.
-    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], capacity_n, _torque_limit_nm(ctx, tool),
-                                    tool.max_payload_kg)
-    torque_ok = checks_all["torque_ok"]
-    rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
-    live = np.flatnonzero(torque_ok)
-    radius = max(opts.position_eps_mm or 1.5 * samples.spacing, tool.footprint_radius_mm())
-    group = _pose_groups(mid[pair_of[live]], z_all[live], radius / 2.0)
-    # try_rank: 0 for the lowest-torque pose of each neighbourhood, then 1, 2, ... in random order.
-    best = np.lexsort((np.round(checks_all["torque_nm"][live], 12), group))
-    jitter = np.random.default_rng(0).random(len(live))
+
+def _try_ranks(mid: np.ndarray, z_axis: np.ndarray, torque_nm: np.ndarray, cell_mm: float):
+    """Neighbourhood of each pose and the order its poses are tried in: 0 for the lowest-torque pose
+    of each neighbourhood, then 1, 2, ... in a seeded random order (so later tries spread over it)."""
+    group = _pose_groups(mid, z_axis, cell_mm)
+    best = np.lexsort((np.round(torque_nm, 12), group))
+    jitter = np.random.default_rng(0).random(len(group))
     jitter[best[np.r_[True, group[best][1:] != group[best][:-1]]]] = -1.0
     order = np.lexsort((jitter, group))
     starts = np.r_[True, group[order][1:] != group[order][:-1]]
     position = np.arange(len(order))
-    try_rank = np.empty(len(live), dtype=np.int64)
+    try_rank = np.empty(len(group), dtype=np.int64)
     try_rank[order] = position - np.maximum.accumulate(np.where(starts, position, 0))
+    return group, try_rank
 
+
+def _sweep_tries(ctx, tool, live, group, try_rank, pair_of, mid, axis, z_all, width):
+    """Collision sweeps, try by try, of the poses ``live`` whose neighbourhood has no free pose yet:
+    per pose (all of ``pair_of``) whether it is free, whether it was swept, and its clearance (mm)."""
     free = np.zeros(len(pair_of), dtype=bool)
     evaluated = np.zeros(len(pair_of), dtype=bool)
     clearance = np.zeros(len(pair_of))
@@ -273,16 +264,16 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
             free[t], clearance[t] = _collision_free(ctx, tool, mid[p], axis[p], y_t, z_all[t], width[p])
         evaluated[todo] = True
         resolved[group[mask][free[todo]]] = True
-    keep = np.flatnonzero(free)
-    rejected["collision"] = int(len(np.setdiff1d(sample[pair_of[evaluated]], sample[pair_of[keep]])))
+    return free, evaluated, clearance
 
-    p = pair_of[keep]
-    x_axis, z_axis, clearance = axis[p], z_all[keep], clearance[keep]
+
+def _pad_checks(ctx, tool, a, b, x_axis, z_axis, checks: dict):
+    """Pad overlap of each free pose (the smaller pad) and the checks with the twist limit scaled by
+    it; returns (overlap, checks, overlap_ok, good)."""
     y_axis = np.cross(z_axis, x_axis)
-    overlap = np.minimum(_pad_overlap(ctx, tool, a[p], x_axis, y_axis, z_axis),
-                         _pad_overlap(ctx, tool, b[p], -x_axis, y_axis, z_axis)) if len(p) else np.zeros(0)
-    checks = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in checks_all.items()}
-    if tool.rated_torque_nm is None and len(p):
+    overlap = np.minimum(_pad_overlap(ctx, tool, a, x_axis, y_axis, z_axis),
+                         _pad_overlap(ctx, tool, b, -x_axis, y_axis, z_axis)) if len(a) else np.zeros(0)
+    if tool.rated_torque_nm is None and len(a):
         # Twisting friction acts over the area that touches; a partly touching pad holds less than
         # uniform pressure's square-root law says, so the capacity scales with the touching share
         # itself (docs/history.md has the simulation that set this).
@@ -290,14 +281,49 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit
     overlap_ok = overlap >= tool.min_pad_overlap
-    good = overlap_ok & checks["torque_ok"]
+    return overlap, checks, overlap_ok, overlap_ok & checks["torque_ok"]
+
+
+def _take(checks: dict, index) -> dict:
+    return {k: (v[index] if isinstance(v, np.ndarray) else v) for k, v in checks.items()}
+
+
+def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet:
+    samples, opts = ctx.samples, ctx.options
+    n = len(samples)
+    sel = _graspable_pairs(pairs, tool)
+    paired_samples = np.unique(pairs["sample"][sel])
+    rejected = {"no_pair": int(n - len(paired_samples)), "collision": 0, "torque": 0}
+    if len(sel) == 0:
+        return GraspSet.empty(tool, rejected, n)
+    a, b, axis, width = pairs["a"][sel], pairs["b"][sel], pairs["axis"][sel], pairs["width"][sel]
+    sample = pairs["sample"][sel]
+    mid = 0.5 * (a + b)
+    pair_of, z_all = _approach_poses(axis)
+
+    # Torque needs no rays: a pose that fails it is never cast, and within a neighbourhood the
+    # lowest-torque pose is tried first; a neighbourhood whose first try collided gets up to _TRIES.
+    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], _capacity_n(tool), _torque_limit_nm(ctx, tool),
+                                    tool.max_payload_kg)
+    torque_ok = checks_all["torque_ok"]
+    rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
+    live = np.flatnonzero(torque_ok)
+    radius = max(opts.position_eps_mm or 1.5 * samples.spacing, tool.footprint_radius_mm())
+    group, try_rank = _try_ranks(mid[pair_of[live]], z_all[live], checks_all["torque_nm"][live], radius / 2.0)
+    free, evaluated, clearance = _sweep_tries(ctx, tool, live, group, try_rank, pair_of, mid, axis, z_all, width)
+    keep = np.flatnonzero(free)
+    rejected["collision"] = int(len(np.setdiff1d(sample[pair_of[evaluated]], sample[pair_of[keep]])))
+
+    p = pair_of[keep]
+    x_axis, z_axis, clearance = axis[p], z_all[keep], clearance[keep]
+    overlap, checks, overlap_ok, good = _pad_checks(ctx, tool, a[p], b[p], x_axis, z_axis, _take(checks_all, keep))
     # A sample that lost all its poses here lost them to the twist limit if some pose had the overlap.
     lost = np.setdiff1d(sample[p], sample[p[good]])
     twisted = np.intersect1d(lost, sample[p[overlap_ok]])
     rejected["torque"] += int(len(twisted))
     rejected["pad_overlap"] = int(len(lost) - len(twisted))
     p, x_axis, z_axis, clearance, overlap = p[good], x_axis[good], z_axis[good], clearance[good], overlap[good]
-    checks = {k: (v[good] if isinstance(v, np.ndarray) else v) for k, v in checks.items()}
+    checks = _take(checks, good)
     spare = (tool.max_opening_mm - width[p]) / 2.0
     margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
     score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * vacuum.score(ctx, checks, margin)

@@ -156,6 +156,55 @@ def _square_lattice(radius: float, h: float):
     return n, offsets, np.hypot(offsets[:, 0], offsets[:, 1]) <= radius + 1e-9
 
 
+def _coarse_rejection(ctx, pad: FoamPad, pts, nrm, h: float):
+    """Curved samples the coarse test settles: (blocked, hopeless) masks. Every rotated footprint
+    holds the pad's inscribed disk, so a coarse point there higher than d_p fails every rotation
+    (blocked); and a covered cell is at most d_p below the sample (the peak is at least the sample's
+    own height, 0), so coarse points of the circumscribed disk at or above -d_p bound the covered
+    area from above (as an estimate, hence the slack)."""
+    dp = pad.penetration_mm
+    step = max(h, min(pad.width_mm, pad.height_mm) / 12.0)
+    coarse = disk_offsets(pad.footprint_radius_mm(), step)
+    coarse_r = np.hypot(coarse[:, 0], coarse[:, 1])
+    rough = local_heights(ctx.caster, pts, nrm, coarse)
+    blocked = np.any((rough > dp + _TOL_MM) & (coarse_r <= min(pad.width_mm, pad.height_mm) / 2.0)[None], axis=1)
+    area_estimate = (rough >= -dp - _TOL_MM).sum(axis=1) * step * step
+    return blocked, area_estimate < _COARSE_SLACK * pad.min_coverage * pad.area_mm2
+
+
+def _rotated_index(uu, vv, angle_rad: float, h: float, n: int, side: int):
+    """Indices into a (side, side) lattice centred on node n of the pad-aligned grid (uu, vv) turned
+    by ``angle_rad``: ``lattice[:, ia, ib]`` is the grid with the pad axes along its rows and columns."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    ia = np.clip(np.rint((uu * c - vv * s) / h).astype(np.int64) + n, 0, side - 1)
+    ib = np.clip(np.rint((uu * s + vv * c) / h).astype(np.int64) + n, 0, side - 1)
+    return ia, ib
+
+
+def _window(grid, di: int, dj: int, pad_nodes: int, nw: int, nh: int, dp: float):
+    """Peak (mm) and the share of cells within d_p below it, of the pad window shifted (di, dj)
+    cells, in each grid (B, gu, gv)."""
+    w = grid[:, pad_nodes + di: pad_nodes + di + nw, pad_nodes + dj: pad_nodes + dj + nh]
+    top = w.max(axis=(1, 2))
+    return top, (w >= (top - dp - _TOL_MM)[:, None, None]).sum(axis=(1, 2)) / float(nw * nh)
+
+
+def _ring_margin(grid, radii, rings, pad_nodes: int, nw: int, nh: int, dp: float, need_shift: float):
+    """Per grid (B, gu, gv): the largest ring radius (mm) up to which every shifted window still
+    passes (peak within d_p, coverage at least ``need_shift``)."""
+    still, reached = np.arange(len(grid)), np.zeros(len(grid))
+    for radius, ring in zip(radii, rings):
+        if len(still) == 0:
+            break
+        ring_ok = np.ones(len(still), dtype=bool)
+        for di, dj in ring:
+            t, cv = _window(grid[still], di, dj, pad_nodes, nw, nh, dp)
+            ring_ok &= (t <= dp + _TOL_MM) & (cv >= need_shift - 1e-9)
+        still = still[ring_ok]
+        reached[still] = radius
+    return reached
+
+
 def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift: float):
     """Per curved sample and rotation: peak, coverage, margin; samples the coarse test rejects get
     peak +inf when something stands above, else coverage 0."""
@@ -170,73 +219,36 @@ def _evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shif
     radii, _ = shift_rings(opts.resolution_mm, opts.margin_cap_mm)
     rings = np.rint(radii[:, None, None] * _DIRECTIONS[None] / h).astype(np.int64)
     pad_nodes = int(np.abs(rings).max()) + 1 if len(radii) else 1
-    half_diag = pad.footprint_radius_mm()
-    # Coarse rejection. Every rotated footprint holds the pad's inscribed disk, so a coarse point
-    # there higher than d_p fails every rotation; and a covered cell is at most d_p below the sample
-    # (the peak is at least the sample's own height, 0), so coarse points of the circumscribed disk
-    # at or above -d_p bound the covered area from above (as an estimate, hence the slack).
-    step = max(h, min(pad.width_mm, pad.height_mm) / 12.0)
-    coarse = disk_offsets(half_diag, step)
-    coarse_r = np.hypot(coarse[:, 0], coarse[:, 1])
-    rough = local_heights(ctx.caster, pts, nrm, coarse)
-    blocked = np.any((rough > dp + _TOL_MM) & (coarse_r <= min(pad.width_mm, pad.height_mm) / 2.0)[None], axis=1)
-    area_estimate = (rough >= -dp - _TOL_MM).sum(axis=1) * step * step
-    hopeless = area_estimate < _COARSE_SLACK * pad.min_coverage * pad.area_mm2
+    blocked, hopeless = _coarse_rejection(ctx, pad, pts, nrm, h)
     peak[blocked] = np.inf
     alive = np.flatnonzero(~blocked & ~hopeless)
     if len(alive) == 0:
         return peak, coverage, margin
-    n, lattice, in_disk = _square_lattice(half_diag + (pad_nodes + 1) * h, h)
+    n, lattice, in_disk = _square_lattice(pad.footprint_radius_mm() + (pad_nodes + 1) * h, h)
     side = 2 * n + 1
     x0, _ = tangent_frames(nrm)
     gu, gv = nw + 2 * pad_nodes, nh + 2 * pad_nodes
     uu = (np.arange(gu) - (gu - 1) / 2.0)[:, None] * h
     vv = (np.arange(gv) - (gv - 1) / 2.0)[None, :] * h
+    index_maps = [_rotated_index(uu, vv, angle, h, n, side) for angle in np.radians(angles_deg)]
     for start in range(0, len(alive), _CURVED_CHUNK):
         chunk = alive[start:start + _CURVED_CHUNK]
         local = np.full((len(chunk), side * side), -np.inf)
         local[:, in_disk] = local_heights(ctx.caster, pts[chunk], nrm[chunk], lattice[in_disk], x_axes=x0[chunk])
         local = local.reshape(len(chunk), side, side)
-        for col, angle in enumerate(np.radians(angles_deg)):
-            c, s = np.cos(angle), np.sin(angle)
-            ia = np.clip(np.rint((uu * c - vv * s) / h).astype(np.int64) + n, 0, side - 1)
-            ib = np.clip(np.rint((uu * s + vv * c) / h).astype(np.int64) + n, 0, side - 1)
-            grid = local[:, ia, ib]  # (B, gu, gv), pad axes aligned with the lattice
-
-            def window(di: int, dj: int, rows):
-                w = grid[rows, pad_nodes + di: pad_nodes + di + nw, pad_nodes + dj: pad_nodes + dj + nh]
-                top = w.max(axis=(1, 2))
-                cover = (w >= (top - dp - _TOL_MM)[:, None, None]).sum(axis=(1, 2)) / float(nw * nh)
-                cover[~(top <= dp + _TOL_MM)] = 0.0
-                return top, cover
-
-            top, cover = window(0, 0, np.arange(len(chunk)))
+        for col, (ia, ib) in enumerate(index_maps):
+            top, cover = _window(local[:, ia, ib], 0, 0, pad_nodes, nw, nh, dp)
+            cover[~(top <= dp + _TOL_MM)] = 0.0
             peak[chunk, col], coverage[chunk, col] = top, cover
         # Margins only at each sample's best-covered passing rotation (ties: the smallest angle): the
         # shifted windows are most of the cost, and the other rotations are then not candidates.
         ok = (peak[chunk] <= dp + _TOL_MM) & (coverage[chunk] >= pad.min_coverage - 1e-9)
         best = np.argmax(np.where(ok, np.round(coverage[chunk], 9), -1.0), axis=1)
-        for col in range(r):
+        for col, (ia, ib) in enumerate(index_maps):
             rows = np.flatnonzero(ok[np.arange(len(chunk)), best] & (best == col))
-            if len(rows) == 0:
-                continue
-            c, s = np.cos(np.radians(angles_deg[col])), np.sin(np.radians(angles_deg[col]))
-            ia = np.clip(np.rint((uu * c - vv * s) / h).astype(np.int64) + n, 0, side - 1)
-            ib = np.clip(np.rint((uu * s + vv * c) / h).astype(np.int64) + n, 0, side - 1)
-            grid = local[rows][:, ia, ib]
-            still, reached = np.arange(len(rows)), np.zeros(len(rows))
-            for radius, ring in zip(radii, rings):
-                if len(still) == 0:
-                    break
-                ring_ok = np.ones(len(still), dtype=bool)
-                for di, dj in ring:
-                    w = grid[still, pad_nodes + di: pad_nodes + di + nw, pad_nodes + dj: pad_nodes + dj + nh]
-                    t = w.max(axis=(1, 2))
-                    cv = (w >= (t - dp - _TOL_MM)[:, None, None]).sum(axis=(1, 2)) / float(nw * nh)
-                    ring_ok &= (t <= dp + _TOL_MM) & (cv >= need_shift - 1e-9)
-                still = still[ring_ok]
-                reached[still] = radius
-            margin[chunk[rows], col] = reached
+            if len(rows):
+                margin[chunk[rows], col] = _ring_margin(local[rows][:, ia, ib], radii, rings, pad_nodes, nw, nh,
+                                                        dp, need_shift)
         # The other passing rotations get margin -1 ("not measured"): the planner skips them.
         others = ok.copy()
         others[np.arange(len(chunk)), best] = False

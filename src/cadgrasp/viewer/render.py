@@ -245,50 +245,11 @@ def _parse_size(size, n_panels: int) -> tuple[int, int, int, int]:
     return cols, rows, int(size[0]), int(size[1])
 
 
-def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: int | None = 10,
-           size: tuple[int, int] | None = None, notes: list[str] | None = None,
-           pose: dict | None = None) -> RenderResult:
-    """Draw each tool of ``sets`` in its own panel and write the PNG atomically. With ``pose`` (a
-    resting pose of the grasp file; part and sets already moved by ``data.as_it_lies``) the support
-    plane z = 0 is drawn under the part and grasps out of reach are faded."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)  # no display on a cell's PC or in CI
-    from matplotlib import patheffects
-    from matplotlib.collections import LineCollection, PolyCollection
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import FancyArrowPatch, Patch, Polygon
-    from matplotlib.path import Path
-
-    started = time.perf_counter()
-    chosen = VIEWS[view]
-    scene = _PartScene(part, chosen)
-    arrow_mm = max(8.0, 0.12 * scene.diagonal)
-    panels_sets = [s for s in sets if s.grasps] or sets[:1] or [None]
-    empty = [s.name for s in sets if not s.grasps and s not in panels_sets]
-    cols, rows, width_px, height_px = _parse_size(size, len(panels_sets))
-    if width_px < 200 or height_px < 200:
-        raise ValueError(f"--size {width_px}x{height_px}: at least 200 x 200 pixels")
-    fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI, facecolor="white")
-    header = HEADER_PX if size is None else max(24, int(HEADER_PX * height_px / 1000))
-    footer = FOOTER_PX if size is None else max(24, int(FOOTER_PX * height_px / 1000))
-    cell_w = width_px / cols
-    cell_h = (height_px - header - footer) / rows
-    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
-    com = np.asarray(part.centre_of_mass, dtype=float)
-    com_xy = chosen.project(com)
-
-    result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
-    # Every panel shows the same region at the same scale, so tools can be compared side by side.
+def _prepare(scene, chosen, panels_sets, top, arrow_mm, com_xy, support):
+    """Per panel (grasps, markers, per-piece visibility, per-grasp visibility), and the screen span
+    every panel shows: the same region at the same scale, so tools can be compared side by side."""
     prepared, extent = [], [scene.screen_points, com_xy[None, :]]
-    support = None
-    if pose is not None:
-        # The support plane: the part's footprint grown by a tenth of its diagonal, at z = 0.
-        (x0, y0, _), (x1, y1, _) = part.mesh.bounds
-        grow = 0.1 * scene.diagonal
-        support = np.array([(x0 - grow, y0 - grow, 0), (x1 + grow, y0 - grow, 0), (x1 + grow, y1 + grow, 0),
-                            (x0 - grow, y1 + grow, 0)], dtype=float)
+    if support is not None:
         extent.append(chosen.project(support))
     for tool in panels_sets:
         grasps = tool.top(top) if tool is not None else []
@@ -300,114 +261,95 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
             extent.append(chosen.project(np.vstack(m.outlines + m.lines + [m.dots, np.array(m.arrow)])))
     pts = np.vstack(extent)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    view_centre, view_span = (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
-    for i, tool in enumerate(panels_sets):
-        row, col = divmod(i, cols)
-        title_h = min(TITLE_PX, 0.2 * cell_h)
-        margin = 10
-        x0 = col * cell_w + margin
-        x1 = (col + 1) * cell_w - margin
-        y0 = header + row * cell_h + title_h
-        y1 = header + (row + 1) * cell_h - margin
-        ax = fig.add_axes((x0 / width_px, 1 - y1 / height_px, (x1 - x0) / width_px, (y1 - y0) / height_px))
-        ax.set_axis_off()
+    return prepared, (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
 
-        grasps, markers, seen, shown = prepared[i]
-        centre, span = view_centre, view_span.copy()
-        aspect = (x1 - x0) / (y1 - y0)
-        span = np.array([max(span[0], span[1] * aspect), max(span[1], span[0] / aspect)])
-        xlim = (centre[0] - span[0] / 2, centre[0] + span[0] / 2)
-        ylim = (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
 
-        if support is not None:  # under the part: the views look down on it or along it
-            ax.add_patch(Polygon(chosen.project(support), closed=True, facecolor=SUPPORT_COLOR, edgecolor="#8d96a0",
-                                 lw=0.8, alpha=0.6, zorder=0.5))
-        # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
-        ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
-                                         linewidths=1.0, antialiased=True, zorder=1))
-        ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2,
-                                         capstyle="round"))
+def _draw_marker(ax, chosen, m: Marker, grasp, seen, shown: bool, best: bool, span, halo) -> None:
+    """One grasp's footprint, arrow, contact dots and rank label; far-side pieces dashed, pieces
+    faded when on the far side or out of reach in the pose drawn."""
+    from matplotlib.patches import FancyArrowPatch, Polygon
 
-        # Far-side pieces are drawn below visible ones (zorder), the best grasp above the others.
-        for k in range(len(markers) - 1, -1, -1):
-            m, g = markers[k], grasps[k]
-            best = k == 0
-            color = BEST_COLOR if best else MARKER_COLOR
-            if not g.reachable:
-                color = UNREACHABLE_COLOR
-            lw = 2.2 if best else 1.5
-            lift = 0.2 if best else 0.0
-            fade = 1.0 if g.reachable else UNREACHABLE_ALPHA
+    rank = grasp.rank
+    color = BEST_COLOR if best else MARKER_COLOR
+    if not grasp.reachable:
+        color = UNREACHABLE_COLOR
+    lw = 2.2 if best else 1.5
+    lift = 0.2 if best else 0.0
+    fade = 1.0 if grasp.reachable else UNREACHABLE_ALPHA
 
-            def look(visible, fade=fade):
-                return (fade * (1.0 if visible else HIDDEN_ALPHA), "solid" if visible else (0, (3, 2)),
-                        (4 if visible else 3) + lift)
+    def look(visible):
+        return (fade * (1.0 if visible else HIDDEN_ALPHA), "solid" if visible else (0, (3, 2)),
+                (4 if visible else 3) + lift)
 
-            for i, outline in enumerate(m.outlines):
-                alpha, style, z = look(seen[k][i])
-                xy = chosen.project(outline)
-                if seen[k][i] and m.fill:  # light fill under a full-strength outline
-                    ax.add_patch(Polygon(xy, closed=True, facecolor=color, edgecolor="none", alpha=0.22,
-                                         zorder=z))
-                ax.add_patch(Polygon(xy, closed=True, facecolor="none", edgecolor=color, lw=lw,
-                                     ls=style, alpha=alpha, zorder=z))
-            for i, pad in enumerate(m.pads):
-                alpha, style, z = look(seen[k][i])
-                ax.add_patch(Polygon(chosen.project(pad), closed=True, facecolor=color, edgecolor=color,
-                                     lw=0.8, ls=style, alpha=0.7 * alpha, zorder=z))
-            alpha, style, z = look(shown[k])
-            for line in m.lines:
-                xy = chosen.project(line)
-                ax.plot(xy[:, 0], xy[:, 1], color=color, lw=lw, ls=style, alpha=alpha, zorder=z,
-                        solid_capstyle="round")
-            tail, head = chosen.project(np.array(m.arrow))
-            if np.linalg.norm(tail - head) > 0.04 * np.linalg.norm(span):
-                ax.add_patch(FancyArrowPatch(tail, head, arrowstyle="-|>", mutation_scale=12, color=color,
-                                             lw=1.3, alpha=alpha, linestyle=style, zorder=z + 0.5,
-                                             shrinkA=0, shrinkB=2))
-                label_at, align = tail, ("center", "center")
-            else:  # approach straight at the camera: the arrow is a point, label beside the outline
-                label_at, align = chosen.project(np.vstack(m.outlines)).max(axis=0), ("left", "bottom")
-            for i, dot in enumerate(chosen.project(m.dots)):
-                d_alpha, _, d_z = look(seen[k][i])
-                ax.scatter([dot[0]], [dot[1]], s=24 if best else 16, color=color, alpha=d_alpha,
-                           edgecolors="white", linewidths=0.6, zorder=d_z + 0.6)
-            ax.text(label_at[0], label_at[1], str(g.rank), ha=align[0], va=align[1],
-                    fontsize=9.5 if best else 8, fontweight="bold" if best else "normal",
-                    color=("#1a1a1a" if shown[k] else "#777777"), path_effects=halo, zorder=6 + lift)
+    for i, outline in enumerate(m.outlines):
+        alpha, style, z = look(seen[i])
+        xy = chosen.project(outline)
+        if seen[i] and m.fill:  # light fill under a full-strength outline
+            ax.add_patch(Polygon(xy, closed=True, facecolor=color, edgecolor="none", alpha=0.22, zorder=z))
+        ax.add_patch(Polygon(xy, closed=True, facecolor="none", edgecolor=color, lw=lw, ls=style, alpha=alpha,
+                             zorder=z))
+    for i, pad in enumerate(m.pads):
+        alpha, style, z = look(seen[i])
+        ax.add_patch(Polygon(chosen.project(pad), closed=True, facecolor=color, edgecolor=color, lw=0.8, ls=style,
+                             alpha=0.7 * alpha, zorder=z))
+    alpha, style, z = look(shown)
+    for line in m.lines:
+        xy = chosen.project(line)
+        ax.plot(xy[:, 0], xy[:, 1], color=color, lw=lw, ls=style, alpha=alpha, zorder=z, solid_capstyle="round")
+    tail, head = chosen.project(np.array(m.arrow))
+    if np.linalg.norm(tail - head) > 0.04 * np.linalg.norm(span):
+        ax.add_patch(FancyArrowPatch(tail, head, arrowstyle="-|>", mutation_scale=12, color=color, lw=1.3,
+                                     alpha=alpha, linestyle=style, zorder=z + 0.5, shrinkA=0, shrinkB=2))
+        label_at, align = tail, ("center", "center")
+    else:  # approach straight at the camera: the arrow is a point, label beside the outline
+        label_at, align = chosen.project(np.vstack(m.outlines)).max(axis=0), ("left", "bottom")
+    for i, dot in enumerate(chosen.project(m.dots)):
+        d_alpha, _, d_z = look(seen[i])
+        ax.scatter([dot[0]], [dot[1]], s=24 if best else 16, color=color, alpha=d_alpha, edgecolors="white",
+                   linewidths=0.6, zorder=d_z + 0.6)
+    ax.text(label_at[0], label_at[1], str(rank), ha=align[0], va=align[1], fontsize=9.5 if best else 8,
+            fontweight="bold" if best else "normal", color=("#1a1a1a" if shown else "#777777"),
+            path_effects=halo, zorder=6 + lift)
 
-        # Centre of mass: the usual quartered-circle symbol, always on top (it is inside the part).
-        ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker="o", facecolor="white", edgecolor="black",
-                   linewidths=1.1, zorder=7)
-        for start in (0, 180):
-            ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker=Path.wedge(start, start + 90), color="black",
-                       linewidths=0, zorder=7.1)
 
-        n_hidden = int((~shown).sum()) if len(shown) else 0
-        if tool is None:
-            fig.text((x0 + x1) / 2 / width_px, 1 - (y0 - title_h + 8) / height_px, "no tools in the grasp file",
-                     ha="center", va="top", fontsize=12, fontweight="bold")
-        else:
-            title_y = 1 - (header + row * cell_h + 6) / height_px
-            fig.text((x0 + 4) / width_px, title_y, tool.name, ha="left", va="top", fontsize=12.5,
-                     fontweight="bold", color="#111111")
-            if tool.grasps:
-                count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
-                         else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
-                if pose is not None:
-                    count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
-                hidden = f", {n_hidden} on the far side" if n_hidden else ""
-                line = f"{tool.caption}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
-            else:
-                line = f"{tool.caption}  \u00b7  no grasps"
-            fig.text((x0 + 4) / width_px, title_y - 20 / height_px, line, ha="left", va="top", fontsize=9.5,
-                     color="#444444")
-        result.panels.append(Panel(tool=None if tool is None else tool.name, bbox_px=(x0, y0, x1, y1),
-                                   xlim=xlim, ylim=ylim, n_drawn=len(grasps), n_hidden=n_hidden))
+def _draw_centre_of_mass(ax, com_xy) -> None:
+    """The usual quartered-circle symbol, always on top (it is inside the part)."""
+    from matplotlib.path import Path
 
-    # Header: what part, which view; footer: the legend and the tools that have nothing to show.
+    ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker="o", facecolor="white", edgecolor="black",
+               linewidths=1.1, zorder=7)
+    for start in (0, 180):
+        ax.scatter([com_xy[0]], [com_xy[1]], s=110, marker=Path.wedge(start, start + 90), color="black",
+                   linewidths=0, zorder=7.1)
+
+
+def _panel_title(fig, tool, grasps, n_hidden: int, pose, x0, y0, x1, title_y, title_h, width_px,
+                 height_px) -> None:
+    if tool is None:
+        fig.text((x0 + x1) / 2 / width_px, 1 - (y0 - title_h + 8) / height_px, "no tools in the grasp file",
+                 ha="center", va="top", fontsize=12, fontweight="bold")
+        return
+    fig.text((x0 + 4) / width_px, title_y, tool.name, ha="left", va="top", fontsize=12.5,
+             fontweight="bold", color="#111111")
+    if tool.grasps:
+        count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
+                 else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
+        if pose is not None:
+            count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
+        hidden = f", {n_hidden} on the far side" if n_hidden else ""
+        line = f"{tool.caption}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
+    else:
+        line = f"{tool.caption}  \u00b7  no grasps"
+    fig.text((x0 + 4) / width_px, title_y - 20 / height_px, line, ha="left", va="top", fontsize=9.5,
+             color="#444444")
+
+
+def _header_and_legend(fig, part, view: str, pose, notes, empty, width_px, height_px) -> None:
+    """Header: what part, which view; footer: the legend and the tools that have nothing to show."""
+    import matplotlib
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     size_text = " x ".join(f"{v:.1f}" for v in part.extent)
     lying = ""
     if pose is not None:
@@ -436,6 +378,87 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
         fig.text(1 - 12 / width_px, 12 / height_px, "no grasps: " + ", ".join(empty), ha="right", va="bottom",
                  fontsize=8.5, color="#666666")
 
+
+def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: int | None = 10,
+           size: tuple[int, int] | None = None, notes: list[str] | None = None,
+           pose: dict | None = None) -> RenderResult:
+    """Draw each tool of ``sets`` in its own panel and write the PNG atomically. With ``pose`` (a
+    resting pose of the grasp file; part and sets already moved by ``data.as_it_lies``) the support
+    plane z = 0 is drawn under the part and grasps out of reach are faded."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)  # no display on a cell's PC or in CI
+    from matplotlib import patheffects
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon
+
+    started = time.perf_counter()
+    chosen = VIEWS[view]
+    scene = _PartScene(part, chosen)
+    arrow_mm = max(8.0, 0.12 * scene.diagonal)
+    panels_sets = [s for s in sets if s.grasps] or sets[:1] or [None]
+    empty = [s.name for s in sets if not s.grasps and s not in panels_sets]
+    cols, rows, width_px, height_px = _parse_size(size, len(panels_sets))
+    if width_px < 200 or height_px < 200:
+        raise ValueError(f"--size {width_px}x{height_px}: at least 200 x 200 pixels")
+    fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI, facecolor="white")
+    header = HEADER_PX if size is None else max(24, int(HEADER_PX * height_px / 1000))
+    footer = FOOTER_PX if size is None else max(24, int(FOOTER_PX * height_px / 1000))
+    cell_w = width_px / cols
+    cell_h = (height_px - header - footer) / rows
+    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
+    com_xy = chosen.project(np.asarray(part.centre_of_mass, dtype=float))
+
+    result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
+    support = None
+    if pose is not None:
+        # The support plane: the part's footprint grown by a tenth of its diagonal, at z = 0.
+        (bx0, by0, _), (bx1, by1, _) = part.mesh.bounds
+        grow = 0.1 * scene.diagonal
+        support = np.array([(bx0 - grow, by0 - grow, 0), (bx1 + grow, by0 - grow, 0), (bx1 + grow, by1 + grow, 0),
+                            (bx0 - grow, by1 + grow, 0)], dtype=float)
+    prepared, view_centre, view_span = _prepare(scene, chosen, panels_sets, top, arrow_mm, com_xy, support)
+    for i, tool in enumerate(panels_sets):
+        row, col = divmod(i, cols)
+        title_h = min(TITLE_PX, 0.2 * cell_h)
+        margin = 10
+        x0 = col * cell_w + margin
+        x1 = (col + 1) * cell_w - margin
+        y0 = header + row * cell_h + title_h
+        y1 = header + (row + 1) * cell_h - margin
+        ax = fig.add_axes((x0 / width_px, 1 - y1 / height_px, (x1 - x0) / width_px, (y1 - y0) / height_px))
+        ax.set_axis_off()
+
+        grasps, markers, seen, shown = prepared[i]
+        centre, span = view_centre, view_span.copy()
+        aspect = (x1 - x0) / (y1 - y0)
+        span = np.array([max(span[0], span[1] * aspect), max(span[1], span[0] / aspect)])
+        xlim = (centre[0] - span[0] / 2, centre[0] + span[0] / 2)
+        ylim = (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+
+        if support is not None:  # under the part: the views look down on it or along it
+            ax.add_patch(Polygon(chosen.project(support), closed=True, facecolor=SUPPORT_COLOR, edgecolor="#8d96a0",
+                                 lw=0.8, alpha=0.6, zorder=0.5))
+        # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
+        ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
+                                         linewidths=1.0, antialiased=True, zorder=1))
+        ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2,
+                                         capstyle="round"))
+        # Far-side pieces are drawn below visible ones (zorder), the best grasp above the others.
+        for k in range(len(markers) - 1, -1, -1):
+            _draw_marker(ax, chosen, markers[k], grasps[k], seen[k], shown[k], k == 0, span, halo)
+        _draw_centre_of_mass(ax, com_xy)
+
+        n_hidden = int((~shown).sum()) if len(shown) else 0
+        _panel_title(fig, tool, grasps, n_hidden, pose, x0, y0, x1, 1 - (header + row * cell_h + 6) / height_px,
+                     title_h, width_px, height_px)
+        result.panels.append(Panel(tool=None if tool is None else tool.name, bbox_px=(x0, y0, x1, y1),
+                                   xlim=xlim, ylim=ylim, n_drawn=len(grasps), n_hidden=n_hidden))
+
+    _header_and_legend(fig, part, view, pose, notes, empty, width_px, height_px)
     _save_atomic(fig, output)
     result.seconds = time.perf_counter() - started
     return result
