@@ -1,6 +1,7 @@
 """What a tool family provides. Everything outside ``families/`` asks one of these, never a name."""
 from __future__ import annotations
 
+import importlib
 from typing import ClassVar
 
 import numpy as np
@@ -13,24 +14,31 @@ from ..tools.base import ToolSpec
 DBSCAN, FOOTPRINT = "dbscan", "footprint"
 
 
+def mm_text(value: float) -> str:
+    """A length for a sentence: 25, 0.5, 12.5 (no trailing zeros)."""
+    return f"{value:g}"
+
+
 class Family:
     """One kind of tool: its spec model, planner, thinning rule, exact re-test, verdict wording,
-    simulation and drawing. A subclass sets ``name`` (the tool files' ``type``) and ``spec`` and
-    implements ``plan``; the other methods have defaults a simple family can keep."""
+    and drawing. A subclass sets ``name`` (the tool files' ``type``) and ``spec``, and
+    either ``planner`` (a module with ``plan`` and, when ``verifies``, ``verify``, imported on first
+    use) or its own ``plan``; the other methods have defaults a simple family can keep."""
 
     name: ClassVar[str]
     spec: ClassVar[type[ToolSpec]]
+    planner: ClassVar[str] = ""
     thinning: ClassVar[str] = DBSCAN
     #: True when ``verify`` re-tests cluster representatives exactly (the planner approximates).
     verifies: ClassVar[bool] = False
 
     def plan(self, ctx, tools: list) -> list:
         """Candidate grasps, one GraspSet per tool (before thinning)."""
-        raise NotImplementedError
+        return importlib.import_module(self.planner).plan(ctx, tools)
 
     def verify(self, ctx, grasps) -> np.ndarray:
         """(n,) bool: which grasps pass the exact re-test (only called when ``verifies``)."""
-        return np.ones(len(grasps), dtype=bool)
+        return importlib.import_module(self.planner).verify(ctx, grasps)
 
     def no_geometry_reason(self, tool, part) -> str:
         """Plain words for a part where no sample passed the family's geometric filters."""
@@ -45,7 +53,3 @@ class Family:
         from .drawing import disk
 
         return disk(tool.footprint_radius_mm())
-
-    def simulation(self):
-        """The simulation adapter (``sim.adapters``), or None when the family has no simulation."""
-        return None

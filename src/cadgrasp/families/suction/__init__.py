@@ -3,37 +3,24 @@ from __future__ import annotations
 
 from ...tools.suction import SuctionCup
 from .. import drawing
-from ..base import DBSCAN, Family
-
-
-def _mm(value: float) -> str:
-    return f"{value:g}"
+from ..base import DBSCAN, Family, mm_text
 
 
 class SuctionFamily(Family):
     name = "suction"
+    planner = "cadgrasp.planners.suction"
     spec = SuctionCup
     thinning = DBSCAN
 
-    def plan(self, ctx, tools):
-        from ...planners import suction
-
-        return suction.plan(ctx, tools)
-
     def no_geometry_reason(self, tool, part) -> str:
-        return (f"no flat area for a {_mm(tool.diameter_mm)} mm cup "
-                f"(within {_mm(tool.penetration_mm)} mm over its whole disk)")
+        return (f"no flat area for a {mm_text(tool.diameter_mm)} mm cup "
+                f"(within {mm_text(tool.penetration_mm)} mm over its whole disk)")
 
     def caption(self, tool) -> str:
-        return f"suction cup \u00d8{_mm(tool.diameter_mm)} mm"
+        return f"suction cup \u00d8{mm_text(tool.diameter_mm)} mm"
 
     def drawing(self, tool) -> dict:
         return drawing.disk(tool.radius_mm)
-
-    def simulation(self):
-        from ...sim.adapters import VACUUM
-
-        return VACUUM
 
 
 FAMILY = SuctionFamily()
