@@ -34,3 +34,10 @@ def test_a_writer_that_names_its_own_suffix_lands_on_the_target(tmp_path):
 def test_a_missing_folder_is_refused_before_anything_is_written(tmp_path):
     with pytest.raises(FileNotFoundError, match="output folder does not exist"):
         write_text_atomic(str(tmp_path / "nowhere" / "out.json"), "x")
+
+
+def test_the_file_gets_the_mode_a_plain_open_would_give(tmp_path):
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    written = write_text_atomic(str(tmp_path / "atomic.txt"), "x")
+    assert os.stat(written).st_mode & 0o777 == plain.stat().st_mode & 0o777

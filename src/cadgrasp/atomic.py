@@ -7,6 +7,12 @@ import shutil
 import tempfile
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str, suffix: str = "", make_folder: bool = False):
     """A temporary file name beside ``path`` to write to; on leaving the block without an error it
@@ -19,6 +25,7 @@ def atomic_path(path: str, suffix: str = "", make_folder: bool = False):
     fd, tmp = tempfile.mkstemp(prefix=".cadgrasp-", suffix=suffix, dir=directory)
     os.close(fd)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; the result gets the usual mode
         yield tmp
         os.replace(tmp, path)
     finally:
