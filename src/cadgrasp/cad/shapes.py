@@ -7,8 +7,6 @@ builders here understand.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +28,7 @@ from OCP.TopLoc import TopLoc_Location
 from OCP.XCAFDoc import XCAFDoc_DocumentTool
 from OCP.collections import List_TopoDS_Shape as TopTools_ListOfShape
 
+from ..atomic import atomic_path
 from . import reader  # noqa: F401 - its import silences OpenCASCADE's messages on stdout
 
 
@@ -200,16 +199,9 @@ def _write(path: str, unit: str, transfer, write) -> str:
     Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
     try:
         transfer()
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(suffix=".step", dir=directory)
-        os.close(fd)
-        try:
+        with atomic_path(path, suffix=".step") as tmp:
             if write(tmp) != IFSelect_RetDone:
                 raise OSError(f"could not write {path}")
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
     finally:
         Interface_Static.SetCVal_s("write.step.unit", "MM")
     return path
