@@ -18,7 +18,8 @@ from cadgrasp.frames import tangent_frames
 from cadgrasp.heightmap import disk_offsets, local_heights
 from cadgrasp.raycast import RayCaster
 from cadgrasp.sampling import sample_surface
-from cadgrasp.tools import SuctionCup, builtin_catalogue
+from cadgrasp.families.suction.spec import SuctionCup
+from cadgrasp.tools import builtin_catalogue
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -20,7 +20,7 @@ from cadgrasp.errors import InputError
 from cadgrasp.export import load_schema
 from cadgrasp.part import SolidOrigin, load_solids
 from cadgrasp.pipeline import plan
-from cadgrasp.planners import gripper
+from cadgrasp.families.gripper import planner as gripper
 from cadgrasp.planners.base import PlanContext, PlanOptions
 from cadgrasp.raycast import RayCaster
 from cadgrasp.sampling import sample_surface

@@ -465,7 +465,7 @@ def test_a_bag_replaces_an_older_bag(planned, tmp_path):
 
 def test_openings_stop_at_the_stroke_and_flange_sits_behind_the_tcp():
     from cadgrasp.export.robot import robot_targets
-    from cadgrasp.tools.gripper import ParallelGripper
+    from cadgrasp.families.gripper.spec import ParallelGripper
 
     gripper = ParallelGripper(**{k: v for k, v in GRIPPER.items() if k != "type"}, tcp_offset_mm=150)
     # a grasp on a face whose normal is -Y: the grasp frame turns +Z onto -Y (a quarter turn about +X)

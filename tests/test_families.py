@@ -16,7 +16,7 @@ from cadgrasp.export import load_schema, to_document
 from cadgrasp.frames import matrices_from_axes, quaternions_from_matrices, tangent_frames
 from cadgrasp.grasps import GraspSet
 from cadgrasp.pipeline import plan
-from cadgrasp.planners import vacuum
+from cadgrasp.planners import loads
 from cadgrasp.selection import select_tools
 from cadgrasp.tools import load_tools
 from cadgrasp.tools.base import ToolSpec, in_part_frame, prism_corners
@@ -54,7 +54,7 @@ class MagnetFamily(families.Family):
         quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
         out = []
         for tool in tools:
-            checks = vacuum.load_checks(ctx, samples.points, samples.normals, tool.rated_force_n, None,
+            checks = loads.load_checks(ctx, samples.points, samples.normals, tool.rated_force_n, None,
                                         tool.max_payload_kg)
             ok = samples.planar & checks["force_ok"] & checks["payload_ok"]
             keep = np.flatnonzero(ok)
@@ -62,7 +62,7 @@ class MagnetFamily(families.Family):
                                 quaternions=quaternions[keep], torque_nm=checks["torque_nm"][keep],
                                 score=1.0 - checks["torque_ratio"][keep], face=samples.face[keep],
                                 score_parts={"force_safety_factor": checks["force_safety_factor"][keep]},
-                                rejected=vacuum.rejection_counts({"not_plane": int((~samples.planar).sum())},
+                                rejected=loads.rejection_counts({"not_plane": int((~samples.planar).sum())},
                                                                  checks["payload_ok"], len(samples)),
                                 n_samples=len(samples)))
         return out

@@ -14,7 +14,7 @@ import cadgrasp
 from cadgrasp.cad import shapes
 from cadgrasp.export.thesis_json import to_document
 from cadgrasp.tools import load_tools, parse_tool
-from cadgrasp.tools.gripper import ParallelGripper
+from cadgrasp.families.gripper.spec import ParallelGripper
 
 SPACING = 4.0
 SWEEP_MM = 150.0   # how far back along the approach the swept volumes are checked
@@ -241,7 +241,7 @@ def test_twisting_friction_limits_grasps_far_from_the_centre_of_mass(write_part)
     """A 400 x 40 x 20 bar (ABS) gripped across its 40 mm width: the weight's moment about the closing
     line grows with the distance x of the grasp from the centre. Pads 27 x 27 mm, mu 0.5, 125 N:
     capacity 2 * 0.5 * 125 N * r_mean (0.3826 * 27 mm = 10.33 mm) = 1.291 N*m, over S = 2: 0.646 N*m."""
-    from cadgrasp.planners.gripper import _twist_capacity_nm
+    from cadgrasp.families.gripper.planner import _twist_capacity_nm
 
     tool = gripper()
     assert _twist_capacity_nm(tool) == pytest.approx(2 * 0.5 * 125 * 0.38259785 * 27 / 1000, rel=1e-3)

@@ -9,7 +9,9 @@ import pytest
 from cadgrasp import physics
 from cadgrasp.cad import shapes
 from cadgrasp.part import load_part
-from cadgrasp.planners import sponge, suction, vacuum
+from cadgrasp.families.sponge import planner as sponge
+from cadgrasp.families.suction import planner as suction
+from cadgrasp.planners import loads
 from cadgrasp.planners.base import PlanContext, PlanOptions
 from cadgrasp.raycast import RayCaster
 from cadgrasp.sampling import SurfaceSamples
@@ -53,14 +55,14 @@ def test_load_checks_pass_and_fail_at_the_limits():
     ctx = _fake_ctx(1000.0)
     points, axes = np.array([[0.0, 0, 0], [100.0, 0, 0]]), np.array([[0.0, 0, 1], [0, 0, 1]])
     required = physics.required_force_n(1000.0)
-    c = vacuum.load_checks(ctx, points, axes, required, 0.5, 1.0)
+    c = loads.load_checks(ctx, points, axes, required, 0.5, 1.0)
     assert c["force_safety_factor"] == pytest.approx([2.0, 2.0]) and c["force_ok"].all()
     assert list(c["torque_ok"]) == [True, False]  # 1 kg (g + 5) at 100 mm = 1.48 N*m > 0.5 N*m
     assert c["torque_ratio"][1] == pytest.approx(1.480665 / 0.5)
     assert c["payload_ok"]  # 1.0 kg <= 1.0 kg
-    c = vacuum.load_checks(ctx, points, axes, required * 0.999, None, 0.999)
+    c = loads.load_checks(ctx, points, axes, required * 0.999, None, 0.999)
     assert not c["force_ok"].any() and not c["payload_ok"] and c["torque_ok"].all()
-    c = vacuum.load_checks(ctx, points, axes, None, None, None)  # not rated: passes, SF unknown
+    c = loads.load_checks(ctx, points, axes, None, None, None)  # not rated: passes, SF unknown
     assert c["force_ok"].all() and np.isnan(c["force_safety_factor"]).all()
 
 

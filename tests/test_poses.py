@@ -22,9 +22,9 @@ from cadgrasp.export import load_schema
 from cadgrasp.planners.base import PlanOptions
 from cadgrasp.poses import pose_from_up, rotation_to_up, stable_poses
 from cadgrasp.reach import SUPPORT_CLEARANCE_MM, reach
-from cadgrasp.tools import SuctionCup
-from cadgrasp.tools.gripper import PRE_GRASP_CLEARANCE_MM, ParallelGripper
-from cadgrasp.tools.sponge import FoamPad
+from cadgrasp.families.suction.spec import SuctionCup
+from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM, ParallelGripper
+from cadgrasp.families.sponge.spec import FoamPad
 
 L_OUTLINE = [(0, 0), (80, 0), (80, 10), (10, 10), (10, 50), (0, 50)]
 CUP = SuctionCup(name="cup 10", diameter_mm=10, penetration_mm=0.5, body_length_mm=80)

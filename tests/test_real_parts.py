@@ -6,7 +6,8 @@ import pytest
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from cadgrasp import PlanOptions, load_part, plan_part
-from cadgrasp.tools import SuctionCup, builtin_catalogue
+from cadgrasp.families.suction.spec import SuctionCup
+from cadgrasp.tools import builtin_catalogue
 
 from conftest import real_parts
 

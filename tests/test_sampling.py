@@ -62,7 +62,7 @@ def test_deterministic(write_part):
 
 def test_flat_bspline_faces_count_as_planes(write_part):
     from cadgrasp import PlanOptions, plan_part
-    from cadgrasp.tools import SuctionCup
+    from cadgrasp.families.suction.spec import SuctionCup
 
     box = shapes.centred_box(80, 60, 40)
     analytic = load_part(write_part(box, "analytic"), density=1.0)

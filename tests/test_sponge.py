@@ -10,7 +10,7 @@ import pytest
 from cadgrasp.cad import shapes
 from cadgrasp.part import load_part
 from cadgrasp.pipeline import plan, plan_part
-from cadgrasp.planners import sponge
+from cadgrasp.families.sponge import planner as sponge
 from cadgrasp.planners.base import PlanContext, PlanOptions
 from cadgrasp.raycast import RayCaster
 from cadgrasp.sampling import SurfaceSamples, sample_surface
@@ -262,7 +262,7 @@ def test_template_min_coverage_read_from_either_place_and_refused_twice():
 
 def test_coverage_never_overstated_at_the_threshold(write_part):
     """100 x 60 face under a 110 x 110 pad at the centre: exact coverage 6000 / 12100 = 0.496 < 0.5."""
-    from cadgrasp.tools.sponge import FoamPad
+    from cadgrasp.families.sponge.spec import FoamPad
 
     part = load_part(write_part(shapes.centred_box(100, 60, 20)), density=0.1)
     pad = FoamPad(name="f", width_mm=110, height_mm=110, penetration_mm=20, min_coverage=0.5)
@@ -286,7 +286,7 @@ def test_thin_wall_on_a_curved_face_is_never_under_a_pad(write_part):
     Independent check: no exported pad footprint contains the fin."""
     from scipy.spatial.transform import Rotation
 
-    from cadgrasp.tools.sponge import FoamPad
+    from cadgrasp.families.sponge.spec import FoamPad
 
     drum = shapes.cylinder(200, 300, base=(-150, 0, -200), axis=(1.0, 0.0, 0.0))
     fin = shapes.box(300, 0.8, 40, -150, 19.6, -15)

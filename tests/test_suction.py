@@ -4,7 +4,7 @@ import pytest
 
 from cadgrasp import PlanOptions, load_part, plan_part
 from cadgrasp.cad import shapes
-from cadgrasp.tools import SuctionCup
+from cadgrasp.families.suction.spec import SuctionCup
 
 
 def cup(diameter=15.0, penetration=0.5, name=None, **kw):

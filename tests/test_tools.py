@@ -5,7 +5,8 @@ from pathlib import Path
 import pytest
 
 from cadgrasp.errors import InputError
-from cadgrasp.tools import SuctionCup, builtin_catalogue, load_tools
+from cadgrasp.families.suction.spec import SuctionCup
+from cadgrasp.tools import builtin_catalogue, load_tools
 
 from conftest import SHARED_CAD
 

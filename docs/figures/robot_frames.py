@@ -18,8 +18,8 @@ import numpy as np  # noqa: E402
 
 from cadgrasp.export.robot import robot_targets  # noqa: E402
 from cadgrasp.frames import matrices_from_quaternions  # noqa: E402
-from cadgrasp.tools.sponge import FoamPad  # noqa: E402
-from cadgrasp.tools.suction import SuctionCup  # noqa: E402
+from cadgrasp.families.sponge.spec import FoamPad  # noqa: E402
+from cadgrasp.families.suction.spec import SuctionCup  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

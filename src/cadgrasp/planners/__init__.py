@@ -1,3 +1,4 @@
-"""The planners, one module per family: ``plan(ctx, tools) -> [GraspSet]`` (candidates, before
-thinning). Each family (``cadgrasp.families``) says which planner, thinning rule and exact re-test
-it uses; the pipeline asks the family."""
+"""What every family's planner shares: its inputs (``base``: the part, samples, ray caster and
+options) and the force, torque and payload checks (``loads``). Each planner lives in its family's
+folder (``cadgrasp.families.<name>.planner``): ``plan(ctx, tools) -> [GraspSet]`` (candidates,
+before thinning); the pipeline asks the family which planner, thinning rule and exact re-test it uses."""

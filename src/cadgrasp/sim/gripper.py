@@ -1,7 +1,7 @@
 """Parallel gripper trials: two prismatic fingers close on the part with the tool's grip force, then
 lift, a lateral push and a hold.
 
-Geometry follows ``tools/gripper.py``: in the tool frame (origin midway between the contacts, +X the
+Geometry follows ``families/gripper/spec.py``: in the tool frame (origin midway between the contacts, +X the
 closing axis, +Z the approach, pointing away from the part) each finger is a box of thickness (X) x
 width (Y) x depth (Z) whose pad centre is at the contact, and a palm closes the fingers' far ends.
 
@@ -29,7 +29,7 @@ import numpy as np
 
 from ..frames import orthogonal_unit
 from ..physics import G, friction_grip_n
-from ..tools.gripper import PRE_GRASP_CLEARANCE_MM
+from ..families.gripper.spec import PRE_GRASP_CLEARANCE_MM
 from .vacuum import Trial
 from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
 

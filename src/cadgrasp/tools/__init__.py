@@ -1,7 +1,7 @@
-"""Tool specs: one model per family, the thesis template reader, and the built-in catalogue."""
+"""Tool specs: what every spec has, the thesis template reader, and the built-in catalogue. Each
+family's own spec model lives in its folder under ``cadgrasp.families``."""
 from .base import ToolSpec
 from .loader import builtin_catalogue, load_tools, parse_tool
 from .registry import FAMILIES
-from .suction import SuctionCup
 
-__all__ = ["FAMILIES", "SuctionCup", "ToolSpec", "builtin_catalogue", "load_tools", "parse_tool"]
+__all__ = ["FAMILIES", "ToolSpec", "builtin_catalogue", "load_tools", "parse_tool"]

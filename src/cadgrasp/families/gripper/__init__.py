@@ -1,14 +1,14 @@
 """Two-finger parallel grippers: antipodal contact pairs the fingers reach and hold by friction."""
 from __future__ import annotations
 
-from ...tools.gripper import ParallelGripper
 from .. import drawing
 from ..base import FOOTPRINT, Family, mm_text
+from .spec import ParallelGripper
 
 
 class GripperFamily(Family):
     name = "gripper"
-    planner = "cadgrasp.planners.gripper"
+    planner = "cadgrasp.families.gripper.planner"
     spec = ParallelGripper
     thinning = FOOTPRINT
 

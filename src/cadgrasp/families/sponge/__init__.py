@@ -1,14 +1,14 @@
 """Foam (sponge) pads: a rectangular pad that holds where enough of it touches within d_p."""
 from __future__ import annotations
 
-from ...tools.sponge import FoamPad
 from .. import drawing
 from ..base import DBSCAN, Family, mm_text
+from .spec import FoamPad
 
 
 class SpongeFamily(Family):
     name = "sponge"
-    planner = "cadgrasp.planners.sponge"
+    planner = "cadgrasp.families.sponge.planner"
     spec = FoamPad
     thinning = DBSCAN
     verifies = True  # curved faces are planned on a coarser lattice; verify re-tests at full resolution

@@ -1,14 +1,14 @@
 """Suction cups: a round cup that seals where its whole disk lies within d_p of a plane."""
 from __future__ import annotations
 
-from ...tools.suction import SuctionCup
 from .. import drawing
 from ..base import DBSCAN, Family, mm_text
+from .spec import SuctionCup
 
 
 class SuctionFamily(Family):
     name = "suction"
-    planner = "cadgrasp.planners.suction"
+    planner = "cadgrasp.families.suction.planner"
     spec = SuctionCup
     thinning = DBSCAN
 

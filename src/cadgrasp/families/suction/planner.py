@@ -25,13 +25,13 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ..frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
-from ..grasps import GraspSet
-from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from ..physics import vacuum_force_n
-from ..tools.suction import SuctionCup
-from . import vacuum
-from .base import PlanContext
+from ...frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
+from ...grasps import GraspSet
+from ...heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from ...physics import vacuum_force_n
+from ...planners import loads
+from ...planners.base import PlanContext
+from .spec import SuctionCup
 
 _CHUNK = 1500
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
@@ -50,8 +50,8 @@ def _outline_room(ctx: PlanContext, members: np.ndarray, pmap, ab: np.ndarray, p
     the face has no outline to measure."""
     import shapely
 
-    from ..part import DEFAULT_LINEAR_DEFLECTION
-    from ..sampling import face_polygon
+    from ...part import DEFAULT_LINEAR_DEFLECTION
+    from ...sampling import face_polygon
 
     slack = _edge_slack(pmap.h)
     out = {dp: np.full(len(members), -np.inf) for dp in penetrations}
@@ -174,17 +174,17 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
         hold = tool.rated_force_n
         if hold is None and tool.vacuum_kpa is not None:
             hold = float(vacuum_force_n(tool.vacuum_kpa, np.pi * tool.radius_mm ** 2))
-        checks = vacuum.load_checks(ctx, samples.points, samples.normals, hold, tool.rated_torque_nm,
+        checks = loads.load_checks(ctx, samples.points, samples.normals, hold, tool.rated_torque_nm,
                                     tool.max_payload_kg)
         ok = geometry_ok & checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
-        rejected = vacuum.rejection_counts({
+        rejected = loads.rejection_counts({
             "no_flat_area": int((~geometry_ok).sum()),
             "torque": int((geometry_ok & ~checks["torque_ok"]).sum()),
             "force": int((geometry_ok & checks["torque_ok"] & ~checks["force_ok"]).sum()),
         }, checks["payload_ok"], len(samples))
         keep = np.flatnonzero(ok)
         margin = np.minimum(margin, opts.margin_cap_mm)
-        scores = vacuum.score(ctx, checks, margin)
+        scores = loads.score(ctx, checks, margin)
         results.append(GraspSet(
             tool=tool, positions=samples.points[keep], approach=samples.normals[keep],
             quaternions=quaternions[keep], torque_nm=checks["torque_nm"][keep], score=scores[keep],

@@ -1,4 +1,4 @@
-"""Force, torque and payload checks shared by the vacuum families (suction cups and foam pads)."""
+"""Force, torque and payload checks every family's planner applies to its candidate grasps."""
 from __future__ import annotations
 
 import numpy as np

@@ -34,14 +34,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from ..frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about, \
+from ...frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about, \
     tangent_frames
-from ..grasps import GraspSet
-from ..heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from ..physics import required_force_n, vacuum_force_n
-from ..tools.sponge import FoamPad
-from . import vacuum
-from .base import PlanContext
+from ...grasps import GraspSet
+from ...heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from ...physics import required_force_n, vacuum_force_n
+from ...planners import loads
+from ...planners.base import PlanContext
+from .spec import FoamPad
 
 _TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
@@ -354,11 +354,11 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
         geometry_ok = peak_ok & (coverage >= pad.min_coverage - 1e-9)
         scores, force_ok, checks_by_rotation = [], [], []
         for col in range(len(angles)):
-            checks = vacuum.load_checks(ctx, samples.points, samples.normals, _hold_force(pad, coverage[:, col]),
+            checks = loads.load_checks(ctx, samples.points, samples.normals, _hold_force(pad, coverage[:, col]),
                                         pad.rated_torque_nm, pad.max_payload_kg)
             checks_by_rotation.append(checks)
             force_ok.append(checks["force_ok"])
-            scores.append(vacuum.score(ctx, checks, np.minimum(margin[:, col], opts.margin_cap_mm)))
+            scores.append(loads.score(ctx, checks, np.minimum(margin[:, col], opts.margin_cap_mm)))
         force_ok, scores = np.column_stack(force_ok), np.column_stack(scores)
         first = checks_by_rotation[0]  # torque and payload do not depend on the rotation
         torque_ok, payload_ok = first["torque_ok"], first["payload_ok"]
@@ -366,7 +366,7 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
         best = np.argmax(np.where(ok, np.round(scores, 9), -np.inf), axis=1)  # ties: the smallest angle
         keep = np.flatnonzero(ok.any(axis=1))
         geometry_any = geometry_ok.any(axis=1)
-        rejected = vacuum.rejection_counts({
+        rejected = loads.rejection_counts({
             "obstructed": int((~peak_ok.any(axis=1)).sum()),
             "low_coverage": int((peak_ok.any(axis=1) & ~geometry_any).sum()),
             "torque": int((geometry_any & ~torque_ok).sum()),

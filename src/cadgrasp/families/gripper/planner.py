@@ -21,7 +21,7 @@ Steps (all vectorised, rays through Embree):
 2. Approach. ``APPROACH_STEP_DEG`` apart around the closing axis, starting from the world +Z
    projected onto the plane normal to it (world +X when the closing axis is nearly vertical), so
    a grasp "from above" is always tried. The gripper is fingers plus palm (geometry in
-   ``tools.gripper``), each swept from beyond the part's bounding sphere along -Z: a grid of rays
+   ``spec.py``), each swept from beyond the part's bounding sphere along -Z: a grid of rays
    over each cross-section must not meet the part above the fingertip (finger columns, which also
    cover the finger opened ``PRE_GRASP_CLEARANCE_MM`` wider than the jaw width before closing) or
    above the palm face (palm columns). A thin finger can therefore enter a bore from an open end,
@@ -44,12 +44,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
-from ..grasps import GraspSet
-from ..physics import friction_grip_n
-from ..tools.gripper import PRE_GRASP_CLEARANCE_MM, ParallelGripper
-from . import vacuum
-from .base import PlanContext
+from ...frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
+from ...grasps import GraspSet
+from ...physics import friction_grip_n
+from ...planners import loads
+from ...planners.base import PlanContext
+from .spec import PRE_GRASP_CLEARANCE_MM, ParallelGripper
 
 APPROACH_STEP_DEG = 30.0
 #: Finger columns start this far (mm) outside the contact plane: more than the mesh's chord height,
@@ -183,7 +183,7 @@ def _part_check(ctx: PlanContext, tool: ParallelGripper) -> dict | None:
     """The checks that do not depend on the grasp (payload, friction capacity): the rejection
     counts when the part fails them, else None."""
     n = len(ctx.samples)
-    probe = vacuum.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), _capacity_n(tool),
+    probe = loads.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), _capacity_n(tool),
                                tool.rated_torque_nm, tool.max_payload_kg)
     if not probe["payload_ok"]:
         return {"payload": n}
@@ -303,7 +303,7 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
 
     # Torque needs no rays: a pose that fails it is never cast, and within a neighbourhood the
     # lowest-torque pose is tried first; a neighbourhood whose first try collided gets up to _TRIES.
-    checks_all = vacuum.load_checks(ctx, mid[pair_of], axis[pair_of], _capacity_n(tool), _torque_limit_nm(ctx, tool),
+    checks_all = loads.load_checks(ctx, mid[pair_of], axis[pair_of], _capacity_n(tool), _torque_limit_nm(ctx, tool),
                                     tool.max_payload_kg)
     torque_ok = checks_all["torque_ok"]
     rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
@@ -326,7 +326,7 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     checks = _take(checks, good)
     spare = (tool.max_opening_mm - width[p]) / 2.0
     margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
-    score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * vacuum.score(ctx, checks, margin)
+    score = ((1.0 - _SCORE_OVERLAP_WEIGHT) * loads.score(ctx, checks, margin)
              + _SCORE_OVERLAP_WEIGHT * overlap)
     quaternions = quaternions_from_matrices(matrices_from_axes(x_axis, z_axis))
     return GraspSet(
