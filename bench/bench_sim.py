@@ -45,7 +45,8 @@ def _cpu(summary: list[dict]) -> tuple[int, float]:
 
 
 def _profile(part, document) -> None:
-    from cadgrasp.sim import gripper, report
+    from cadgrasp.families.gripper import simulation as gripper
+    from cadgrasp.sim import report
     from cadgrasp.sim.world import CONTACT_BREAKING_THRESHOLD_M, PartWorld, SimOptions, lift_profile
 
     sets = [s for s in report.tool_sets(document, part.path) if s[1] is not None and s[1].family == "gripper" and s[2]]
@@ -66,7 +67,7 @@ def _profile(part, document) -> None:
             count["contacts"].append(len(p.getContactPoints(bodyA=world.body)))
 
         p.stepSimulation = counted
-        trial = gripper.run_trial(world, gripper.gripper_tool(tool), pos[0], rot[0, :, 2], rot[0, :, 0],
+        trial = gripper.run_trial(world, gripper.GripperTool.of(tool), pos[0], rot[0, :, 2], rot[0, :, 0],
                                   gripper.jaw_from_point(points[0]))
         options = world.options
         contacts = np.array(count["contacts"])

@@ -17,7 +17,8 @@ import numpy as np
 
 from cadgrasp.frames import quaternions_from_matrices
 from cadgrasp.part import load_part
-from cadgrasp.sim import gripper as sim_gripper
+from cadgrasp.families.gripper import simulation as sim_gripper
+from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM
 from cadgrasp.sim.report import _rotations, _xyz
 from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 from cadgrasp.tools import load_tools
@@ -40,7 +41,7 @@ def main() -> int:
     with open(args.grasps, encoding="utf-8") as handle:
         sets = json.load(handle)["point_sets"].values()
     points = list(next(s for s in sets if s["tool_name"] == args.tool)["points"].values())[:args.max_grasps]
-    tool = sim_gripper.gripper_tool(next(t for t in load_tools(None) if t.name == args.tool))
+    tool = sim_gripper.GripperTool.of(next(t for t in load_tools(None) if t.name == args.tool))
     rotations = _rotations(points)
     with PartWorld(part) as world:
         p = world.p
@@ -58,7 +59,7 @@ def main() -> int:
             p.resetBasePositionAndOrientation(exact, world.t_world_part.tolist(), q.tolist())
             body = p.loadURDF(urdf, [0, 0, ANCHOR_HEIGHT_M], [0, 0, 0, 1], useFixedBase=True)
             # The opening the simulation starts from (run_trial).
-            opening = min(point["jaw_width"] + 2 * sim_gripper._CLEARANCE_MM, tool.max_opening_mm)
+            opening = min(point["jaw_width"] + 2 * PRE_GRASP_CLEARANCE_MM, tool.max_opening_mm)
             for joint in (0, 1):
                 p.resetJointState(body, joint, (tool.max_opening_mm - opening) / 2 * M_PER_MM)
             p.performCollisionDetection()

@@ -1,8 +1,12 @@
 """A tool family plugs in from outside cadgrasp: a spec, a planner and a Family, registered at run time,
-and the tool files, pipeline, tool selection, grasp file and viewers take it without any other change."""
+and the tool files, pipeline, tool selection, grasp file, viewers and simulation take it without any
+other change; and no code outside ``families/`` decides anything by a family's name."""
 from __future__ import annotations
 
+import ast
 import json
+import re
+from pathlib import Path
 from typing import Literal
 
 import jsonschema
@@ -10,6 +14,7 @@ import numpy as np
 import pytest
 from pydantic import Field
 
+import cadgrasp
 from cadgrasp import families
 from cadgrasp.cad import shapes
 from cadgrasp.export import load_schema, to_document
@@ -69,6 +74,18 @@ class MagnetFamily(families.Family):
 
     def no_geometry_reason(self, tool, part) -> str:
         return f"no plane face for the {tool.diameter_mm:g} mm magnet"
+
+    def simulation(self, tool):
+        """In the simulation the magnet is a disk that holds with its rated force where it lies flat
+        (within ``MAGNET_FLATNESS_MM``) on the part: the vacuum tools' trials with that disk."""
+        from cadgrasp.sim.vacuum import VacuumSimulation, VacuumTool
+
+        return VacuumSimulation(VacuumTool(name=tool.name, shape="disk", radius_mm=tool.diameter_mm / 2,
+                                           penetration_mm=MAGNET_FLATNESS_MM, rated_force_n=tool.rated_force_n))
+
+
+#: How far from flat (mm) the face under the magnet may be and it still holds.
+MAGNET_FLATNESS_MM = 0.1
 
 
 @pytest.fixture
@@ -167,3 +184,58 @@ def test_the_page_script_places_shapes_as_the_png_does():
             assert ("pad" in j) == (p["pad"] is not None)
         np.testing.assert_allclose(js["arrow"][1], py["arrow"], atol=1e-9)
         assert (js["line"] is None) == (py["line"] is None)
+
+
+def _simulate(path, magnet, **options):
+    from cadgrasp.part import load_part
+    from cadgrasp.sim import report
+
+    result = plan(path, magnet, spacing=4.0, density=1.0)
+    document = json.loads(json.dumps(to_document(result)))
+    part = load_part(path, density=1.0)
+    return report.simulate_document(part, document, report.RunOptions(**options))
+
+
+def test_a_registered_family_simulates_through_its_own_adapter(magnet, write_part):
+    pytest.importorskip("pybullet")
+    # 80 x 60 x 40 mm at 1 g/cm^3: 192 g, 1.88 N; the 200 N magnet holds on the centre of every face.
+    rows, summary, notes, complete = _simulate(write_part(shapes.centred_box(80, 60, 40)), magnet,
+                                               n_random=2, noisy=False, max_grasps=3)
+    assert complete and notes == []
+    (row,) = summary
+    assert row["family"] == "magnet" and row["n_ours"] == 3 and row["ours_perturb_pct"] == 100.0
+    ours = [r for r in rows if r["kind"] == "ours"]
+    assert all(r["seal"] == "sealed" and r["holding_force_n"] == 200.0 for r in ours)
+    assert all(r["coverage"] > 0.95 for r in ours)
+
+
+def test_a_family_without_simulation_is_named_and_skipped(magnet, write_part, monkeypatch):
+    monkeypatch.setattr(MagnetFamily, "simulation", lambda self, tool: None)
+    rows, summary, notes, complete = _simulate(write_part(shapes.centred_box(80, 60, 40)), magnet, n_random=2)
+    assert complete and rows == [] and summary == []
+    assert len(notes) == 1 and notes[0].endswith("tool_0 (Magnet 30): no simulation for family 'magnet'")
+
+
+def _family_names_in(path: Path, names: set) -> list[str]:
+    """Where ``path`` has a family's name as a whole string literal (Python: a str constant; other
+    files: a quoted word), as "line: name"."""
+    text = path.read_text(encoding="utf-8")
+    if path.suffix == ".py":
+        return [f"{node.lineno}: {node.value}" for node in ast.walk(ast.parse(text))
+                if isinstance(node, ast.Constant) and node.value in names]
+    pattern = re.compile(r"""(["'`])(%s)\1""" % "|".join(map(re.escape, sorted(names))))
+    return [f"{text.count(chr(10), 0, m.start()) + 1}: {m.group(2)}" for m in pattern.finditer(text)]
+
+
+def test_no_code_outside_the_families_decides_by_a_family_name():
+    root = Path(cadgrasp.__file__).parent
+    names = set(families.BUILT_IN)
+    catalogue = root / "tools" / "catalogue"  # the tool files name their type; that is data
+    found, own = [], []
+    for path in sorted(root.rglob("*")):
+        if path.suffix not in (".py", ".html", ".js", ".json") or catalogue in path.parents:
+            continue
+        hits = [f"{path.relative_to(root)}:{hit}" for hit in _family_names_in(path, names)]
+        (own if path.relative_to(root).parts[0] == "families" else found).extend(hits)
+    assert found == []
+    assert any(hit.startswith("families/gripper/spec.py:") for hit in own)  # the scan sees literals

@@ -9,16 +9,25 @@ pytest.importorskip("pybullet")
 from cadgrasp import load_part  # noqa: E402
 from cadgrasp.cad import shapes  # noqa: E402
 from cadgrasp.raycast import RayCaster  # noqa: E402
+from cadgrasp.families import family  # noqa: E402
+from cadgrasp.families.gripper import simulation as gripper  # noqa: E402
+from cadgrasp.families.gripper.spec import ParallelGripper  # noqa: E402
+from cadgrasp.families.sponge.spec import FoamPad  # noqa: E402
+from cadgrasp.families.suction.spec import SuctionCup  # noqa: E402
 from cadgrasp.sim import baseline, vacuum  # noqa: E402
 from cadgrasp.sim.world import PartWorld, SimOptions  # noqa: E402
-from cadgrasp.families.suction.spec import SuctionCup  # noqa: E402
 
 FAST = SimOptions(lift_mm=30.0, settle_s=0.05, hold_s=0.1, perturb_s=0.2)
 
 
+def _sim_tool(spec):
+    """What the trials take of a spec, as ``simulate`` gets it: from the spec's family."""
+    return family(spec.family).simulation(spec).tool
+
+
 def _cup(**fields):
     base = {"name": "cup", "diameter_mm": 30.0, "penetration_mm": 0.5}
-    return vacuum.vacuum_tool(SuctionCup(**{**base, **fields}))
+    return _sim_tool(SuctionCup(**{**base, **fields}))
 
 
 def _trial(path, cup, point, density=None):
@@ -73,10 +82,7 @@ def test_random_baseline_is_seeded_and_tilted_at_most_five_degrees(write_part):
 
 
 def _gripper_trial(write_part, density):
-    from cadgrasp.families.gripper.spec import ParallelGripper
-    from cadgrasp.sim import gripper
-
-    tool = gripper.gripper_tool(ParallelGripper(
+    tool = _sim_tool(ParallelGripper(
         name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
         friction_coefficient=0.5))                                   # holds 2 * 0.5 * 100 N = 100 N
     part = load_part(write_part(shapes.centred_box(40, 60, 30), "gbox"), density=density)
@@ -147,10 +153,7 @@ def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):
 def test_gripper_holds_a_light_thin_plate_across_its_thickness(write_part):
     # 60 x 40 x 2.5 mm ABS (6.3 g) pinched through its 2.5 mm: with 50 g fingers and the part pinned by
     # a constraint while they closed, both fingers went through the wall ("closed without holding").
-    from cadgrasp.sim import gripper
-    from cadgrasp.families.gripper.spec import ParallelGripper
-
-    tool = gripper.gripper_tool(ParallelGripper(
+    tool = _sim_tool(ParallelGripper(
         name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
         friction_coefficient=0.5))
     part = load_part(write_part(shapes.centred_box(60, 40, 2.5), "thin"), density=1.05)
@@ -164,10 +167,7 @@ def test_gripper_holds_a_plate_by_its_edge_with_the_pads_overhanging(write_part)
     # 120 x 120 x 7 mm steel plate (790 g) pinched through its 7 mm at the edge, pads (22 mm) reaching
     # 7 mm past it. One-box pads pressed at one point each, at different corners: the couple turned
     # the plate out of the grasp (a steel disc held at its rim was lost in 10 trials of 10).
-    from cadgrasp.sim import gripper
-    from cadgrasp.families.gripper.spec import ParallelGripper
-
-    tool = gripper.gripper_tool(ParallelGripper(
+    tool = _sim_tool(ParallelGripper(
         name="g", max_opening_mm=85, finger_width_mm=22, finger_depth_mm=40, pad_length_mm=22,
         grip_force_n=235, friction_coefficient=0.5))
     part = load_part(write_part(shapes.centred_box(120, 120, 7), "edge"))
@@ -180,9 +180,7 @@ def test_foam_coverage_on_a_cylinder_is_the_share_of_the_footprint_within_d_p(wr
     # Pad 60 x 60, d_p 5 mm, on top of a cylinder R 30 (axis along Y): the surface lies within d_p of
     # the crest for |x| <= sqrt(2 R d_p - d_p^2) = 16.58 mm, so 33.17 / 60 = 0.553 of the footprint
     # seals. (Weighting footprint cells by the slope's cosine as well gave 0.52.)
-    from cadgrasp.families.sponge.spec import FoamPad
-
-    pad = vacuum.vacuum_tool(FoamPad(name="pad", width_mm=60, height_mm=60, penetration_mm=5.0, min_coverage=0.5))
+    pad = _sim_tool(FoamPad(name="pad", width_mm=60, height_mm=60, penetration_mm=5.0, min_coverage=0.5))
     part = load_part(write_part(shapes.cylinder(30, 200, base=(0, -100, 0), axis=(0, 1, 0)), "cyl"))
     seal = vacuum.evaluate_seal(RayCaster(part.mesh), part.mesh, pad, np.array([0, 0, 30.0]),
                                 np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), SimOptions())

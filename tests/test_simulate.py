@@ -60,12 +60,15 @@ def test_pool_gives_the_trials_of_one_process(planned):
 
 
 def test_a_trial_does_not_depend_on_the_trials_before_it(planned):
+    from cadgrasp.families import family
+    from cadgrasp.families.gripper import simulation as gripper
     from cadgrasp.part import load_part
-    from cadgrasp.sim import gripper
     from cadgrasp.sim.world import PartWorld, SimOptions
+    from cadgrasp.tools import parse_tool
 
     part = load_part(planned[0], density=1.0)
-    tool = gripper.gripper_tool(__import__("cadgrasp.tools", fromlist=["parse_tool"]).parse_tool(TOOLS[2], "jaws"))
+    spec = parse_tool(TOOLS[2], "jaws")
+    tool = family(spec.family).simulation(spec).tool
     options = SimOptions(lift_mm=20.0, settle_s=0.05, hold_s=0.1, perturb_s=0.2)
     grasps = [([0, 0, 5.0], [0, 0, 1], [1, 0, 0], 40.0), ([10, 0, 0], [0, 0, 1], [0, 1, 0], 40.0)]
     with PartWorld(part, options, friction=1.0) as world:

@@ -21,7 +21,7 @@ def mm_text(value: float) -> str:
 
 class Family:
     """One kind of tool: its spec model, planner, thinning rule, exact re-test, verdict wording,
-    and drawing. A subclass sets ``name`` (the tool files' ``type``) and ``spec``, and
+    drawing and simulation. A subclass sets ``name`` (the tool files' ``type``) and ``spec``, and
     either ``planner`` (a module with ``plan`` and, when ``verifies``, ``verify``, imported on first
     use) or its own ``plan``; the other methods have defaults a simple family can keep."""
 
@@ -53,3 +53,8 @@ class Family:
         from .drawing import disk
 
         return disk(tool.footprint_radius_mm())
+
+    def simulation(self, tool):
+        """The family's trials of ``tool`` in PyBullet (a ``sim.trial.Simulation``), or None: the
+        family has no simulation and ``simulate`` says so for its tools."""
+        return None

@@ -10,13 +10,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..families import family
 from ..frames import matrices_from_quaternions
 from ..raycast import RayCaster
 from ..tools import parse_tool
-from . import baseline, gripper, runner, vacuum
+from . import baseline, runner
 from .world import SimOptions, part_hulls
 
-VACUUM_FAMILIES = ("suction", "sponge")
+#: The part's friction coefficient in PyBullet: Bullet multiplies the two bodies' coefficients, so
+#: when a tool holds the part by friction the part's is 1 and the tool's own coefficient is the grip's.
+PART_FRICTION, PART_FRICTION_NO_GRIP = 1.0, 0.5
 CODES = ("success", "insufficient_vacuum", "no_initial_contact", "torque_exceeded_lift", "lost_during_lift",
          "torque_exceeded_perturb", "lost_at_end")
 
@@ -86,27 +89,16 @@ def _no_grasp_reasons(document: dict) -> dict:
     return {t.get("tool"): t.get("reason") for t in tools if isinstance(t, dict) and t.get("reason")}
 
 
-def _trial_inputs(tool, points, caster, random_points, random_normals, rng, options: RunOptions):
-    """The family's adapter and spec, and per kind (ours, random, noisy) the arrays its trials take,
-    or None when the family has no simulation. Draws from ``rng`` in a fixed order."""
+def _trial_inputs(simulation, points, caster, random_points, random_normals, rng, options: RunOptions) -> dict:
+    """Per kind (ours, random, noisy) the arrays the family's trials take. Draws from ``rng`` in a
+    fixed order: the random baseline, then the noise."""
     pos = np.array([_xyz(p["position"]) for p in points]).reshape(-1, 3)
     rot = _rotations(points)
-    ax, xx = rot[:, :, 2], rot[:, :, 0]
-    if tool.family in VACUUM_FAMILIES:
-        rp, ra, rx = baseline.random_vacuum_grasps(random_points, random_normals, rng)
-        kinds = {"ours": (pos, ax, xx), "random": (rp, ra, rx)}
-        if options.noisy and len(pos):
-            kinds["noisy"] = baseline.jitter_poses(pos, ax, xx, rng, options.noise_mm, options.noise_deg)
-        return vacuum.run_trials, vacuum.vacuum_tool(tool), kinds, runner.VACUUM_CHUNK
-    if tool.family == "gripper":
-        jaws = np.array([gripper.jaw_from_point(p) for p in points], dtype=float)
-        kinds = {"ours": (pos, ax, xx, jaws),
-                 "random": baseline.random_gripper_grasps(caster, random_points, random_normals, rng)}
-        if options.noisy and len(pos):
-            npos, nax, nx = baseline.jitter_poses(pos, ax, xx, rng, options.noise_mm, options.noise_deg)
-            kinds["noisy"] = (npos, nax, nx, jaws)
-        return gripper.run_trials, gripper.gripper_tool(tool), kinds, runner.GRIPPER_CHUNK
-    return None
+    ours = simulation.ours(points, pos, rot[:, :, 2], rot[:, :, 0])
+    kinds = {"ours": ours, "random": simulation.random(caster, random_points, random_normals, rng)}
+    if options.noisy and len(pos):
+        kinds["noisy"] = simulation.noisy(ours, rng, options.noise_mm, options.noise_deg)
+    return kinds
 
 
 def simulate_document(part, document: dict, options: RunOptions, source: str = "", log=None,
@@ -124,26 +116,26 @@ def simulate_document(part, document: dict, options: RunOptions, source: str = "
     if not usable:
         return rows, summary, notes, True
     random_points, random_normals, _ = baseline.random_surface_points(part.mesh, options.n_random, rng)
-    needs_friction = any(t.family == "gripper" for _, t, _ in usable)
+    simulations = [family(t.family).simulation(t) for _, t, _ in usable]
+    friction = PART_FRICTION if any(s is not None and s.needs_friction for s in simulations) else PART_FRICTION_NO_GRIP
     sim_part = runner.SimPart.of(part)
     sim_part.hulls, warnings = part_hulls(part, options.sim)
     notes.extend(f"{source or part.path}: {w}" for w in warnings)
     part_key = sim_part.key()
     reasons = _no_grasp_reasons(document)
     planned, chunks = [], []
-    for key, tool, points in usable:
+    for (key, tool, points), simulation in zip(usable, simulations):
         if options.max_grasps is not None:
             points = points[:options.max_grasps]
-        inputs = _trial_inputs(tool, points, caster, random_points, random_normals, rng, options)
-        if inputs is None:
+        if simulation is None:
             notes.append(f"{source or part.path}: {key} ({tool.name}): no simulation for family {tool.family!r}")
             continue
-        run, spec, kinds, size = inputs
+        kinds = _trial_inputs(simulation, points, caster, random_points, random_normals, rng, options)
         total = sum(len(arrays[0]) for arrays in kinds.values())
         planned.append((key, tool, kinds, progress.add(tool.name, total)))
         for kind, arrays in kinds.items():
-            for start, stop in runner.chunks_of(len(arrays[0]), size):
-                chunks.append(runner.Chunk(sim_part, part_key, options.sim, 1.0 if needs_friction else 0.5, run, spec,
+            for start, stop in runner.chunks_of(len(arrays[0]), simulation.chunk_size):
+                chunks.append(runner.Chunk(sim_part, part_key, options.sim, friction, simulation,
                                            tuple(a[start:stop] for a in arrays), (key, kind, start)))
     results = {(key, kind): [None] * len(arrays[0]) for key, _, kinds, _ in planned for kind, arrays in kinds.items()}
     seconds = {key: [0.0, 0.0] for key, *_ in planned}  # wall, CPU in the workers

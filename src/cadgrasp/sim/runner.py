@@ -21,10 +21,6 @@ from typing import Callable
 
 import numpy as np
 
-#: Trials per chunk by family adapter: a few seconds of work each, so progress moves and Ctrl-C loses little.
-GRIPPER_CHUNK = 4
-VACUUM_CHUNK = 16
-
 
 @dataclass
 class SimPart:
@@ -68,15 +64,14 @@ class SimPart:
 
 @dataclass
 class Chunk:
-    """Trials ``start .. start + n`` of one kind (ours, random, noisy) of one tool on one part.
-    ``run(world, caster, spec, *arrays)`` is the family's adapter; ``arrays`` its per-trial inputs."""
+    """Trials ``start .. start + n`` of one kind (ours, random, noisy) of one tool on one part:
+    ``simulation.run_trials(world, caster, *arrays)`` (the family's adapter, ``trial.Simulation``)."""
 
     part: SimPart
     part_key: str
     options: object                      # world.SimOptions
     friction: float
-    run: Callable
-    spec: object
+    simulation: object                   # trial.Simulation
     arrays: tuple
     tag: tuple                           # (tool key, kind, start), for the caller
 
@@ -109,7 +104,7 @@ def _world(chunk: Chunk):
 def run_chunk(chunk: Chunk) -> Done:
     t0, c0 = time.perf_counter(), time.process_time()
     world, caster = _world(chunk)
-    trials = chunk.run(world, caster, chunk.spec, *chunk.arrays)
+    trials = chunk.simulation.run_trials(world, caster, *chunk.arrays)
     return Done(chunk, trials, time.perf_counter() - t0, time.process_time() - c0)
 
 
@@ -144,7 +139,7 @@ class Runner:
             world.close()
         _WORLDS.clear()
 
-    def _executor(self):
+    def _executor(self, chunks: list[Chunk]):
         if self._pool is None:
             import multiprocessing
 
@@ -153,8 +148,8 @@ class Runner:
             method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
             context = multiprocessing.get_context(method)
             if method == "forkserver":
-                context.set_forkserver_preload(["cadgrasp.sim.runner", "cadgrasp.sim.vacuum",
-                                                "cadgrasp.sim.gripper", "cadgrasp.raycast"])
+                adapters = sorted({type(c.simulation).__module__ for c in chunks})
+                context.set_forkserver_preload(["cadgrasp.sim.runner", "cadgrasp.raycast", *adapters])
             me = multiprocessing.current_process()
             if me.daemon:
                 # A part's isolated child (isolate.run_isolated) is daemonic, which multiprocessing takes
@@ -172,7 +167,7 @@ class Runner:
             for chunk in chunks:
                 on_done(run_chunk(chunk))
             return
-        pool = self._executor()
+        pool = self._executor(chunks)
         pending = {pool.submit(run_chunk, c) for c in chunks}
         try:
             while pending:

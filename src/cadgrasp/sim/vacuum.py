@@ -33,6 +33,8 @@ import numpy as np
 
 from ..frames import orthogonal_unit
 from ..physics import G, vacuum_force_n
+from . import baseline
+from .trial import Simulation, Trial
 from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 
 _BIG_FORCE_N = 1e7
@@ -68,18 +70,6 @@ class VacuumTool:
     @property
     def inner_radius_mm(self) -> float:
         return self.radius_mm if self.shape == "disk" else 0.5 * min(self.width_mm, self.height_mm)
-
-
-def vacuum_tool(tool) -> VacuumTool:
-    """The simulation's view of a suction cup or foam pad spec."""
-    common = dict(name=tool.name, penetration_mm=tool.penetration_mm, rated_force_n=tool.rated_force_n,
-                  rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=getattr(tool, "vacuum_kpa", None))
-    if tool.family == "suction":
-        return VacuumTool(shape="disk", radius_mm=tool.diameter_mm / 2.0, **common)
-    if tool.family == "sponge":
-        return VacuumTool(shape="rect", width_mm=tool.width_mm, height_mm=tool.height_mm,
-                          min_coverage=tool.min_coverage, **common)
-    raise ValueError(f"{tool.name}: not a vacuum tool (family {tool.family!r})")
 
 
 @dataclass
@@ -242,13 +232,6 @@ def limits(tool: VacuumTool, seal: Seal) -> tuple[float, float]:
     return force, torque
 
 
-@dataclass
-class Trial:
-    code: str            # with the perturbation: success or a thesis failure code
-    lift_code: str       # the same trial judged after lift and hold only (no perturbation)
-    detail: dict = field(default_factory=dict)
-
-
 def _worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """The horizontal direction (across world ``up``) of the lateral push that peels the grasp
     (about the tool axis, world z) hardest (unit vector)."""
@@ -347,9 +330,18 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
         raise
 
 
-def run_trials(world: PartWorld, caster, tool: VacuumTool, points, axes, x_axes) -> list[Trial]:
-    """Trials of the grasps (points (n, 3) mm, axes (n, 3), x_axes (n, 3), part frame), in order."""
-    return [run_trial(world, caster, tool, points[i], axes[i], x_axes[i]) for i in range(len(points))]
+class VacuumSimulation(Simulation):
+    """Trials of a suction cup or foam pad (``tool``: a ``VacuumTool``): the thesis's random baseline
+    and ``run_trial`` on each grasp."""
+
+    chunk_size = 16
+
+    def random(self, caster, points, normals, rng):
+        return baseline.random_vacuum_grasps(points, normals, rng)
+
+    def run_trials(self, world: PartWorld, caster, points, axes, x_axes) -> list[Trial]:
+        """Trials of the grasps (points (n, 3) mm, axes (n, 3), x_axes (n, 3), part frame), in order."""
+        return [run_trial(world, caster, self.tool, points[i], axes[i], x_axes[i]) for i in range(len(points))]
 
 
 def _lift(options):

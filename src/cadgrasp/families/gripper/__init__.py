@@ -20,5 +20,10 @@ class GripperFamily(Family):
         return drawing.two_fingers(tool.finger_width_mm, tool.tip_past_contact_mm, tool.palm_behind_contact_mm,
                                    tool.pad_mm)
 
+    def simulation(self, tool):
+        from .simulation import GripperSimulation, GripperTool
+
+        return GripperSimulation(GripperTool.of(tool))
+
 
 FAMILY = GripperFamily()

@@ -28,5 +28,13 @@ class SpongeFamily(Family):
     def drawing(self, tool) -> dict:
         return drawing.rectangle(tool.width_mm, tool.height_mm)
 
+    def simulation(self, tool):
+        from ...sim.vacuum import VacuumSimulation, VacuumTool
+
+        return VacuumSimulation(VacuumTool(name=tool.name, shape="rect", width_mm=tool.width_mm,
+                                           height_mm=tool.height_mm, penetration_mm=tool.penetration_mm,
+                                           min_coverage=tool.min_coverage, rated_force_n=tool.rated_force_n,
+                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa))
+
 
 FAMILY = SpongeFamily()

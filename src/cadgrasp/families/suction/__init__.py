@@ -22,5 +22,12 @@ class SuctionFamily(Family):
     def drawing(self, tool) -> dict:
         return drawing.disk(tool.radius_mm)
 
+    def simulation(self, tool):
+        from ...sim.vacuum import VacuumSimulation, VacuumTool
+
+        return VacuumSimulation(VacuumTool(name=tool.name, shape="disk", radius_mm=tool.radius_mm,
+                                           penetration_mm=tool.penetration_mm, rated_force_n=tool.rated_force_n,
+                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa))
+
 
 FAMILY = SuctionFamily()

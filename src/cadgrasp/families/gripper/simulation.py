@@ -27,11 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import orthogonal_unit
-from ..physics import G, friction_grip_n
-from ..families.gripper.spec import PRE_GRASP_CLEARANCE_MM
-from .vacuum import Trial
-from .world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, lift_profile
+from ...frames import orthogonal_unit
+from ...physics import G, friction_grip_n
+from ...sim import baseline
+from ...sim.trial import Simulation, Trial
+from ...sim.world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, \
+    lift_profile
+from .spec import PRE_GRASP_CLEARANCE_MM
 
 _PALM_MM = 10.0
 _PAD_CELLS = 3           # pad collision cells along each side (see gripper_urdf)
@@ -68,12 +70,13 @@ class GripperTool:
     grip_force_n: float
     friction: float
 
-
-def gripper_tool(tool) -> GripperTool:
-    return GripperTool(name=tool.name, min_opening_mm=tool.min_opening_mm, max_opening_mm=tool.max_opening_mm,
-                       finger_width_mm=tool.finger_width_mm, finger_depth_mm=tool.finger_depth_mm,
-                       finger_thickness_mm=tool.finger_thickness_mm, pad_mm=tool.pad_mm,
-                       grip_force_n=tool.grip_force_n, friction=tool.friction_coefficient)
+    @classmethod
+    def of(cls, tool) -> "GripperTool":
+        """The simulation's view of a ``ParallelGripper`` spec."""
+        return cls(name=tool.name, min_opening_mm=tool.min_opening_mm, max_opening_mm=tool.max_opening_mm,
+                   finger_width_mm=tool.finger_width_mm, finger_depth_mm=tool.finger_depth_mm,
+                   finger_thickness_mm=tool.finger_thickness_mm, pad_mm=tool.pad_mm,
+                   grip_force_n=tool.grip_force_n, friction=tool.friction_coefficient)
 
 
 def _box_inertia(mass: float, size) -> str:
@@ -301,12 +304,6 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         p.removeBody(gripper)
 
 
-def run_trials(world: PartWorld, caster, tool: GripperTool, midpoints, approach, closing, jaws) -> list[Trial]:
-    """Trials of the grasps (midpoints (n, 3) mm, approach (n, 3), closing (n, 3), part frame; jaws (n,)
-    mm), in order. ``caster`` is unused: a gripper needs no seal test."""
-    return [run_trial(world, tool, midpoints[i], approach[i], closing[i], jaws[i]) for i in range(len(midpoints))]
-
-
 def jaw_from_point(point: dict) -> float:
     """Jaw width (mm) of an exported gripper point: its ``jaw_width`` or the contacts' distance."""
     if point.get("jaw_width") is not None:
@@ -315,3 +312,23 @@ def jaw_from_point(point: dict) -> float:
     if isinstance(a, dict) and isinstance(b, dict):
         return float(math.dist([a["x"], a["y"], a["z"]], [b["x"], b["y"], b["z"]]))
     return math.nan
+
+
+class GripperSimulation(Simulation):
+    """Trials of a parallel gripper (``tool``: a ``GripperTool``); each trial also takes its jaw width
+    (mm): the grasp file's, or for the random baseline the material's thickness along the closing axis."""
+
+    chunk_size = 4
+    needs_friction = True
+
+    def ours(self, points, positions, axes, x_axes):
+        return positions, axes, x_axes, np.array([jaw_from_point(p) for p in points], dtype=float)
+
+    def random(self, caster, points, normals, rng):
+        return baseline.random_gripper_grasps(caster, points, normals, rng)
+
+    def run_trials(self, world: PartWorld, caster, midpoints, approach, closing, jaws) -> list[Trial]:
+        """Trials of the grasps (midpoints (n, 3) mm, approach (n, 3), closing (n, 3), part frame; jaws (n,)
+        mm), in order. ``caster`` is unused: a gripper needs no seal test."""
+        return [run_trial(world, self.tool, midpoints[i], approach[i], closing[i], jaws[i])
+                for i in range(len(midpoints))]
