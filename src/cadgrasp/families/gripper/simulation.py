@@ -1,19 +1,21 @@
 """Parallel gripper trials: two prismatic fingers close on the part with the tool's grip force, then
-lift, a lateral push and a hold.
+lift, a lateral push and a hold. The gripper family's own physics (no other family uses it), with
+the family's simulation adapter, ``GripperSimulation``.
 
-Geometry follows ``families/gripper/spec.py``: in the tool frame (origin midway between the contacts, +X the
-closing axis, +Z the approach, pointing away from the part) each finger is a box of thickness (X) x
-width (Y) x depth (Z) whose pad centre is at the contact, and a palm closes the fingers' far ends.
+Geometry follows ``spec.py``: in the tool frame (origin midway between the contacts, +X the closing
+axis, +Z the approach, pointing away from the part) each finger is a box of thickness (X) x width (Y)
+x depth (Z) whose pad centre is at the contact, and a palm closes the fingers' far ends.
 
 Physics: the palm is a dynamic body held by a fixed constraint that the robot moves; each finger is
 a prismatic joint under a velocity motor whose force is capped, so a finger stalled on the part
 squeezes with exactly the cap. The part's own friction is set to 1 and the fingers' to the tool's
-coefficient, because Bullet multiplies the two. The sequence, each step for a reason given in
-``run_trial``: the part rests on a table (its weight carried, held against sliding by mu m g only);
-both fingers close at a tenth of the grip force; once they stall the table goes, finger b holds its
-place (a gripper's fingers are coupled and its drive does not back-drive) and finger a's force rises
-to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision cells and the fingers are as heavy
-as the part (1 g to 1 kg), so that Bullet spreads the grip over the pad and converges on light parts.
+coefficient, because Bullet multiplies the two. The phases, each step for a reason given in
+``_GripperTrial``: the part rests on a table (its weight carried, held against sliding by mu m g
+only); both fingers close at a tenth of the grip force; once they stall the table goes, finger b
+holds its place (a gripper's fingers are coupled and its drive does not back-drive) and finger a's
+force rises to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision cells and the fingers
+are as heavy as the part (1 g to 1 kg), so that Bullet spreads the grip over the pad and converges on
+light parts.
 
 The part is lost when it no longer touches both fingers or the grasp point has slid more than
 ``slip_mm`` relative to the palm; turning about the closing axis through the contacts is allowed.
@@ -42,7 +44,7 @@ _CLOSE_SPEED_M_S = 0.05
 #: Closing speed (m/s) asked of the finger motors once they hold the part: any positive value keeps them
 #: saturated at the grip force while the part is held; a small one limits what a slipping finger does.
 _SQUEEZE_SPEED_M_S = 0.01
-_TOUCH_SHARE = 0.1       # share of the grip force the fingers close with (see run_trial)
+_TOUCH_SHARE = 0.1       # share of the grip force the fingers close with (see _GripperTrial._close_on_table)
 _RAMP_S = 0.1            # time over which the squeeze rises from the touch force to the grip force
 _BIG_FORCE_N = 1e7
 #: Finger mass (kg) = the part's, within these bounds. Bullet's contact solver needs the bodies it
@@ -137,68 +139,127 @@ def gripper_urdf(tool: GripperTool, finger_kg: float) -> str:
 def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closing, jaw_mm: float,
               slip_mm: float = 5.0) -> Trial:
     """One gripper trial; ``midpoint_mm``, ``approach`` (+Z) and ``closing`` (+X) in the part frame."""
-    p, options = world.p, world.options
-    detail = {"jaw_mm": None if not np.isfinite(jaw_mm) else round(float(jaw_mm), 3),
-              "capacity_n": round(friction_grip_n(tool.friction, tool.grip_force_n), 4),
-              "weight_n": round(world.mass_kg * G, 4)}
-    if not np.isfinite(jaw_mm) or jaw_mm <= 0:
-        return Trial("no_initial_contact", "no_initial_contact", detail)
-    if jaw_mm > tool.max_opening_mm or jaw_mm < tool.min_opening_mm:
-        detail["reason"] = "jaw width outside the stroke"
-        return Trial("no_initial_contact", "no_initial_contact", detail)
-    z = np.asarray(approach, float) / np.linalg.norm(approach)
-    x = orthogonal_unit(np.asarray(closing, float)[None], z[None])[0]
-    r_tool = np.column_stack([x, np.cross(z, x), z])
-    world.place(np.asarray(midpoint_mm, float), r_tool)
-    anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
+    return _GripperTrial(world, tool, midpoint_mm, approach, closing, jaw_mm, slip_mm).run()
 
-    finger_kg = float(np.clip(world.mass_kg, *_FINGER_KG_RANGE))
-    urdf = gripper_urdf(tool, finger_kg)
-    path = os.path.join(world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
-    if not os.path.exists(path):
-        with open(path, "w", encoding="utf-8") as handle:
-            handle.write(urdf)
-    gripper = p.loadURDF(path, anchor.tolist(), [0, 0, 0, 1], useFixedBase=False)
-    cid = None
-    p.setPhysicsEngineParameter(numSolverIterations=_SOLVER_ITERATIONS)
-    try:
+
+class _GripperTrial:
+    """One trial, phase by phase: place the gripper open around the grasp, close the fingers on the
+    part resting on a table, squeeze with the grip force, lift and hold, push across the jaws and hold."""
+
+    def __init__(self, world: PartWorld, tool: GripperTool, midpoint_mm, approach, closing, jaw_mm: float,
+                 slip_mm: float):
+        self.world, self.p, self.options, self.tool = world, world.p, world.options, tool
+        self.midpoint_mm = np.asarray(midpoint_mm, float)
+        self.approach, self.closing, self.jaw_mm, self.slip_mm = approach, closing, jaw_mm, slip_mm
+        self.detail = {"jaw_mm": None if not np.isfinite(jaw_mm) else round(float(jaw_mm), 3),
+                       "capacity_n": round(friction_grip_n(tool.friction, tool.grip_force_n), 4),
+                       "weight_n": round(world.mass_kg * G, 4)}
+        self.anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
+        self.gripper = self.cid = None
+        self.reference = None                # the grasp point in the palm frame once the part is held, m
+        self.peak_slip_mm = 0.0
+
+    def run(self) -> Trial:
+        if not self._jaw_in_stroke():
+            return self._no_contact()
+        self._place()
+        try:
+            self._open()
+            if self._starts_inside():
+                return self._no_contact()
+            self._close_on_table()
+            if not self._squeeze():
+                return self._no_contact()
+            self.reference = self._grasp_point_in_palm()
+            if not self._lift():
+                return self._finish("lost_during_lift", "lost_during_lift")
+            if self.options.perturb_s <= 0 or self.options.perturb_factor <= 0:
+                return self._finish("success", "success")
+            if not self._push():
+                return self._finish("lost_at_end", "success")
+            return self._finish("success", "success")
+        finally:
+            self._remove()
+
+    def _no_contact(self) -> Trial:
+        return Trial("no_initial_contact", "no_initial_contact", self.detail)
+
+    def _finish(self, code: str, lift_code: str) -> Trial:
+        self.detail["slip_mm"] = round(self.peak_slip_mm, 3)
+        return Trial(code, lift_code, self.detail)
+
+    def _jaw_in_stroke(self) -> bool:
+        if not np.isfinite(self.jaw_mm) or self.jaw_mm <= 0:
+            return False
+        if self.jaw_mm > self.tool.max_opening_mm or self.jaw_mm < self.tool.min_opening_mm:
+            self.detail["reason"] = "jaw width outside the stroke"
+            return False
+        return True
+
+    def _place(self) -> None:
+        """The part placed so that the grasp's tool frame is the world's; the gripper loaded at the anchor."""
+        z = np.asarray(self.approach, float) / np.linalg.norm(self.approach)
+        x = orthogonal_unit(np.asarray(self.closing, float)[None], z[None])[0]
+        self.r_tool = np.column_stack([x, np.cross(z, x), z])
+        self.world.place(self.midpoint_mm, self.r_tool)
+        finger_kg = float(np.clip(self.world.mass_kg, *_FINGER_KG_RANGE))
+        urdf = gripper_urdf(self.tool, finger_kg)
+        path = os.path.join(self.world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
+        if not os.path.exists(path):
+            with open(path, "w", encoding="utf-8") as handle:
+                handle.write(urdf)
+        self.gripper = self.p.loadURDF(path, self.anchor.tolist(), [0, 0, 0, 1], useFixedBase=False)
+        self.p.setPhysicsEngineParameter(numSolverIterations=_SOLVER_ITERATIONS)
+
+    def _open(self) -> None:
+        """Fingers free and opened to the pre-grasp opening; the palm held at the anchor."""
+        p, tool, gripper = self.p, self.tool, self.gripper
         for j in (0, 1):
             p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0,
                              collisionMargin=COLLISION_MARGIN_M)
             p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
         p.changeDynamics(gripper, -1, lateralFriction=tool.friction, collisionMargin=COLLISION_MARGIN_M)
-        start_open = min(jaw_mm + 2 * PRE_GRASP_CLEARANCE_MM, tool.max_opening_mm)
+        start_open = min(self.jaw_mm + 2 * PRE_GRASP_CLEARANCE_MM, tool.max_opening_mm)
         q0 = (tool.max_opening_mm - start_open) / 2 * M_PER_MM
         for j in (0, 1):
             p.resetJointState(gripper, j, q0)
         # Constraint pivots are in the inertial frame; the URDF's link origin is the tool frame.
         inertial = -np.asarray(p.getDynamicsInfo(gripper, -1)[3])
-        cid = p.createConstraint(gripper, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], inertial.tolist(), anchor.tolist())
-        p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
+        self.cid = p.createConstraint(gripper, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], inertial.tolist(),
+                                      self.anchor.tolist())
+        p.changeConstraint(self.cid, maxForce=_BIG_FORCE_N)
 
-        def squeeze(speed_m_s: float, force_n: float, joints=(0, 1)) -> None:
-            # A velocity motor capped at a force pushes with exactly that force while the finger is
-            # stalled on the part, and cannot fling a finger through a thin wall the way a pure force
-            # (50 g finger, 100 N: 8 m/s gained per step) does.
-            for j in joints:
-                p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=speed_m_s, force=force_n)
-
+    def _starts_inside(self) -> bool:
+        p = self.p
         p.performCollisionDetection()
-        overlap = [c[8] for c in p.getContactPoints(gripper, world.body)]
+        overlap = [c[8] for c in p.getContactPoints(self.gripper, self.world.body)]
         if overlap and min(overlap) < -1e-3:
-            detail["reason"] = f"fingers or palm inside the part by {-min(overlap) / M_PER_MM:.1f} mm at the start"
-            return Trial("no_initial_contact", "no_initial_contact", detail)
+            self.detail["reason"] = f"fingers or palm inside the part by {-min(overlap) / M_PER_MM:.1f} mm at the start"
+            return True
+        return False
 
+    def _drive(self, speed_m_s: float, force_n: float, joints=(0, 1)) -> None:
+        # A velocity motor capped at a force pushes with exactly that force while the finger is
+        # stalled on the part, and cannot fling a finger through a thin wall the way a pure force
+        # (50 g finger, 100 N: 8 m/s gained per step) does.
+        for j in joints:
+            self.p.setJointMotorControl2(self.gripper, j, self.p.VELOCITY_CONTROL, targetVelocity=speed_m_s,
+                                         force=force_n)
+
+    def _rest_on_table(self) -> None:
+        world = self.world
+        self.p.applyExternalForce(world.body, -1, self.weight, world.com_world().tolist(), self.p.WORLD_FRAME)
+
+    def _close_on_table(self) -> None:
+        """The fingers close at the touch force until they stall; then the table goes and the grasp
+        starts from rest."""
         # The part rests on a table while the fingers close: its weight is carried, and table friction
         # holds it with no more than mu m g, so the first finger to touch still pushes it onto the
         # other, while the few newtons by which two 100 N contacts differ do not set it walking. (A rigid
         # pin does not converge against 50-100 N fingers: it gave 0.6 mm under a 9 g key, and a finger
         # went through the key's 2.5 mm wall.)
-        weight = (world.mass_kg * G * world.lift_axis).tolist()
-
-        def rest_on_table() -> None:
-            p.applyExternalForce(world.body, -1, weight, world.com_world().tolist(), p.WORLD_FRAME)
-
+        p, world, gripper = self.p, self.world, self.gripper
+        self.weight = (world.mass_kg * G * world.lift_axis).tolist()
         table = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                    world.com_world().tolist(),
                                    childFrameOrientation=p.getBasePositionAndOrientation(world.body)[1])
@@ -206,12 +267,11 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         # Fingers close on the part at a tenth of the grip force and the force then rises to the full
         # grip over _RAMP_S: the full force at the moment of touch drove the fingers of a light part
         # through its 2.5 mm wall before the contact solve caught up.
-        touch_n = _TOUCH_SHARE * tool.grip_force_n
-        squeeze(_CLOSE_SPEED_M_S, touch_n)
-        travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
+        self.touch_n = _TOUCH_SHARE * self.tool.grip_force_n
+        self._drive(_CLOSE_SPEED_M_S, self.touch_n)
         still = 0
-        for _ in range(options.steps(1.5)):
-            rest_on_table()
+        for _ in range(self.options.steps(1.5)):
+            self._rest_on_table()
             p.stepSimulation()
             speeds = [abs(p.getJointState(gripper, j)[1]) for j in (0, 1)]
             still = still + 1 if max(speeds) < 1e-3 else 0
@@ -222,86 +282,87 @@ def run_trial(world: PartWorld, tool: GripperTool, midpoint_mm, approach, closin
         p.resetBaseVelocity(world.body, [0, 0, 0], [0, 0, 0])
         for j in (0, 1):
             p.resetJointState(gripper, j, p.getJointState(gripper, j)[0], 0.0)
+
+    def _squeeze(self) -> bool:
+        """Finger a's force rises to the grip force against finger b; True when both then touch the part."""
         # Holding, finger b stays where it stopped (a gripper's fingers are coupled and its drive does
         # not back-drive) and finger a squeezes with the grip force, which b returns. Two free,
         # force-driven fingers let the part and both fingers walk along the closing axis on the few
         # newtons by which their contacts differ (8 mm/s, out of the grasp; Bullet's gear constraint
         # for the coupling loosened the grip instead).
+        p, tool, gripper = self.p, self.tool, self.gripper
         p.setJointMotorControl2(gripper, 1, p.POSITION_CONTROL, targetPosition=p.getJointState(gripper, 1)[0],
                                 targetVelocity=0.0, force=_BIG_FORCE_N)
-        ramp = options.steps(_RAMP_S)
+        ramp = self.options.steps(_RAMP_S)
         for k in range(1, ramp + 1):
-            squeeze(_SQUEEZE_SPEED_M_S, touch_n + (tool.grip_force_n - touch_n) * k / ramp, joints=(0,))
-            rest_on_table()
+            self._drive(_SQUEEZE_SPEED_M_S, self.touch_n + (tool.grip_force_n - self.touch_n) * k / ramp, joints=(0,))
+            self._rest_on_table()
             p.stepSimulation()
-        touching = [bool(p.getContactPoints(gripper, world.body, j, -1)) for j in (0, 1)]
+        touching = [bool(p.getContactPoints(gripper, self.world.body, j, -1)) for j in (0, 1)]
         closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
+        travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
         if not all(touching) or max(closed) >= travel - 1e-5:
-            detail["reason"] = "fingers closed without holding the part"
-            return Trial("no_initial_contact", "no_initial_contact", detail)
+            self.detail["reason"] = "fingers closed without holding the part"
+            return False
+        return True
 
-        def grasp_point_in_palm() -> np.ndarray:
-            r_part, t_part = world.part_pose()
-            point = r_part @ (np.asarray(midpoint_mm, float) * M_PER_MM) + t_part
-            pos, q = p.getBasePositionAndOrientation(gripper)
-            r_palm = np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
-            return r_palm.T @ (point - np.asarray(pos))
+    def _grasp_point_in_palm(self) -> np.ndarray:
+        r_part, t_part = self.world.part_pose()
+        point = r_part @ (self.midpoint_mm * M_PER_MM) + t_part
+        pos, q = self.p.getBasePositionAndOrientation(self.gripper)
+        r_palm = np.array(self.p.getMatrixFromQuaternion(q)).reshape(3, 3)
+        return r_palm.T @ (point - np.asarray(pos))
 
-        reference = grasp_point_in_palm()
-        peak_slip = [0.0]
+    def _lost(self) -> bool:
+        # Along the closing axis the fingers move together with the part: that is not slip.
+        drift = self._grasp_point_in_palm() - self.reference
+        slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
+        self.peak_slip_mm = max(self.peak_slip_mm, slip)
+        held = all(self.p.getContactPoints(self.gripper, self.world.body, j, -1) for j in (0, 1))
+        return slip > self.slip_mm or not held
 
-        def lost() -> bool:
-            # Along the closing axis the fingers move together with the part: that is not slip.
-            drift = grasp_point_in_palm() - reference
-            slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
-            peak_slip[0] = max(peak_slip[0], slip)
-            held = all(p.getContactPoints(gripper, world.body, j, -1) for j in (0, 1))
-            return slip > slip_mm or not held
+    def _survives(self, n_steps: int, before_step=None) -> bool:
+        """Step n times (calling ``before_step(k)`` first each time); False once the part is lost."""
+        for k in range(n_steps):
+            if before_step is not None:
+                before_step(k)
+            self.p.stepSimulation()
+            if self._lost():
+                return False
+        return True
 
-        def step():
-            p.stepSimulation()
-
-        def finish(code, lift_code):
-            detail["slip_mm"] = round(peak_slip[0], 3)
-            return Trial(code, lift_code, detail)
-
-        def survives(n_steps: int, before_step=None) -> bool:
-            """Step n times (calling ``before_step(k)`` first each time); False once the part is lost."""
-            for k in range(n_steps):
-                if before_step is not None:
-                    before_step(k)
-                step()
-                if lost():
-                    return False
-            return True
-
+    def _lift(self) -> bool:
+        """Settle, lift along the lift profile and hold; False once the part is lost."""
+        options, world = self.options, self.world
         heights = list(lift_profile(options))
 
         def raise_to(k: int) -> None:
-            p.changeConstraint(cid, jointChildPivot=(anchor + heights[k] * world.lift_axis).tolist(),
-                               maxForce=_BIG_FORCE_N)
+            self.p.changeConstraint(self.cid, jointChildPivot=(self.anchor + heights[k] * world.lift_axis).tolist(),
+                                    maxForce=_BIG_FORCE_N)
 
-        if not (survives(options.steps(options.settle_s)) and survives(len(heights), raise_to)
-                and survives(options.steps(options.hold_s))):
-            return finish("lost_during_lift", "lost_during_lift")
-        if options.perturb_s <= 0 or options.perturb_factor <= 0:
-            return finish("success", "success")
+        return (self._survives(options.steps(options.settle_s)) and self._survives(len(heights), raise_to)
+                and self._survives(options.steps(options.hold_s)))
+
+    def _push(self) -> bool:
+        """A lateral push of ``perturb_factor`` x the weight, then a hold; False once the part is lost."""
+        options, world = self.options, self.world
         # Across the jaws, where only friction holds the part (along the closing axis a finger pushes back).
-        push = world.r_world_part @ r_tool[:, 1]
+        push = world.r_world_part @ self.r_tool[:, 1]
         push = push - (push @ world.lift_axis) * world.lift_axis
         push = (push / max(np.linalg.norm(push), 1e-12)) * options.perturb_factor * world.mass_kg * G
 
         def push_part(_k: int) -> None:
-            p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), p.WORLD_FRAME)
+            self.p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), self.p.WORLD_FRAME)
 
-        if not (survives(options.steps(options.perturb_s), push_part) and survives(options.steps(options.hold_s))):
-            return finish("lost_at_end", "success")
-        return finish("success", "success")
-    finally:
-        p.setPhysicsEngineParameter(numSolverIterations=WORLD_SOLVER_ITERATIONS)
-        if cid is not None:
-            p.removeConstraint(cid)
-        p.removeBody(gripper)
+        return (self._survives(options.steps(options.perturb_s), push_part)
+                and self._survives(options.steps(options.hold_s)))
+
+    def _remove(self) -> None:
+        """The gripper out of the world and the world's solver iterations back."""
+        self.p.setPhysicsEngineParameter(numSolverIterations=WORLD_SOLVER_ITERATIONS)
+        if self.cid is not None:
+            self.p.removeConstraint(self.cid)
+        self.p.removeBody(self.gripper)
 
 
 def jaw_from_point(point: dict) -> float:
