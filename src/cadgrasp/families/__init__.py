@@ -1,5 +1,5 @@
 """Tool families: one subpackage each, owning the family's spec, planner, thinning rule, verdict
-wording and drawing (see ``base.Family``). The rest of cadgrasp asks the family.
+wording, drawing and simulation adapter (see ``base.Family``). The rest of cadgrasp asks the family.
 
 A family is one folder here and one line in ``BUILT_IN``; code outside cadgrasp may also
 ``register`` a Family at run time. Family modules are imported on first use, so a command that
