@@ -10,7 +10,8 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from cadgrasp.batch import EXIT_SOME_FAILED, _run_local, find_parts, output_paths, plan_task, run_batch
+from cadgrasp.batch import EXIT_SOME_FAILED, find_parts, output_paths, plan_task, run_batch
+from cadgrasp.batch.executors import run_local as _run_local
 from cadgrasp.cad import shapes
 from cadgrasp.errors import InputError
 from cadgrasp.export import load_schema

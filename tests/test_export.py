@@ -518,8 +518,8 @@ def test_real_part_robot_targets_and_outputs(path, tmp_path):
     formats read back with one row, Grasp and pose per grasp."""
     from rosbags.highlevel import AnyReader
 
-    from cadgrasp.batch import plan_document
     from cadgrasp.commands.export import write_exports
+    from cadgrasp.pipeline import plan_document
     from cadgrasp.tools import builtin_catalogue
     from cadgrasp.grasp_file import read_grasp_file
 

@@ -15,10 +15,10 @@ import shapely
 from scipy.spatial.transform import Rotation
 
 import cadgrasp
-from cadgrasp.batch import plan_document
 from cadgrasp.cad import shapes
 from cadgrasp.cli import main
 from cadgrasp.export import load_schema
+from cadgrasp.pipeline import plan_document
 from cadgrasp.planners.base import PlanOptions
 from cadgrasp.poses import pose_from_up, rotation_to_up, stable_poses
 from cadgrasp.reach import SUPPORT_CLEARANCE_MM, reach

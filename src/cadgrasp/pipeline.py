@@ -1,6 +1,8 @@
-"""The pipeline: load part -> sample surface -> evaluate per tool -> cluster -> rank.
+"""The pipeline: load part -> sample surface -> evaluate per tool -> cluster -> rank -> grasp document.
 
-Shared by the Python API, the CLI and batch runs; exporting is left to the caller.
+Shared by the Python API, the CLI and batch runs. ``plan`` / ``plan_solids`` give the planned
+grasps; ``plan_document`` / ``solid_documents`` add the tool selection and the grasp document, the
+one definition of what ``cadgrasp plan`` writes. Writing the file is left to the caller.
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import cluster, isolate, rank, reach
+from .grasp_names import solid_file_names
 from .grasps import GraspSet
 from .families import FOOTPRINT, family
 from .part import Part, load_part, load_solids
@@ -125,3 +128,33 @@ def _tool_list(tools) -> list[ToolSpec]:
     if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
         tools = load_tools(tools)
     return list(tools)
+
+
+def plan_document(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
+                  **part_kwargs) -> tuple:
+    """Plan one part and build its grasp file: ``(result, selection, document)``.
+
+    The one definition of "what ``plan`` writes", shared by ``cadgrasp plan`` and the batch
+    workers, so a batch file is byte-for-byte what ``plan`` would write (up to the export time).
+    """
+    return _documented(plan(part_path, tools, spacing=spacing, options=options, **part_kwargs))
+
+
+def solid_documents(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
+                    **part_kwargs) -> list:
+    """``plan_document`` for each solid of a multi-solid file as its own part (``--per-solid``):
+    ``[(name, result, selection, document)]`` in file order, ``name`` from ``grasp_names.solid_file_names``."""
+    part_kwargs.pop("allow_assembly", None)  # each solid is a part of its own, never an assembly
+    results = plan_solids(part_path, tools, spacing=spacing, options=options, **part_kwargs)
+    names = solid_file_names([result.part.solid for result in results])
+    return [(name, *_documented(result)) for name, result in zip(names, results)]
+
+
+def _documented(result: PlanResult) -> tuple:
+    """``(result, selection, document)``: the tool selection (overall and per resting pose) and the grasp file."""
+    from .export import to_document
+    from .selection import select_tools
+
+    selection = select_tools(result)
+    pose_selections = [reach.select_in_pose(result, selection, entry) for entry in result.poses or []]
+    return result, selection, to_document(result, selection=selection, pose_selections=pose_selections)

@@ -21,18 +21,14 @@ def register(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def default_output(part_path: str) -> str:
-    stem, _ = os.path.splitext(part_path)
-    return stem + "_grasps.json"
-
-
 def run(args) -> int:
+    from ..grasp_names import grasps_path
     from ..isolate import run_isolated
     from ..tools import load_tools
 
     if args.per_solid:
         return run_per_solid(args)
-    output = args.output or default_output(args.part)
+    output = args.output or grasps_path(args.part)
     folder = os.path.dirname(os.path.abspath(output))
     if not os.path.isdir(folder):  # fail before the work, not after it
         raise FileNotFoundError(f"output folder does not exist: {folder}")
@@ -65,7 +61,7 @@ def _write(document: dict, output: str, exports: dict, summary: str, args) -> No
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
     """The grasp document and the printed summary (text; empty when not ``summarise``)."""
-    from ..batch import plan_document
+    from ..pipeline import plan_document
 
     result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,
                                                 **part_kwargs)
@@ -87,14 +83,14 @@ def _summary(result, output: str, selection: dict, document: dict) -> str:
 
 def run_per_solid(args) -> int:
     """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
-    from ..batch import solid_output
+    from ..grasp_names import grasps_path, solid_output
     from ..isolate import run_isolated
     from ..tools import load_tools
 
     folder = args.output or os.path.dirname(os.path.abspath(args.part))
     if not os.path.isdir(folder):  # fail before the work, not after it
         raise FileNotFoundError(f"output folder does not exist: {folder}")
-    base = os.path.join(folder, os.path.basename(default_output(args.part)))
+    base = os.path.join(folder, os.path.basename(grasps_path(args.part)))
     formats = export.parse_formats(args.export) if args.export is not None else []
     tools = load_tools(args.tools)
     planned = run_isolated(plan_solids_and_summarise, args.part, tools, base, args.spacing, plan_options(args),
@@ -111,7 +107,8 @@ def run_per_solid(args) -> int:
 
 def plan_solids_and_summarise(part_path, tools, base, spacing, options, part_kwargs: dict, summarise: bool):
     """``[(name, document, summary text)]`` for each solid, as ``plan_and_summarise`` for one part."""
-    from ..batch import solid_documents, solid_output
+    from ..grasp_names import solid_output
+    from ..pipeline import solid_documents
 
     planned = solid_documents(part_path, tools, spacing=spacing, options=options, **part_kwargs)
     return [(name, document, _summary(result, solid_output(base, name), selection, document) if summarise else "")
