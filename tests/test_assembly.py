@@ -18,7 +18,7 @@ from cadgrasp.cad.brep import mass_properties
 from cadgrasp.cad.reader import read_step
 from cadgrasp.errors import InputError
 from cadgrasp.export import load_schema
-from cadgrasp.grasp_names import solid_file_names
+from cadgrasp.file_names import solid_file_names
 from cadgrasp.part import SolidOrigin, load_solids
 from cadgrasp.pipeline import plan
 from cadgrasp.families.gripper import planner as gripper

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import cluster, isolate, rank, reach
-from .grasp_names import solid_file_names
+from .file_names import solid_file_names
 from .grasps import GraspSet
 from .families import FOOTPRINT, family
 from .part import Part, load_part, load_solids
@@ -143,7 +143,7 @@ def plan_document(part_path, tools, spacing: float | None = None, options: PlanO
 def solid_documents(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
                     **part_kwargs) -> list:
     """``plan_document`` for each solid of a multi-solid file as its own part (``--per-solid``):
-    ``[(name, result, selection, document)]`` in file order, ``name`` from ``grasp_names.solid_file_names``."""
+    ``[(name, result, selection, document)]`` in file order, ``name`` from ``file_names.solid_file_names``."""
     part_kwargs.pop("allow_assembly", None)  # each solid is a part of its own, never an assembly
     results = plan_solids(part_path, tools, spacing=spacing, options=options, **part_kwargs)
     names = solid_file_names([result.part.solid for result in results])

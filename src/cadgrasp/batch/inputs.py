@@ -6,9 +6,8 @@ import csv
 import os
 
 from ..errors import InputError
-from ..grasp_names import GRASPS_SUFFIX
+from ..file_names import GRASPS_SUFFIX, STEP_SUFFIXES
 
-STEP_SUFFIXES = (".step", ".stp")
 MANIFEST_COLUMNS = ("path", "material", "density", "unit")
 
 

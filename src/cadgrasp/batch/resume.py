@@ -9,7 +9,7 @@ import glob
 import json
 import os
 
-from ..grasp_names import GRASPS_SUFFIX, solid_name_of
+from ..file_names import GRASPS_SUFFIX, solid_name_of
 from .inputs import path_key
 
 

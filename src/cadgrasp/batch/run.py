@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import time
 
-from ..grasp_names import solid_output
+from ..file_names import solid_output
 from .executors import run_tasks
 from .inputs import find_parts, output_paths, path_key, read_manifest
 from .resume import earlier_solid_files, kept_files, tools_mtime
@@ -30,7 +30,7 @@ def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = Non
     ``source``: the folder the parts were found in, so outputs mirror its sub-folders.
     ``time_limit_s``: seconds one part may take; a part that takes longer is an error row.
     ``per_solid``: plan each solid of a file as its own part, one grasp file and one row per solid
-    (``grasp_names.solid_output``). ``progress(row)`` is called as each part is done (in completion
+    (``file_names.solid_output``). ``progress(row)`` is called as each part is done (in completion
     order; with ``per_solid``, with the part's first row).
     """
     t_start = time.perf_counter()

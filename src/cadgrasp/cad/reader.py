@@ -32,6 +32,7 @@ from OCP.XCAFDoc import XCAFDoc_DocumentTool, XCAFDoc_ShapeTool
 from OCP.collections import Sequence_TDF_Label as TDF_LabelSequence
 
 from ..errors import InputError
+from ..file_names import STEP_SUFFIXES
 
 #: Millimetres per unit, for the length units STEP files declare.
 MM_PER_UNIT = {
@@ -43,7 +44,6 @@ MM_PER_UNIT = {
     "um": 0.001, "micrometre": 0.001, "micron": 0.001,
 }
 
-_STEP_SUFFIXES = (".step", ".stp")
 _ASSEMBLY_LINK = re.compile(rb"NEXT_ASSEMBLY_USAGE_OCCURRENCE\s*\(", re.IGNORECASE)
 
 # OpenCASCADE prints reader chatter on stdout; the CLI's output must stay clean.
@@ -96,7 +96,7 @@ def _check_path(path: str) -> None:
         raise InputError("file not found")
     if os.path.isdir(path):
         raise InputError("is a folder, not a STEP file")
-    if not path.lower().endswith(_STEP_SUFFIXES):
+    if not path.lower().endswith(STEP_SUFFIXES):
         raise InputError("is not a STEP file (expected a .step or .stp suffix)")
     if os.path.getsize(path) == 0:
         raise InputError("is empty")

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..grasp_names import grasps_path
+    from ..file_names import grasps_path
     from ..isolate import run_isolated
     from ..tools import load_tools
 
@@ -83,7 +83,7 @@ def _summary(result, output: str, selection: dict, document: dict) -> str:
 
 def run_per_solid(args) -> int:
     """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
-    from ..grasp_names import grasps_path, solid_output
+    from ..file_names import grasps_path, solid_output
     from ..isolate import run_isolated
     from ..tools import load_tools
 
@@ -107,7 +107,7 @@ def run_per_solid(args) -> int:
 
 def plan_solids_and_summarise(part_path, tools, base, spacing, options, part_kwargs: dict, summarise: bool):
     """``[(name, document, summary text)]`` for each solid, as ``plan_and_summarise`` for one part."""
-    from ..grasp_names import solid_output
+    from ..file_names import solid_output
     from ..pipeline import solid_documents
 
     planned = solid_documents(part_path, tools, spacing=spacing, options=options, **part_kwargs)

@@ -13,9 +13,9 @@ import os
 import sys
 import time
 
+from ..file_names import STEP_SUFFIXES, grasps_path
 from .common import add_part_options, add_time_limit
 
-STEP_SUFFIXES = (".step", ".stp")
 #: Our grasps simulated per tool by default (the best ranked), and random baseline grasps per part.
 DEFAULT_MAX_GRASPS = 10
 DEFAULT_RANDOM = 32
@@ -79,11 +79,11 @@ def _pairs(args) -> list[tuple[str, str]]:
         parts = sorted(f for f in os.listdir(args.part) if f.lower().endswith(STEP_SUFFIXES))
         if not parts:
             raise InputError("is a folder with no .step / .stp files", subject=args.part)
-        return [(os.path.join(args.part, f), os.path.join(folder, os.path.splitext(f)[0] + "_grasps.json"))
+        return [(os.path.join(args.part, f), os.path.join(folder, grasps_path(f)))
                 for f in parts]
     if not os.path.exists(args.part):
         raise InputError("part file not found", subject=args.part)
-    grasps = args.grasps or os.path.splitext(args.part)[0] + "_grasps.json"
+    grasps = args.grasps or grasps_path(args.part)
     if os.path.isdir(grasps):
         raise InputError("with one part, GRASPS must be a grasp file", subject=grasps)
     return [(args.part, grasps)]

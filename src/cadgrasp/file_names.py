@@ -1,11 +1,13 @@
-"""Grasp file names: ``<stem>_grasps.json`` for a part, ``<stem>_<solid>_grasps.json`` for each solid
-of a multi-solid file (``--per-solid``); the one place ``plan``, ``batch`` and ``--resume`` take them from.
+"""File names: which files are STEP parts, and what their grasp files are called (``<stem>_grasps.json``
+for a part, ``<stem>_<solid>_grasps.json`` for each solid of a multi-solid file with ``--per-solid``);
+the one place ``plan``, ``batch``, ``--resume``, ``simulate`` and the STEP reader take them from.
 """
 from __future__ import annotations
 
 import os
 import re
 
+STEP_SUFFIXES = (".step", ".stp")   # compared with the lower-cased name
 GRASPS_SUFFIX = "_grasps.json"
 
 #: Characters kept from a product name in a file name; every other run becomes one underscore.
