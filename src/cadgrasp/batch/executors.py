@@ -139,17 +139,9 @@ def _plan_alone(context, task: dict, deliver, worker) -> None:
 
 def run_dask(tasks: list[dict], scheduler, deliver) -> None:
     """Plan ``tasks`` on a Dask cluster: ``scheduler`` is an address or a ``distributed.Client``."""
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise InputError('--scheduler needs Dask: pip install "cadgrasp[batch]"') from None
-    if isinstance(scheduler, Client):
-        client = scheduler
-    else:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as error:  # a wrong address is the user's to fix, not a bug
-            raise InputError(f"cannot reach the Dask scheduler: {one_line(error)}", subject=scheduler) from None
+    client = _client(scheduler)
+    from dask.distributed import as_completed
+
     try:
         # The tool list goes to the cluster once, not once per part ([...]: scatter it as one object).
         tools = client.scatter([tasks[0]["tools"]], broadcast=True)[0] if tasks else None
@@ -168,6 +160,20 @@ def run_dask(tasks: list[dict], scheduler, deliver) -> None:
     finally:
         if client is not scheduler:
             client.close()
+
+
+def _client(scheduler):
+    """The ``distributed.Client`` given, or one connected to the scheduler's address (closed by the caller)."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError('--scheduler needs Dask: pip install "cadgrasp[batch]"') from None
+    if isinstance(scheduler, Client):
+        return scheduler
+    try:
+        return Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError) as error:  # a wrong address is the user's to fix, not a bug
+        raise InputError(f"cannot reach the Dask scheduler: {one_line(error)}", subject=scheduler) from None
 
 
 def _plan_dask_task(task: dict, tools) -> dict:
