@@ -56,6 +56,19 @@ def note_native_work() -> None:
         _worked_in_process = True
 
 
+def worked_in_process() -> bool:
+    """True once this process has run native work (a fork from it could hang)."""
+    return _worked_in_process
+
+
+def detach() -> None:
+    """In a process forked from an isolated child: talk to no parent (stages, output go nowhere
+    but this process's own streams)."""
+    global _channel
+    _channel = None
+    sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
+
+
 def mark(stage: str, subject: str | None = None) -> None:
     """Tell the parent which stage the child is in (no-op outside a child)."""
     if _channel is not None:

@@ -5,7 +5,6 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
 
 from .errors import InputError
 
@@ -28,7 +27,7 @@ class Part:
     """A rigid part in the STEP file's frame. Lengths mm, mass g, inertia g*mm^2 about the centre of mass."""
 
     path: str
-    mesh: trimesh.Trimesh
+    mesh: "trimesh.Trimesh"
     triangle_face: np.ndarray   # (T,) B-rep face index of each mesh triangle
     density: float              # g/cm^3
     volume: float               # mm^3
@@ -41,6 +40,8 @@ class Part:
     brep: object = field(repr=False)  # cad.BRepHandle: opaque outside the cad subpackage
     warnings: list = field(default_factory=list)
     solid: "SolidOrigin | None" = None  # set when the Part is one solid of a multi-solid file
+    #: Surface samples made while reading (``read_ahead``): SurfaceSamples by spacing (mm).
+    samples_ahead: dict = field(default_factory=dict, repr=False)
 
     @property
     def mass_kg(self) -> float:
@@ -49,6 +50,41 @@ class Part:
     @property
     def extent(self) -> np.ndarray:
         return self.mesh.bounds[1] - self.mesh.bounds[0]
+
+    def face_corners(self, index: int) -> np.ndarray:
+        """(k, 3, 3) mm: the corners of the mesh triangles of B-rep face ``index``."""
+        return self.mesh.vertices[self.mesh.faces[self.triangle_face == index]]
+
+
+@dataclass
+class PartReading:
+    """What OpenCASCADE gives of one solid set before the mesh becomes a Part: the tessellation as
+    arrays, mass properties per unit density, and the B-rep handle. It needs no mesh library, so a
+    process that only reads (``read_ahead``) never imports one; ``assemble`` makes the Part."""
+
+    path: str
+    vertices: np.ndarray        # (V, 3) mm, as tessellated
+    triangles: np.ndarray       # (T, 3) int, wound out of the material
+    triangle_face: np.ndarray   # (T,) B-rep face index of each triangle
+    density: float              # g/cm^3
+    volume: float               # mm^3
+    area: float                 # mm^2
+    centre_of_mass: np.ndarray  # (3,) mm
+    inertia_per_density: np.ndarray  # (3, 3) mm^5: the inertia tensor of unit density
+    file_unit: str
+    n_solids: int
+    brep: object = field(repr=False)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(3,) mm: the size of the box around the triangles' corners (the mesh's bounds)."""
+        corners = self.vertices[self.triangles].reshape(-1, 3)
+        return corners.max(axis=0) - corners.min(axis=0)
+
+    def face_corners(self, index: int) -> np.ndarray:
+        """(k, 3, 3) mm: the corners of the triangles of B-rep face ``index``."""
+        return self.vertices[self.triangles[self.triangle_face == index]]
 
 
 def resolve_density(density: float | None, material: str | None) -> float:
@@ -80,7 +116,27 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
               unit: str | None = None, allow_assembly: bool = False,
               linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
               angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> Part:
-    """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable."""
+    """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable.
+
+    When ``read_ahead.start`` began reading this file with these arguments, its result is used."""
+    from . import read_ahead
+
+    arguments = dict(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
+                     linear_deflection=linear_deflection, angular_deflection=angular_deflection)
+    ahead = read_ahead.claim(os.fspath(path), arguments)
+    if ahead is not None:
+        reading, samples = ahead
+        part = assemble(reading)
+        part.samples_ahead = samples
+        return part
+    return assemble(read_part(path, **arguments))
+
+
+def read_part(path: str | os.PathLike, density: float | None = None, material: str | None = None,
+              unit: str | None = None, allow_assembly: bool = False,
+              linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
+              angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> PartReading:
+    """``load_part`` up to the mesh: the STEP file's solid set as a PartReading (OpenCASCADE only)."""
     from .cad.handle import open_step  # OCP is imported only when a part is loaded
 
     path = os.fspath(path)
@@ -91,7 +147,7 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
     except InputError as error:
         error.subject = error.subject or path
         raise
-    return _part_of(path, handle, rho, linear_deflection, angular_deflection)
+    return read_solid(path, handle, rho, linear_deflection, angular_deflection)
 
 
 def load_solids(path: str | os.PathLike, density: float | None = None, material: str | None = None,
@@ -128,6 +184,12 @@ def _reading(path: str) -> None:
 
 def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
              label: str | None = None) -> Part:
+    return assemble(read_solid(path, handle, rho, linear_deflection, angular_deflection, label))
+
+
+def read_solid(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
+               label: str | None = None) -> PartReading:
+    """Mass properties and the tessellation of an opened STEP file (``cad.handle``), as arrays."""
     from . import isolate
 
     where = path if label is None else f"{path}: {label}"
@@ -138,22 +200,36 @@ def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_de
     vertices, triangles, triangle_face = handle.tessellate(linear_deflection, angular_deflection)
     if len(triangles) == 0:
         raise InputError("could not be tessellated", subject=where)
+    reading = PartReading(path=path, vertices=vertices, triangles=triangles, triangle_face=triangle_face,
+                          density=rho, volume=props.volume, area=props.area, centre_of_mass=props.centre_of_mass,
+                          inertia_per_density=props.inertia_per_density, file_unit=handle.file_unit,
+                          n_solids=handle.n_solids, brep=handle, warnings=list(handle.warnings))
+    longest = float(reading.extent.max())
+    if longest > _LARGEST_PLAUSIBLE_PART_MM:
+        reading.warnings.append(
+            f"part is {longest:.0f} mm long; if the file's unit ({handle.file_unit}) is wrong, "
+            "pass --unit with the unit its numbers are really in")
+    return reading
+
+
+def assemble(reading: PartReading) -> Part:
+    """The Part of a reading: its triangles as a mesh (duplicate vertices merged), masses in g."""
+    import trimesh
+
+    from . import isolate
+
+    vertices, triangles, triangle_face = reading.vertices, reading.triangles, reading.triangle_face
     mesh = trimesh.Trimesh(vertices, triangles, process=True, validate=False)
     # process=True merges duplicate vertices but keeps triangle order, so face ids still line up.
     if len(mesh.faces) != len(triangle_face):
         mesh = trimesh.Trimesh(vertices, triangles, process=False)
     if mesh.volume < 0:  # a solid stored inside out: flip so normals point out of the material
         mesh.invert()
-    isolate.mark("working on the loaded part", path)
+    isolate.mark("working on the loaded part", reading.path)
 
-    rho_g_per_mm3 = rho / 1000.0
-    part = Part(path=path, mesh=mesh, triangle_face=triangle_face, density=rho,
-                volume=props.volume, area=props.area, mass=props.volume * rho_g_per_mm3,
-                centre_of_mass=props.centre_of_mass, inertia=props.inertia_per_density * rho_g_per_mm3,
-                file_unit=handle.file_unit, n_solids=handle.n_solids, brep=handle,
-                warnings=list(handle.warnings))
-    if float(part.extent.max()) > _LARGEST_PLAUSIBLE_PART_MM:
-        part.warnings.append(
-            f"part is {part.extent.max():.0f} mm long; if the file's unit ({handle.file_unit}) is wrong, "
-            "pass --unit with the unit its numbers are really in")
-    return part
+    rho_g_per_mm3 = reading.density / 1000.0
+    return Part(path=reading.path, mesh=mesh, triangle_face=triangle_face, density=reading.density,
+                volume=reading.volume, area=reading.area, mass=reading.volume * rho_g_per_mm3,
+                centre_of_mass=reading.centre_of_mass, inertia=reading.inertia_per_density * rho_g_per_mm3,
+                file_unit=reading.file_unit, n_solids=reading.n_solids, brep=reading.brep,
+                warnings=list(reading.warnings))

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 _CHUNK = 2_000_000
 #: Rays that must see the whole part start this far (mm) outside its bounding sphere.
@@ -12,7 +11,7 @@ _OUTSIDE_MM = 1.0
 class RayCaster:
     """First-hit and all-hit ray queries on one mesh. Distances in mm, ``inf`` where a ray misses."""
 
-    def __init__(self, mesh: trimesh.Trimesh):
+    def __init__(self, mesh: "trimesh.Trimesh"):
         self.mesh = mesh
         self._scene = None
         try:
@@ -26,7 +25,9 @@ class RayCaster:
             mesh_construction.TriangleMesh(scene=self._scene, vertices=mesh.triangles.astype(np.float32))
             self.engine = "embree"
         except ImportError:  # pragma: no cover - embreex missing: correct but slow
-            self._intersector = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+            from trimesh.ray.ray_triangle import RayMeshIntersector
+
+            self._intersector = RayMeshIntersector(mesh)
             self.engine = "python"
         centre = mesh.bounding_sphere.primitive.center if len(mesh.vertices) else np.zeros(3)
         self.bounding_centre = np.asarray(centre, dtype=float)

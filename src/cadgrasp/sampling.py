@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .part import Part
+from .part import Part, PartReading
 
 #: Spacing bounds (mm) for the default, which is the part's bounding diagonal / 60 clamped to them,
 #: widened further on very large parts so that the default never exceeds DEFAULT_SAMPLE_BUDGET samples.
@@ -74,10 +74,10 @@ def face_polygon(part: Part, index: int, e1: np.ndarray, e2: np.ndarray, origin=
     the face has no triangle. Its outline lies on the B-rep edges within the mesh's chord tolerance."""
     import shapely
 
-    triangles = part.mesh.faces[part.triangle_face == index]
-    if len(triangles) == 0:
+    corners = part.face_corners(index)
+    if len(corners) == 0:
         return shapely.Polygon()
-    corners = part.mesh.vertices[triangles] - (0.0 if origin is None else np.asarray(origin, float))
+    corners = corners - (0.0 if origin is None else np.asarray(origin, float))
     flat = np.stack([corners @ np.asarray(e1, float), corners @ np.asarray(e2, float)], axis=-1)  # (T, 3, 2)
     return shapely.union_all(shapely.polygons(flat)).buffer(0)
 
@@ -98,11 +98,15 @@ def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
     return np.array([[pole.x, pole.y]])
 
 
-def sample_surface(part: Part, spacing: float | None = None) -> SurfaceSamples:
-    """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``)."""
+def sample_surface(part: "Part | PartReading", spacing: float | None = None) -> SurfaceSamples:
+    """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``); the
+    samples ``read_ahead`` made at that spacing when it read the part."""
     spacing = default_spacing(part) if spacing is None else float(spacing)
     if not np.isfinite(spacing) or spacing <= 0:
         raise ValueError(f"spacing must be positive, got {spacing}")
+    ahead = getattr(part, "samples_ahead", {}).get(spacing)
+    if ahead is not None:
+        return ahead
     evaluator = part.brep.evaluator
     blocks = []
     for index in range(part.brep.n_faces):

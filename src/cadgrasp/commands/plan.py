@@ -61,6 +61,10 @@ def _write(document: dict, output: str, exports: dict, summary: str, args) -> No
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
     """The grasp document and the printed summary (text; empty when not ``summarise``)."""
+    from .. import read_ahead
+
+    # Before the planners' imports: the part is read on the other core meanwhile.
+    read_ahead.start(part_path, spacing, **part_kwargs)
     from ..pipeline import plan_document
 
     result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,

@@ -1,0 +1,128 @@
+"""Reading the part in a second process (read_ahead): same part and samples as reading it here, the
+reader's errors and crashes raised where load_part raises them, and no reader outliving its planner."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+EXAMPLE = TESTS.parent / "examples" / "mounting_plate.step"
+CRASHES = sorted((TESTS / "data" / "crash_corpus").glob("*.step"))[0]
+HANGS = TESTS / "data" / "reader_hang" / "mounting_plate_numbers_11000.step"
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2,
+                                reason="reading ahead runs on Linux with two cores")
+
+
+def fresh(script: str) -> dict:
+    """Run ``script`` in a new interpreter (read_ahead starts only in a process that has not read
+    anything yet) and return the JSON it prints last."""
+    result = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, text=True,
+                            timeout=600, env={**os.environ, "PYTHONPATH": str(TESTS.parent / "src")})
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_the_part_and_samples_read_ahead_equal_those_read_here():
+    verdict = fresh(f"""
+        import json, numpy as np
+        from cadgrasp import read_ahead
+        started = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
+        from cadgrasp.part import load_part
+        from cadgrasp.sampling import sample_surface
+        ahead = load_part({str(EXAMPLE)!r}, density=2.7)
+        had_samples = bool(ahead.samples_ahead)
+        a = sample_surface(ahead)
+        here = load_part({str(EXAMPLE)!r}, density=2.7)
+        b = sample_surface(here)
+        same_mesh = (np.array_equal(ahead.mesh.vertices, here.mesh.vertices)
+                     and np.array_equal(ahead.mesh.faces, here.mesh.faces)
+                     and np.array_equal(ahead.triangle_face, here.triangle_face))
+        same_mass = (ahead.mass == here.mass and np.array_equal(ahead.inertia, here.inertia)
+                     and np.array_equal(ahead.centre_of_mass, here.centre_of_mass))
+        same_samples = all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("points", "normals", "face", "planar"))
+        print(json.dumps(dict(started=started, had_samples=had_samples, ahead_brep=ahead.brep is None,
+                              same_mesh=same_mesh, same_mass=same_mass, same_samples=same_samples,
+                              n=len(a), spacing=[a.spacing, b.spacing], warnings=[ahead.warnings, here.warnings])))
+    """)
+    assert verdict["started"] and verdict["had_samples"] and verdict["ahead_brep"]
+    assert verdict["same_mesh"] and verdict["same_mass"] and verdict["same_samples"], verdict
+    assert verdict["n"] > 100 and verdict["spacing"][0] == verdict["spacing"][1]
+    assert verdict["warnings"][0] == verdict["warnings"][1]
+
+
+def test_a_reader_of_other_arguments_is_stopped_and_not_used():
+    verdict = fresh(f"""
+        import json, os
+        from cadgrasp import read_ahead
+        read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
+        pid = read_ahead._pending[1]
+        from cadgrasp.part import load_part
+        part = load_part({str(EXAMPLE)!r}, density=7.85)
+        try:
+            os.kill(pid, 0)
+            alive = True
+        except ProcessLookupError:
+            alive = False
+        print(json.dumps(dict(density=part.density, reader_alive=alive, samples=bool(part.samples_ahead))))
+    """)
+    assert verdict == {"density": 7.85, "reader_alive": False, "samples": False}
+
+
+def test_a_reader_crash_is_the_files_fault_and_a_refusal_comes_back_as_it_was():
+    verdict = fresh(f"""
+        import json
+        from cadgrasp import read_ahead
+        from cadgrasp.errors import InputError
+        out = {{}}
+        for name, path in (("crash", {str(CRASHES)!r}), ("missing", "/nonexistent/part.step")):
+            read_ahead.start(path, None)
+            from cadgrasp.part import load_part
+            try:
+                load_part(path)
+                out[name] = "loaded"
+            except InputError as error:
+                out[name] = str(error)
+            # read_ahead starts only before any native work; allow a second one for the test
+            read_ahead.isolate._worked_in_process = False
+            import sys; sys.modules.pop("OCP", None)
+        print(json.dumps(out))
+    """)
+    assert verdict["crash"] == f"{CRASHES}: is a corrupt STEP file (the reader crashed on it)"
+    assert verdict["missing"].startswith("/nonexistent/part.step: ") and "Traceback" not in verdict["missing"]
+
+
+def test_no_reader_outlives_a_plan_stopped_by_its_time_limit(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "cadgrasp", "plan", str(HANGS), "-o", str(tmp_path / "g.json"),
+                             "--time-limit", "8"], capture_output=True, text=True, timeout=600,
+                            env={**os.environ, "PYTHONPATH": str(TESTS.parent / "src")})
+    assert result.returncode == 2 and "took longer than --time-limit 8 s" in result.stderr
+    import time
+
+    time.sleep(0.5)  # the kernel delivers the reader's death signal as its parent goes
+    readers = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmdline = Path("/proc", pid, "cmdline").read_bytes().decode(errors="replace")
+        except (FileNotFoundError, PermissionError, ProcessLookupError):
+            continue
+        if str(HANGS) in cmdline:
+            readers.append(pid)
+    assert readers == []
+    assert os.listdir(tmp_path) == []
+
+
+def test_it_does_not_start_in_a_warm_process():
+    verdict = fresh("""
+        import json
+        import OCP
+        from cadgrasp import read_ahead
+        print(json.dumps(dict(pays=read_ahead.pays(), started=read_ahead.start("x.step", None))))
+    """)
+    assert verdict == {"pays": False, "started": False}
