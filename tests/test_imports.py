@@ -21,4 +21,15 @@ def test_building_the_cli_and_the_package_import_no_heavy_library():
 
 def test_the_public_api_is_imported_on_first_use():
     loaded = _loaded_after("import cadgrasp\nassert cadgrasp.plan.__module__ == 'cadgrasp.pipeline'")
-    assert "trimesh" in loaded and "matplotlib" not in loaded and "pybullet" not in loaded
+    assert "scipy" in loaded and "matplotlib" not in loaded and "pybullet" not in loaded
+
+
+def test_plan_reaches_its_child_with_the_part_unread_so_the_reader_can_start():
+    """What ``cadgrasp plan`` runs before its isolated child (parsing, options) loads none of the
+    heavy libraries: the child then reads the part on the other core (read_ahead) while it imports."""
+    loaded = _loaded_after(
+        "from cadgrasp import cli\nfrom cadgrasp.commands.common import part_kwargs, plan_options\n"
+        "args = cli.build_parser().parse_args(['plan', 'part.step', '--density', '2.7'])\n"
+        "plan_options(args), part_kwargs(args)\nfrom cadgrasp import read_ahead\n"
+        "import sys, os\nassert read_ahead.pays() or len(os.sched_getaffinity(0)) < 2, sorted(sys.modules)")
+    assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))

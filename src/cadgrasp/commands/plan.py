@@ -24,7 +24,6 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from ..file_names import grasps_path
     from ..isolate import run_isolated
-    from ..tools import load_tools
 
     if args.per_solid:
         return run_per_solid(args)
@@ -36,10 +35,10 @@ def run(args) -> int:
     if args.export is not None:
         exports = {fmt: export.default_output(output, fmt) for fmt in export.parse_formats(args.export)}
         export.check_outputs(exports, "mcap")
-    tools = load_tools(args.tools)
     # The part is planned in a child process (a crash or --time-limit ends it, not us); this
-    # process writes the file, so an interrupted or failed run leaves none.
-    document, summary = run_isolated(plan_and_summarise, args.part, tools, output, args.spacing,
+    # process writes the file, so an interrupted or failed run leaves none. The child reads the
+    # tool files (a bad one fails it before any planning) while its reader reads the part.
+    document, summary = run_isolated(plan_and_summarise, args.part, args.tools, output, args.spacing,
                                      plan_options(args), part_kwargs(args), not args.quiet,
                                      time_limit_s=args.time_limit, subject=args.part)
     _write(document, output, exports, summary, args)
@@ -60,7 +59,8 @@ def _write(document: dict, output: str, exports: dict, summary: str, args) -> No
 
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: bool):
-    """The grasp document and the printed summary (text; empty when not ``summarise``)."""
+    """The grasp document and the printed summary (text; empty when not ``summarise``). ``tools``:
+    ToolSpecs, a tool file or folder, or None for the built-in catalogue."""
     from .. import read_ahead
 
     # Before the planners' imports: the part is read on the other core meanwhile.
