@@ -1,4 +1,5 @@
-"""Reading a grasp file (what ``cadgrasp plan`` writes): the one reader for simulate, render, view, export.
+"""Writing and reading a grasp file (what ``cadgrasp plan`` writes): the one writer, and the one
+reader for simulate, render, view and export.
 
 A grasp file is checked before anything uses it: valid JSON, cadgrasp's layout, the published
 schema (``export/grasps.schema.json``). Every problem is one InputError line naming the file and,
@@ -12,6 +13,14 @@ from __future__ import annotations
 import json
 
 from .errors import InputError
+
+def write_grasp_file(document: dict, path: str) -> str:
+    """Write a grasp document as JSON (one space of indent, no NaN) atomically: the file is there
+    whole or not at all (``atomic.write_text_atomic``). Returns the path."""
+    from .atomic import write_text_atomic
+
+    return write_text_atomic(path, json.dumps(document, indent=1, allow_nan=False) + "\n", suffix=".json")
+
 
 #: Longest schema message quoted in an error, characters (a failing value can be a whole point set).
 _MESSAGE_CHARS = 160

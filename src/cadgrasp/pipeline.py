@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cluster, isolate, rank, reach
+from . import cluster, isolate, rank, reach, read_ahead
 from .file_names import solid_file_names
 from .grasps import GraspSet
 from .families import FOOTPRINT, family
@@ -101,11 +101,31 @@ def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | 
     for the built-in catalogue. ``load_options`` go to ``load_part`` (density, material, unit...)."""
     tools = _tool_list(tools)
     t0 = time.perf_counter()
+    if read_ahead.reading(path):
+        prepare(tools)  # while the reader reads: this work no longer waits for it
     part = load_part(path, **load_options)
     load_time = time.perf_counter() - t0
     result = plan_part(part, tools, spacing=spacing, options=options)
     result.timings = {"load": load_time, **result.timings}
     return result
+
+
+def prepare(tools: list[ToolSpec]) -> None:
+    """Import and warm up what the stages after loading need for ``tools``: the mesh library and
+    the parts of it that loading, ray casting and resting poses use (by running them on a
+    tetrahedron), the tools' planners, tool selection and the grasp document. A plan does this
+    anyway; ``plan`` does it first while ``read_ahead`` reads the part on the other core."""
+    import trimesh
+
+    from .export import thesis_json  # noqa: F401 - the grasp document, built after planning
+    from . import selection  # noqa: F401
+
+    tetrahedron = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                  [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], process=True, validate=False)
+    _ = tetrahedron.volume, tetrahedron.bounding_sphere, tetrahedron.convex_hull.volume
+    RayCaster(tetrahedron).first_hit(np.array([[0.2, 0.2, 5.0]]), np.array([0.0, 0.0, -1.0]))
+    for name in sorted({tool.family for tool in tools}):
+        family(name).prepare()
 
 
 def plan_solids(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,

@@ -96,6 +96,11 @@ def _read(path: str, arguments: dict, spacing: float | None):
     return reading, samples
 
 
+def reading(path) -> bool:
+    """True while a reader started by ``start`` reads ``path`` (its result not yet claimed)."""
+    return _pending is not None and _pending[0][0] == os.fspath(path)
+
+
 def claim(path: str, arguments: dict):
     """The reader's (PartReading, samples by spacing) for ``load_part(path, **arguments)``, or None
     when no reader reads that; re-raises what the reader raised. A reader of anything else is stopped."""

@@ -48,10 +48,10 @@ def run(args) -> int:
 
 def _write(document: dict, output: str, exports: dict, summary: str, args) -> None:
     """The grasp file, its robot formats, and what the child's summary and the writes print."""
-    from ..export import write_json
+    from ..grasp_file import write_grasp_file
 
-    write_json(document, output)
-    written = export.write_exports(document, output, exports, args)
+    write_grasp_file(document, output)
+    written = export.write_exports(document, output, exports, args) if exports else []
     sys.stdout.write(summary)
     if not args.quiet:
         for path in written:
@@ -66,6 +66,8 @@ def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: 
     # Before the planners' imports: the part is read on the other core meanwhile.
     read_ahead.start(part_path, spacing, **part_kwargs)
     from ..pipeline import plan_document
+    if summarise:
+        import rich.console  # noqa: F401 - the summary's, imported while the part is read
 
     result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,
                                                 **part_kwargs)

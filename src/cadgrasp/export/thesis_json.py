@@ -16,7 +16,6 @@ from importlib import resources
 import numpy as np
 
 from .. import __version__
-from ..atomic import write_text_atomic
 from ..physics import NM_TO_GMM, required_force_n
 from . import robot
 
@@ -160,5 +159,7 @@ def load_schema() -> dict:
 
 
 def write_json(document: dict, path: str) -> str:
-    """Write the document atomically (see ``atomic.write_text_atomic``)."""
-    return write_text_atomic(path, json.dumps(document, indent=1, allow_nan=False) + "\n", suffix=".json")
+    """Write the document atomically (``grasp_file.write_grasp_file``)."""
+    from ..grasp_file import write_grasp_file
+
+    return write_grasp_file(document, path)

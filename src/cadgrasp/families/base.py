@@ -36,6 +36,12 @@ class Family:
         """Candidate grasps, one GraspSet per tool (before thinning)."""
         return importlib.import_module(self.planner).plan(ctx, tools)
 
+    def prepare(self) -> None:
+        """Import what ``plan`` will need, ahead of the first part (a family without a planner
+        module has nothing to import)."""
+        if self.planner:
+            importlib.import_module(self.planner)
+
     def verify(self, ctx, grasps) -> np.ndarray:
         """(n,) bool: which grasps pass the exact re-test (only called when ``verifies``)."""
         return importlib.import_module(self.planner).verify(ctx, grasps)
