@@ -46,15 +46,15 @@ def _cpu(summary: list[dict]) -> tuple[int, float]:
 
 def _profile(part, document) -> None:
     from cadgrasp.families.gripper import simulation as gripper
-    from cadgrasp.sim import report
+    from cadgrasp.sim import part_trials
     from cadgrasp.sim.world import CONTACT_BREAKING_THRESHOLD_M, PartWorld, SimOptions, lift_profile
 
-    sets = [s for s in report.tool_sets(document, part.path) if s[1] is not None and s[1].family == "gripper" and s[2]]
+    sets = [s for s in part_trials.tool_sets(document, part.path)
+            if s[1] is not None and s[1].family == "gripper" and s[2]]
     if not sets:
         return
     _, tool, points, _ = sets[0]
-    pos = np.array([report._xyz(p["position"]) for p in points[:1]])
-    rot = report._rotations(points[:1])
+    pos, rot = part_trials.grasp_poses(points[:1])
     with PartWorld(part, SimOptions()) as world:
         p, original = world.p, world.p.stepSimulation
         count = {"steps": 0, "seconds": 0.0, "contacts": []}
@@ -96,7 +96,7 @@ def main() -> int:
     sys.path.insert(0, str(ROOT / "src"))
     from cadgrasp.grasp_file import read_grasp_file
     from cadgrasp.part import load_part
-    from cadgrasp.sim import report, runner
+    from cadgrasp.sim import part_trials, runner
 
     parts = args.parts or [str(ROOT / "examples" / "mounting_plate.step")] + \
         [str(SHARED_CAD / name) for name in DEFAULT_SHARED if (SHARED_CAD / name).exists()]
@@ -110,7 +110,7 @@ def main() -> int:
             planned.append((part, document))
         if not args.no_profile:
             _profile(*planned[0])
-        options = report.RunOptions(n_random=args.random, max_grasps=args.max_grasps)
+        options = part_trials.RunOptions(n_random=args.random, max_grasps=args.max_grasps)
         for part, document in planned:  # decompose once, outside the timing (hulls are cached on disk)
             from cadgrasp.sim.world import part_hulls
 
@@ -121,13 +121,13 @@ def main() -> int:
             with runner.Runner(jobs) as trial_runner:
                 for part, document in planned:
                     for family in ("gripper", "vacuum"):
-                        names = [t.name for _, t, _, _ in report.tool_sets(document, "") if t is not None and
+                        names = [t.name for _, t, _, _ in part_trials.tool_sets(document, "") if t is not None and
                                  (t.family == "gripper") == (family == "gripper")]
                         if not names:
                             continue
                         t0 = time.perf_counter()
-                        _, summary, _, _ = report.simulate_document(part, document, options, source=part.path,
-                                                                       trial_runner=trial_runner, tools=names)
+                        _, summary, _, _ = part_trials.simulate_document(part, document, options, source=part.path,
+                                                                            trial_runner=trial_runner, tools=names)
                         wall = time.perf_counter() - t0
                         n, worker_s = _cpu(summary)
                         totals[family][0] += n

@@ -19,7 +19,7 @@ from cadgrasp.frames import quaternions_from_matrices
 from cadgrasp.part import load_part
 from cadgrasp.families.gripper import simulation as sim_gripper
 from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM
-from cadgrasp.sim.report import _rotations, _xyz
+from cadgrasp.sim.part_trials import grasp_poses
 from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 from cadgrasp.tools import load_tools
 
@@ -42,7 +42,7 @@ def main() -> int:
         sets = json.load(handle)["point_sets"].values()
     points = list(next(s for s in sets if s["tool_name"] == args.tool)["points"].values())[:args.max_grasps]
     tool = sim_gripper.GripperTool.of(next(t for t in load_tools(None) if t.name == args.tool))
-    rotations = _rotations(points)
+    positions, rotations = grasp_poses(points)
     with PartWorld(part) as world:
         p = world.p
         obj = os.path.join(world._folder.name, "exact.obj")
@@ -52,9 +52,9 @@ def main() -> int:
         urdf = os.path.join(world._folder.name, "gripper.urdf")
         with open(urdf, "w", encoding="utf-8") as handle:
             handle.write(sim_gripper.gripper_urdf(tool, 0.1))
-        for i, (point, rotation) in enumerate(zip(points, rotations)):
+        for i, (point, position, rotation) in enumerate(zip(points, positions, rotations)):
             z, x = rotation[:, 2], rotation[:, 0]
-            world.place(np.array(_xyz(point["position"])), np.column_stack([x, np.cross(z, x), z]))
+            world.place(position, np.column_stack([x, np.cross(z, x), z]))
             q = quaternions_from_matrices(world.r_world_part[None])[0]
             p.resetBasePositionAndOrientation(exact, world.t_world_part.tolist(), q.tolist())
             body = p.loadURDF(urdf, [0, 0, ANCHOR_HEIGHT_M], [0, 0, 0, 1], useFixedBase=True)

@@ -188,12 +188,12 @@ def test_the_page_script_places_shapes_as_the_png_does():
 
 def _simulate(path, magnet, **options):
     from cadgrasp.part import load_part
-    from cadgrasp.sim import report
+    from cadgrasp.sim import part_trials
 
     result = plan(path, magnet, spacing=4.0, density=1.0)
     document = json.loads(json.dumps(to_document(result)))
     part = load_part(path, density=1.0)
-    return report.simulate_document(part, document, report.RunOptions(**options))
+    return part_trials.simulate_document(part, document, part_trials.RunOptions(**options))
 
 
 def test_a_registered_family_simulates_through_its_own_adapter(magnet, write_part):

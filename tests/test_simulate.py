@@ -42,17 +42,17 @@ def planned(tmp_path_factory):
 def test_pool_gives_the_trials_of_one_process(planned):
     from cadgrasp.grasp_file import read_grasp_file
     from cadgrasp.part import load_part
-    from cadgrasp.sim import report, runner
+    from cadgrasp.sim import part_trials, runner
 
     part_path, grasps, _ = planned
     document = read_grasp_file(os.fspath(grasps), need_tools=True)
     part = load_part(part_path, density=1.0)
-    options = report.RunOptions(n_random=4, max_grasps=3)
+    options = part_trials.RunOptions(n_random=4, max_grasps=3)
     results = []
     for jobs in (1, 2):
         with runner.Runner(jobs) as trial_runner:
-            rows, summary, _, complete = report.simulate_document(part, document, options, trial_runner=trial_runner,
-                                                                  tools=["cup 30"])
+            rows, summary, _, complete = part_trials.simulate_document(part, document, options,
+                                                                       trial_runner=trial_runner, tools=["cup 30"])
         assert complete
         results.append([(r["kind"], r["index"], r["code"], r.get("peel_nm")) for r in rows])
     n_ours = sum(kind == "ours" for kind, *_ in results[0])

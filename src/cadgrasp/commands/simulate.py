@@ -198,7 +198,7 @@ def simulate_part(args, part_path: str, grasp_path: str):
     from ..errors import InputError
     from ..grasp_file import read_grasp_file
     from ..part import load_part
-    from ..sim import report, runner
+    from ..sim import part_trials, runner
     from ..sim.world import SimOptions
 
     # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
@@ -226,15 +226,15 @@ def simulate_part(args, part_path: str, grasp_path: str):
     sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
                      lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
                      decomposition=args.decomposition, up=up, **vhacd).validate()
-    options = report.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
-                                noise_deg=args.noise_deg,
-                                noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
-                                sim=sim)
+    options = part_trials.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
+                                     noise_deg=args.noise_deg,
+                                     noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
+                                     sim=sim)
     with _Display(args.quiet) as show, runner.Runner(args.jobs or runner.default_jobs()) as trial_runner:
         show.say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
-        return report.simulate_document(part, document, options, source=part_path, trial_runner=trial_runner,
-                                        progress=show.progress(os.path.basename(part_path)), tools=args.tool,
-                                        log=show.tool_line)
+        return part_trials.simulate_document(part, document, options, source=part_path, trial_runner=trial_runner,
+                                             progress=show.progress(os.path.basename(part_path)),
+                                             tools=args.tool, log=show.tool_line)
 
 
 def _check_tool_names(names: list[str], document: dict, path: str) -> None:
@@ -304,15 +304,15 @@ class _Display:
     def tool_line(self, row: dict) -> None:
         if self.quiet or self.bars is not None:
             return
-        from ..sim.report import _cell
+        from ..sim.report import cell
 
         if row.get("no_grasps"):
             print(f"  {row['tool']}: no grasps ({row['no_grasps']}), random {row['n_random']} "
-                  f"lift {_cell(row['random_lift_pct'])}%", flush=True)
+                  f"lift {cell(row['random_lift_pct'])}%", flush=True)
             return
-        print(f"  {row['tool']}: ours {row['n_ours']} lift {_cell(row['ours_lift_pct'])}% "
-              f"+perturb {_cell(row['ours_perturb_pct'])}%, random {row['n_random']} "
-              f"lift {_cell(row['random_lift_pct'])}% ({row['trials_per_s']} trials/s)", flush=True)
+        print(f"  {row['tool']}: ours {row['n_ours']} lift {cell(row['ours_lift_pct'])}% "
+              f"+perturb {cell(row['ours_perturb_pct'])}%, random {row['n_random']} "
+              f"lift {cell(row['random_lift_pct'])}% ({row['trials_per_s']} trials/s)", flush=True)
 
 
 def _planned_unit(meta: dict) -> str | None:

@@ -1,7 +1,7 @@
 """What one simulated trial gives, and what a family's simulation adapter provides.
 
-A family that can be simulated returns a ``Simulation`` from ``Family.simulation(tool)``; the trial
-report (``report.py``) and the runner (``runner.py``) ask only that. Every kind of trial (``ours``,
+A family that can be simulated returns a ``Simulation`` from ``Family.simulation(tool)``; a part's
+trials (``part_trials.py``) and the runner (``runner.py``) ask only that. Every kind of trial (``ours``,
 ``random``, ``noisy``) is a tuple of per-trial arrays that starts with positions (n, 3) mm, approach
 axes (n, 3) and tool x axes (n, 3), part frame; a family may append arrays of its own (a gripper's
 jaw widths).
@@ -14,6 +14,9 @@ from typing import ClassVar
 import numpy as np
 
 from . import baseline
+
+#: The kinds of trial, in the order rows and tables list them.
+KINDS = ("ours", "random", "noisy")
 
 
 @dataclass
