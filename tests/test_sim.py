@@ -213,3 +213,31 @@ def test_picked_as_it_lies_gravity_turns_with_the_pose(write_part):
     strong = _cup(diameter_mm=16.0, rated_force_n=60.0, rated_torque_nm=5.0)  # 30 N of lip friction
     trial, _ = _side_trial(path, strong, (0.0, 0.0, 1.0))
     assert trial.lift_code == "success", trial.detail
+
+
+def test_a_finger_that_misses_its_contact_points_for_a_step_still_holds_but_one_that_lets_go_does_not():
+    """Bullet may drop a pressed pad's contact points for one step (thin walls, 0.5 mm breaking
+    threshold): the grasp is lost only after a finger has touched nothing for _CONTACT_GAP_S."""
+    class Contacts:
+        def __init__(self, script):
+            self.script, self.step = script, 0
+
+        def getContactPoints(self, gripper, body, link, _):
+            return [("point",)] if self.script[self.step][link] else []
+
+    trial = object.__new__(gripper._GripperTrial)
+    options = SimOptions()
+    gap = options.steps(gripper._CONTACT_GAP_S)
+    assert 1 <= gap <= 10  # a few steps at the simulation's rate, far below a falling part's time to leave
+    flicker = [(True, True)] * 5 + [(True, False)] + [(True, True)] * 5 + [(False, True)] * gap + [(True, True)]
+    let_go = [(True, True)] * 5 + [(True, False)] * (gap + 1)
+    for script, expected in ((flicker, True), (let_go, False)):
+        trial.p, trial.options, trial.gripper, trial.world = Contacts(script), options, 0, type("W", (), {"body": 1})
+        trial.untouched_steps = [0, 0]
+        held = []
+        for step in range(len(script)):
+            trial.p.step = step
+            trial._count_touching()
+            held.append(trial._both_touch())
+        assert all(held) is expected, held
+        assert held[-1] is expected

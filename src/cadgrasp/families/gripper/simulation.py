@@ -17,8 +17,9 @@ force rises to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision 
 are as heavy as the part (1 g to 1 kg), so that Bullet spreads the grip over the pad and converges on
 light parts.
 
-The part is lost when it no longer touches both fingers or the grasp point has slid more than
-``slip_mm`` relative to the palm; turning about the closing axis through the contacts is allowed.
+The part is lost when a finger has not touched it for ``_CONTACT_GAP_S`` or the grasp point has
+slid more than ``slip_mm`` relative to the palm; turning about the closing axis through the contacts
+is allowed.
 """
 from __future__ import annotations
 
@@ -47,6 +48,12 @@ _SQUEEZE_SPEED_M_S = 0.01
 _TOUCH_SHARE = 0.1       # share of the grip force the fingers close with (see _GripperTrial._close_on_table)
 _RAMP_S = 0.1            # time over which the squeeze rises from the touch force to the grip force
 _BIG_FORCE_N = 1e7
+#: A finger has let go of the part when it has touched it at no point for this long (s). Bullet
+#: rebuilds its contact points every step, and with the 0.5 mm breaking threshold a pad on a thin
+#: wall loses its points for a single step while the surfaces stay pressed together (a 4 mm plate
+#: held within 0.4 mm of slip for a whole trial, bar five single steps without a point). A part that
+#: has really left a finger stays apart: it falls, or slides out past ``slip_mm``.
+_CONTACT_GAP_S = 0.02
 #: Finger mass (kg) = the part's, within these bounds. Bullet's contact solver needs the bodies it
 #: squeezes together to have similar masses: 50 g fingers closed straight through the 2.5 mm wall of a
 #: 9 g key (the contact held 53 N each side but not the fingers' speed), 5 g fingers held it. The
@@ -158,6 +165,7 @@ class _GripperTrial:
         self.gripper = self.cid = None
         self.reference = None                # the grasp point in the palm frame once the part is held, m
         self.peak_slip_mm = 0.0
+        self.untouched_steps = [0, 0]        # per finger: steps since it last touched the part
 
     def run(self) -> Trial:
         if not self._jaw_in_stroke():
@@ -298,10 +306,10 @@ class _GripperTrial:
             self._drive(_SQUEEZE_SPEED_M_S, self.touch_n + (tool.grip_force_n - self.touch_n) * k / ramp, joints=(0,))
             self._rest_on_table()
             p.stepSimulation()
-        touching = [bool(p.getContactPoints(gripper, self.world.body, j, -1)) for j in (0, 1)]
+            self._count_touching()
         closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
         travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
-        if not all(touching) or max(closed) >= travel - 1e-5:
+        if not self._both_touch() or max(closed) >= travel - 1e-5:
             self.detail["reason"] = "fingers closed without holding the part"
             return False
         return True
@@ -318,8 +326,18 @@ class _GripperTrial:
         drift = self._grasp_point_in_palm() - self.reference
         slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
         self.peak_slip_mm = max(self.peak_slip_mm, slip)
-        held = all(self.p.getContactPoints(self.gripper, self.world.body, j, -1) for j in (0, 1))
-        return slip > self.slip_mm or not held
+        self._count_touching()
+        return slip > self.slip_mm or not self._both_touch()
+
+    def _count_touching(self) -> None:
+        """After a step: each finger's count of steps since it last touched the part."""
+        for j in (0, 1):
+            touches = bool(self.p.getContactPoints(self.gripper, self.world.body, j, -1))
+            self.untouched_steps[j] = 0 if touches else self.untouched_steps[j] + 1
+
+    def _both_touch(self) -> bool:
+        """Both fingers on the part: neither has gone ``_CONTACT_GAP_S`` without touching it."""
+        return max(self.untouched_steps) <= self.options.steps(_CONTACT_GAP_S)
 
     def _survives(self, n_steps: int, before_step=None) -> bool:
         """Step n times (calling ``before_step(k)`` first each time); False once the part is lost."""
