@@ -274,3 +274,15 @@ def test_pads_must_touch_their_minimum_share(write_part):
     across_width = np.abs(loose.extras["jaw_width"] - 40) < 0.05
     assert across_width.any()
     assert np.all(loose.extras["pad_overlap"][across_width] <= 5 / 27 + 0.07)  # 15 x 15 probes
+
+
+def test_a_part_where_every_pose_fails_the_torque_limit_gets_none_without_a_crash(write_part):
+    """A steel ring 120 mm across (10 mm wall, 10 mm tall) and a gripper rated for 1 N*mm: the centre of
+    mass lies in the bore, so every pose holds the weight at a lever and fails the rating. The tool gets
+    no grasp, each paired sample counted as a torque rejection (the planner once indexed an empty pose
+    list here and crashed)."""
+    tool = gripper(name="rated", rated_torque_nm=1e-3)
+    part, grasps, result = plan(write_part, shapes.tube(60, 50, 10), tool, density=7.85)
+    assert len(grasps) == 0
+    assert grasps.rejected["torque"] > 0
+    assert grasps.rejected["torque"] + grasps.rejected["no_pair"] == len(result.samples)

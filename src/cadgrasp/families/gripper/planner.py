@@ -308,6 +308,8 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
     torque_ok = checks_all["torque_ok"]
     rejected["torque"] = int(len(paired_samples) - len(np.unique(sample[pair_of[torque_ok]])))
     live = np.flatnonzero(torque_ok)
+    if len(live) == 0:
+        return GraspSet.empty(tool, {**rejected, "pad_overlap": 0}, n)
     radius = max(opts.position_eps_mm or 1.5 * samples.spacing, tool.footprint_radius_mm())
     group, try_rank = _try_ranks(mid[pair_of[live]], z_all[live], checks_all["torque_nm"][live], radius / 2.0)
     free, evaluated, clearance = _sweep_tries(ctx, tool, live, group, try_rank, pair_of, mid, axis, z_all, width)

@@ -61,10 +61,10 @@ _CONTACT_GAP_S = 0.02
 _FINGER_KG_RANGE = (0.001, 1.0)
 _PALM_KG = 0.5
 #: Solver iterations during a gripper trial. Bullet's sequential-impulse solver converges slowly on
-#: friction grasps: with 50 g fingers on a kg part, 100 iterations let a box held at half the friction
-#: capacity creep 1-2 mm under the lateral push, where 500 held it with < 0.05 mm slip
-#: (tests/test_sim.py; docs/history.md says when this was measured).
-_SOLVER_ITERATIONS = 500
+#: friction grasps: too few let a box held at half the friction capacity creep under the lateral
+#: push (tests/test_sim.py asks for under 0.05 mm); 400 hold it, and the solve is most of a trial's
+#: cost (docs/history.md has the measurements).
+_SOLVER_ITERATIONS = 400
 
 
 @dataclass
