@@ -139,3 +139,37 @@ def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path):
     assert row["incomplete"] is True
     trials = (tmp_path / "sim_trials.csv").read_text().splitlines()
     assert len(trials) - 1 == row["n_ours"] + row["n_random"] + row["n_noisy"] < 5000 + 2 * row["n_ours"]
+
+
+def test_ctrl_c_on_a_pool_of_workers_leaves_no_process_behind(planned, tmp_path):
+    """With --jobs 2 the trials run on worker processes: after Ctrl-C none of them (nor anything else
+    the command started) is left running."""
+    import signal
+    import time
+    import uuid
+
+    part, grasps, _ = planned
+    tag = uuid.uuid4().hex
+    process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "simulate", part, grasps, "-o", tmp_path / "sim",
+                                "--jobs", "2", "--random", "400"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True, env={**os.environ, "CADGRASP_TEST_TAG": tag})
+    assert process.stdout.readline()  # the part's line: its trials are starting
+    time.sleep(6.0)
+    os.killpg(process.pid, signal.SIGINT)
+    process.communicate(timeout=300)
+    assert process.returncode == 130
+
+    def tagged() -> list[str]:
+        found = []
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                if f"CADGRASP_TEST_TAG={tag}".encode() in open(f"/proc/{pid}/environ", "rb").read():
+                    found.append(pid)
+            except OSError:
+                continue
+        return found
+
+    deadline = time.monotonic() + 20.0
+    while tagged() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert tagged() == []

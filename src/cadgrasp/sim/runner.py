@@ -132,8 +132,17 @@ class Runner:
         self.close()
 
     def close(self, cancel: bool = False) -> None:
+        """End the pool; ``cancel``: at once, its workers stopped mid-chunk (Ctrl-C)."""
         if self._pool is not None:
+            # A worker that is not waited for stays blocked on handing back its last result, and
+            # lives on after us: on cancel the workers are terminated.
+            workers = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=not cancel, cancel_futures=True)
+            if cancel:
+                for worker in workers:
+                    worker.terminate()
+                for worker in workers:
+                    worker.join(5.0)
             self._pool = None
         for world, _ in _WORLDS.values():
             world.close()
