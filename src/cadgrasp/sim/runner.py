@@ -162,8 +162,8 @@ class Runner:
             me = multiprocessing.current_process()
             if me.daemon:
                 # A part's isolated child (isolate.run_isolated) is daemonic, which multiprocessing takes
-                # to mean "no children"; its pool is its own, and ends with it: the workers exit when
-                # their queue's pipe closes.
+                # to mean "no children"; its pool is its own and ends with it (``close``; on Ctrl-C
+                # the workers are terminated).
                 me._config["daemon"] = False
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=context, initializer=_ignore_sigint)
         return self._pool
