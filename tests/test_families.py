@@ -128,7 +128,7 @@ def test_an_unregistered_family_is_an_unknown_tool_type(tmp_path):
 
 
 def test_the_viewers_draw_the_family_from_its_shape_data(magnet, write_part, tmp_path):
-    from cadgrasp.export import write_json
+    from cadgrasp.grasp_file import write_grasp_file
     from cadgrasp.part import load_part
     from cadgrasp.viewer.data import tool_grasps
     from cadgrasp.viewer.html import page_data
@@ -136,7 +136,7 @@ def test_the_viewers_draw_the_family_from_its_shape_data(magnet, write_part, tmp
 
     path = write_part(shapes.centred_box(80, 60, 40))
     result = plan(path, magnet, spacing=4.0, density=1.0)
-    grasp_file = write_json(to_document(result), str(tmp_path / "grasps.json"))
+    grasp_file = write_grasp_file(to_document(result), str(tmp_path / "grasps.json"))
     document = json.loads(open(grasp_file).read())
     (tool,) = tool_grasps(document)
     assert tool.caption == "magnet" and tool.shape["pieces"][0]["plane"] == ["x", "y"]

@@ -121,8 +121,8 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
     When ``read_ahead.start`` began reading this file with these arguments, its result is used."""
     from . import read_ahead
 
-    arguments = dict(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
-                     linear_deflection=linear_deflection, angular_deflection=angular_deflection)
+    arguments = load_arguments(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
+                               linear_deflection=linear_deflection, angular_deflection=angular_deflection)
     ahead = read_ahead.claim(os.fspath(path), arguments)
     if ahead is not None:
         reading, samples = ahead
@@ -130,6 +130,14 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
         part.samples_ahead = samples
         return part
     return assemble(read_part(path, **arguments))
+
+
+def load_arguments(density: float | None = None, material: str | None = None, unit: str | None = None,
+                   allow_assembly: bool = False, linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
+                   angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> dict:
+    """``load_part``'s keyword arguments with its defaults filled in."""
+    return dict(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
+                linear_deflection=linear_deflection, angular_deflection=angular_deflection)
 
 
 def read_part(path: str | os.PathLike, density: float | None = None, material: str | None = None,

@@ -29,16 +29,6 @@ _PR_SET_PDEATHSIG = 1
 _pending: tuple | None = None
 
 
-def _load_arguments(density=None, material=None, unit=None, allow_assembly=False, linear_deflection=None,
-                    angular_deflection=None) -> dict:
-    """``load_part``'s keyword arguments with its defaults filled in (what ``claim`` compares)."""
-    from .part import DEFAULT_ANGULAR_DEFLECTION, DEFAULT_LINEAR_DEFLECTION
-
-    return dict(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
-                linear_deflection=DEFAULT_LINEAR_DEFLECTION if linear_deflection is None else linear_deflection,
-                angular_deflection=DEFAULT_ANGULAR_DEFLECTION if angular_deflection is None else angular_deflection)
-
-
 def pays() -> bool:
     """True when reading ahead would start here (see the module docstring)."""
     return (sys.platform.startswith("linux") and hasattr(os, "fork") and len(os.sched_getaffinity(0)) >= 2
@@ -51,7 +41,9 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
     global _pending
     if _pending is not None or not pays():
         return False
-    arguments = (os.fspath(path), _load_arguments(**load_arguments))
+    from .part import load_arguments as with_defaults
+
+    arguments = (os.fspath(path), with_defaults(**load_arguments))
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:  # the reader
@@ -102,14 +94,15 @@ def reading(path) -> bool:
 
 
 def claim(path: str, arguments: dict):
-    """The reader's (PartReading, samples by spacing) for ``load_part(path, **arguments)``, or None
+    """The reader's (PartReading, samples by spacing) for ``load_part(path, **arguments)``
+    (``arguments`` as ``part.load_arguments`` fills them), or None
     when no reader reads that; re-raises what the reader raised. A reader of anything else is stopped."""
     global _pending
     if _pending is None:
         return None
     (read_path, read_arguments), pid, read_end = _pending
     _pending = None
-    if (read_path, read_arguments) != (path, _load_arguments(**arguments)):
+    if (read_path, read_arguments) != (path, arguments):
         os.close(read_end)
         _stop(pid)
         return None

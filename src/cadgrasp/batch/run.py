@@ -133,10 +133,10 @@ class _Rows:
                      if self.written.get(path_key(path), part) != part), None)
 
     def _write(self, part: str, solid: str | None, path: str, document: dict, seconds) -> PartRow:
-        from ..export import write_json
+        from ..grasp_file import write_grasp_file
 
         os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-        write_json(document, path)
+        write_grasp_file(document, path)
         self.written[path_key(path)] = part
         return row_from_document(PartRow(path=part, output=path, solid=solid, seconds=seconds), document)
 

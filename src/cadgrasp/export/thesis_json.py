@@ -157,9 +157,3 @@ def to_document(result, selection: dict | None = None, pose_selections: list | N
 def load_schema() -> dict:
     return json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(encoding="utf-8"))
 
-
-def write_json(document: dict, path: str) -> str:
-    """Write the document atomically (``grasp_file.write_grasp_file``)."""
-    from ..grasp_file import write_grasp_file
-
-    return write_grasp_file(document, path)
