@@ -5,8 +5,13 @@ import argparse
 import os
 import sys
 
-from . import __version__
-from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, CadGraspError
+# The command's arrays are small (points by 3 x 3 frames): a BLAS thread pool gains nothing on
+# them, and its idle threads spin for a while after each call, taking a core from the part's reader.
+# Set before anything imports NumPy; a caller's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from . import __version__  # noqa: E402
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, CadGraspError  # noqa: E402
 
 SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export"]
 
