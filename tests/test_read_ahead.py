@@ -126,3 +126,96 @@ def test_it_does_not_start_in_a_warm_process():
         print(json.dumps(dict(pays=read_ahead.pays(), started=read_ahead.start("x.step", None))))
     """)
     assert verdict == {"pays": False, "started": False}
+
+
+def test_plan_of_one_part_starts_the_reader_before_parsing_and_nothing_else_does():
+    from cadgrasp.cli import plans_one_part
+
+    assert plans_one_part(["plan", "part.step"]) and plans_one_part(["--debug", "plan", "part.step", "-o", "g.json"])
+    for argv in (["plan", "part.step", "--per-solid"], ["plan", "-h"], ["plan", "--help"], ["tools"],
+                 ["simulate", "part.step"], ["batch", "plan"], []):
+        assert not plans_one_part(argv), argv
+
+
+def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent():
+    """``start_early`` in one process, ``start`` + ``load_part`` in a child forked from it (as the
+    CLI's plan child is): the same part and samples as reading in-process; ``stop_early`` then
+    leaves no reader, and an early reader nobody asks is ended the same way."""
+    verdict = fresh(f"""
+        import json, os, pickle
+        from cadgrasp import read_ahead
+        assert read_ahead.start_early()
+        early_pid = read_ahead._early[0]
+        read_end, write_end = os.pipe()
+        child = os.fork()
+        if child == 0:
+            os.close(read_end)
+            started = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
+            from cadgrasp.part import load_part
+            from cadgrasp.sampling import sample_surface
+            ahead = load_part({str(EXAMPLE)!r}, density=2.7)
+            had = bool(ahead.samples_ahead)
+            samples = sample_surface(ahead)
+            os.write(write_end, pickle.dumps((started, had, ahead.mesh.vertices, samples.points)))
+            os._exit(0)
+        os.close(write_end)
+        data = b""
+        while chunk := os.read(read_end, 1 << 20):
+            data += chunk
+        os.waitpid(child, 0)
+        started, had, vertices, points = pickle.loads(data)
+        read_ahead.stop_early()
+        gone = not os.path.exists(f"/proc/{{early_pid}}")
+        import numpy as np
+        from cadgrasp.part import load_part
+        from cadgrasp.sampling import sample_surface
+        here = load_part({str(EXAMPLE)!r}, density=2.7)
+        same = np.array_equal(vertices, here.mesh.vertices) and np.array_equal(points, sample_surface(here).points)
+        print(json.dumps(dict(started=started, had=had, same=bool(same), gone=gone)))
+    """)
+    assert verdict == {"started": True, "had": True, "same": True, "gone": True}
+
+
+def test_an_early_reader_nobody_asks_is_ended_by_stop_early():
+    verdict = fresh("""
+        import json, os, time
+        from cadgrasp import read_ahead
+        started = read_ahead.start_early()
+        pid = read_ahead._early[0]
+        time.sleep(0.2)
+        alive = os.path.exists(f"/proc/{pid}")
+        read_ahead.stop_early()
+        print(json.dumps(dict(started=started, alive=alive, gone=not os.path.exists(f"/proc/{pid}"),
+                              again=read_ahead._early is None)))
+    """)
+    assert verdict == {"started": True, "alive": True, "gone": True, "again": True}
+
+
+def test_a_reader_the_early_one_cannot_read_crashes_into_the_same_one_line_error():
+    """The plan child is the early reader's sibling and cannot see its exit status: a reader that
+    ends without a word is still the file's crash."""
+    verdict = fresh(f"""
+        import json, os
+        from cadgrasp import read_ahead
+        from cadgrasp.errors import InputError
+        read_ahead.start_early()
+        read_end, write_end = os.pipe()
+        child = os.fork()
+        if child == 0:
+            os.close(read_end)
+            read_ahead.start({str(CRASHES)!r}, None)
+            from cadgrasp.part import load_part
+            try:
+                load_part({str(CRASHES)!r})
+                message = "loaded"
+            except InputError as error:
+                message = str(error)
+            os.write(write_end, message.encode())
+            os._exit(0)
+        os.close(write_end)
+        message = os.read(read_end, 4096).decode()
+        os.waitpid(child, 0)
+        read_ahead.stop_early()
+        print(json.dumps(dict(message=message)))
+    """)
+    assert verdict["message"] == f"{CRASHES}: is a corrupt STEP file (the reader crashed on it)"

@@ -8,6 +8,9 @@ process goes on importing; ``part.load_part`` then ``claim``-s the reader's resu
 reading the file itself. The reader computes exactly what ``load_part`` and ``sample_surface``
 would here, so the grasps do not depend on whether it ran.
 
+The command can start the reader earlier still (``start_early``, before it parses its arguments):
+the reader then imports OpenCASCADE beside the parsing and waits for ``start`` to name the part.
+
 It starts only where it pays and is safe: on Linux (the reader asks the kernel to kill it when
 this process ends, so a killed or timed-out plan leaves no reader behind), with two usable cores,
 in a process that has imported neither OpenCASCADE nor the mesh library yet (a warm process, such as a
@@ -25,8 +28,14 @@ from . import isolate
 from .errors import InputError
 
 _PR_SET_PDEATHSIG = 1
-#: The reader that ``start`` forked: (the arguments it reads with, its pid, the pipe's read end).
+_LENGTH_BYTES = 8
+#: The reader that ``start`` forked or asked: (the arguments it reads with, its pid, the result
+#: pipe's read end, whether this process is its parent and can reap it).
 _pending: tuple | None = None
+#: The reader that ``start_early`` forked, not asked yet: (its pid, the request pipe's write end,
+#: the result pipe's read end, the pid of the process that forked it). A process forked after it
+#: (the plan's child) inherits it.
+_early: tuple | None = None
 
 
 def pays() -> bool:
@@ -36,30 +45,115 @@ def pays() -> bool:
 
 
 def start(path, spacing: float | None = None, **load_arguments) -> bool:
-    """Fork a reader of ``path`` (``load_part``'s arguments; ``spacing`` mm for the samples, None =
-    the default) when it pays; True when one started."""
-    global _pending
-    if _pending is not None or not pays():
+    """Have a reader read ``path`` (``load_part``'s arguments; ``spacing`` mm for the samples, None =
+    the default): the one ``start_early`` forked, else a new one when it pays; True when one reads."""
+    global _pending, _early
+    if _pending is not None:
         return False
     from .part import load_arguments as with_defaults
 
     arguments = (os.fspath(path), with_defaults(**load_arguments))
+    if _early is not None:
+        pid, request_end, read_end, forker = _early
+        _early = None
+        _write_all(request_end, _framed(pickle.dumps((arguments, spacing), protocol=pickle.HIGHEST_PROTOCOL)))
+        os.close(request_end)
+        _pending = (arguments, pid, read_end, forker == os.getpid())
+        return True
+    if not pays():
+        return False
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:  # the reader
         os.close(read_end)
-        _serve(write_end, arguments, spacing)
+        _serve(write_end, lambda: (arguments, spacing))
     os.close(write_end)
-    _pending = (arguments, pid, read_end)
+    _pending = (arguments, pid, read_end, True)
     return True
 
 
-def _serve(write_end: int, arguments: tuple, spacing: float | None) -> None:
-    """The reader's whole life: read, sample, send the pickled outcome, exit."""
+def start_early() -> bool:
+    """Fork a reader that imports OpenCASCADE now and reads the part a later ``start`` names (here or
+    in a process forked from here); True when one started. ``stop_early`` ends it."""
+    global _early
+    if _early is not None or _pending is not None or not pays():
+        return False
+    request_read, request_write = os.pipe()
+    result_read, result_write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the reader
+        os.close(request_write)
+        os.close(result_read)
+        _serve(result_write, lambda: _await_request(request_read))
+    os.close(request_read)
+    os.close(result_write)
+    _early = (pid, request_write, result_read, os.getpid())
+    return True
+
+
+def stop_early() -> None:
+    """End the reader ``start_early`` forked from this process, whether or not it was asked and has
+    answered (a reader a child asked has answered it or lost it)."""
+    global _early
+    if _early is None:
+        return
+    pid, request_end, read_end, forker = _early
+    _early = None
+    if forker != os.getpid():  # inherited: the process that forked it ends it
+        return
+    for end in (request_end, read_end):
+        try:
+            os.close(end)
+        except OSError:
+            pass
+    _stop(pid)
+
+
+def _framed(data: bytes) -> bytes:
+    return len(data).to_bytes(_LENGTH_BYTES, "little") + data
+
+
+def _read_exactly(fd: int, size: int) -> bytes:
+    chunks, left = [], size
+    while left:
+        chunk = os.read(fd, left)
+        if not chunk:
+            break
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _await_request(request_end: int) -> tuple:
+    """An early reader, with OpenCASCADE and the reading modules imported while the command parses
+    its arguments, waits here for (the arguments, spacing); it exits when none comes."""
+    from . import cad, part, sampling  # noqa: F401 - what reading needs, imported while nobody waits
+
+    size = int.from_bytes(_read_exactly(request_end, _LENGTH_BYTES) or b"\0", "little")
+    data = _read_exactly(request_end, size) if size else b""
+    if not size or len(data) < size:
+        os._exit(0)  # the command ended (or planned nothing) without asking
+    os.close(request_end)
+    return pickle.loads(data)
+
+
+def _serve(write_end: int, request) -> None:
+    """The reader's whole life: get (arguments, spacing) from ``request()``, read, sample, send the
+    pickled outcome, exit."""
     try:
+        parent = os.getppid()
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent:  # the parent went before the death signal was asked for
+            os._exit(0)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the planner takes Ctrl-C; we die with it
         isolate.detach()
+        arguments, spacing = request()
         outcome = ("ok", _read(*arguments, spacing))
     except BaseException as error:  # noqa: BLE001 - every outcome goes to the planner
         outcome = ("error", error)
@@ -67,9 +161,7 @@ def _serve(write_end: int, arguments: tuple, spacing: float | None) -> None:
         data = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as error:  # noqa: BLE001 - an unpicklable error
         data = pickle.dumps(("error", RuntimeError(f"{type(error).__name__}: {error}")))
-    view = memoryview(data)
-    while view:
-        view = view[os.write(write_end, view):]
+    _write_all(write_end, data)
     os._exit(0)
 
 
@@ -100,7 +192,7 @@ def claim(path: str, arguments: dict):
     global _pending
     if _pending is None:
         return None
-    (read_path, read_arguments), pid, read_end = _pending
+    (read_path, read_arguments), pid, read_end, ours = _pending
     _pending = None
     if (read_path, read_arguments) != (path, arguments):
         os.close(read_end)
@@ -108,14 +200,16 @@ def claim(path: str, arguments: dict):
         return None
     isolate.mark(isolate.READING, path)
     chunks = []
+    status = None
     try:
         while chunk := os.read(read_end, 1 << 20):
             chunks.append(chunk)
     finally:
         os.close(read_end)
-        _, status = os.waitpid(pid, 0)
+        if ours:
+            _, status = os.waitpid(pid, 0)
     if not chunks:  # the reader died without a word: OpenCASCADE crashed on the file
-        if os.WIFSIGNALED(status):
+        if status is None or os.WIFSIGNALED(status):
             raise InputError(isolate.CRASH_WHILE_READING, subject=path)
         raise InputError(f"the reader ended with exit status {os.waitstatus_to_exitcode(status)}", subject=path)
     kind, value = pickle.loads(b"".join(chunks))
@@ -125,6 +219,7 @@ def claim(path: str, arguments: dict):
 
 
 def _stop(pid: int) -> None:
+    """Kill a reader, and reap it when it is this process's child."""
     try:
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
