@@ -1,6 +1,6 @@
 """Whole-process latency of ``cadgrasp plan``: median seconds per part, this tree against a base revision.
 
-    python bench/bench_latency.py [--base REV] [--parts DIR] [--repeat N]
+    python bench/bench_latency.py [--base REV] [--parts DIR] [--repeat N] [--python PYTHON]
 
 Runs ``python -m cadgrasp plan PART -o TMP`` as a fresh process for every STEP file of the
 part folder (default ``../shared/cad``), once with the four catalogue suction cups
@@ -11,6 +11,9 @@ wall-clock seconds including interpreter start, imports, reading the STEP file, 
 and writing the JSON, and the CPU seconds (user + system) of the process, which other work on the
 machine disturbs less.
 Parts that ``plan`` refuses (assemblies, ...) are timed too: a catalogue run pays for them.
+Both sides are compiled to bytecode first, as an installed package is. ``--python`` names the
+interpreter (default: this one); an environment made with ``pip install .`` measures what a user
+gets, without the test extras (networkx, which trimesh imports when it finds it, is one of them).
 """
 from __future__ import annotations
 
@@ -31,12 +34,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CUPS = ROOT / "src" / "cadgrasp" / "tools" / "catalogue" / "suction_cups.json"
 
 
-def plan_seconds(src: Path, part: Path, tools: list[str], out: Path) -> tuple[float, float, int]:
+def plan_seconds(python: str, src: Path, part: Path, tools: list[str], out: Path) -> tuple[float, float, int]:
     """Wall-clock and CPU (user + system) seconds of one ``plan`` process, and its exit code."""
     env = {**os.environ, "PYTHONPATH": str(src)}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    run = subprocess.run([sys.executable, "-m", "cadgrasp", "plan", str(part), "-o", str(out), *tools],
+    run = subprocess.run([python, "-m", "cadgrasp", "plan", str(part), "-o", str(out), *tools],
                          env=env, capture_output=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -49,11 +52,13 @@ def main() -> None:
     parser.add_argument("--base", default="HEAD", help="git revision to compare with (default HEAD)")
     parser.add_argument("--parts", type=Path, default=ROOT.parent / "shared" / "cad")
     parser.add_argument("--repeat", type=int, default=1, help="runs per part and side (the median is over all)")
+    parser.add_argument("--python", default=sys.executable, help="interpreter that runs the plans (default: this one)")
     args = parser.parse_args()
 
     parts = find_parts([args.parts])
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    print(f"{len(parts)} parts in {args.parts}; {os.cpu_count()} CPUs, load average before the run {load}")
+    print(f"{len(parts)} parts in {args.parts}; {os.cpu_count()} CPUs, load average before the run {load}; "
+          f"plans run by {args.python}")
     tool_sets = {"4 catalogue cups": ["--tools", str(CUPS)], "whole catalogue": []}
     with tempfile.TemporaryDirectory(prefix="cadgrasp-latency-") as tmp:
         tmp = Path(tmp)
@@ -65,7 +70,7 @@ def main() -> None:
             for part in parts:
                 for _ in range(args.repeat):
                     for side, src in sides.items():
-                        elapsed, used, code = plan_seconds(src, part, tools, tmp / "out.json")
+                        elapsed, used, code = plan_seconds(args.python, src, part, tools, tmp / "out.json")
                         seconds[side, label].append(elapsed)
                         cpu[side, label].append(used)
                         refused[label] += code != 0 and side == "working tree"

@@ -40,7 +40,9 @@ print(json.dumps({"code": code, "stderr": err.getvalue().strip()}))
 
 
 def export_tree(revision: str | None, into: Path) -> Path:
-    """A copy of the repository's ``src/`` at ``revision`` (None: the working tree) under ``into``."""
+    """A copy of the repository's ``src/`` at ``revision`` (None: the working tree) under ``into``,
+    compiled to bytecode as ``pip install`` leaves a package (an uncompiled tree is compiled again
+    by every process that imports it, when bytecode writing is off)."""
     into.mkdir(parents=True)
     if revision is None:
         subprocess.run(["cp", "-r", str(ROOT / "src"), str(into)], check=True)
@@ -48,6 +50,8 @@ def export_tree(revision: str | None, into: Path) -> Path:
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "src"], check=True,
                                  capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(into / "src")], check=True,
+                   env={**os.environ, "PYTHONDONTWRITEBYTECODE": ""})
     return into / "src"
 
 

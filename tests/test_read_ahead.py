@@ -62,7 +62,7 @@ def test_a_reader_of_other_arguments_is_stopped_and_not_used():
         import json, os
         from cadgrasp import read_ahead
         read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
-        pid = read_ahead._pending[1]
+        pid = read_ahead._pending[1].pid
         from cadgrasp.part import load_part
         part = load_part({str(EXAMPLE)!r}, density=7.85)
         try:
@@ -145,7 +145,7 @@ def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent
         import json, os, pickle
         from cadgrasp import read_ahead
         assert read_ahead.start_early()
-        early_pid = read_ahead._early[0]
+        early_pid = read_ahead._early[0].pid
         read_end, write_end = os.pipe()
         child = os.fork()
         if child == 0:
@@ -181,7 +181,7 @@ def test_an_early_reader_nobody_asks_is_ended_by_stop_early():
         import json, os, time
         from cadgrasp import read_ahead
         started = read_ahead.start_early()
-        pid = read_ahead._early[0]
+        pid = read_ahead._early[0].pid
         time.sleep(0.2)
         alive = os.path.exists(f"/proc/{pid}")
         read_ahead.stop_early()

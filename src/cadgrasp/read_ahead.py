@@ -1,6 +1,6 @@
 """Read the part in a second process while this one imports the planners.
 
-Before a ``plan`` process does any work it imports OpenCASCADE (about 0.7 s of CPU) and then the
+Before a ``plan`` process does any work it imports OpenCASCADE (about 0.6 s of CPU) and then the
 mesh, ray-casting and planning libraries (about as much again), one after the other, and then reads,
 tessellates and samples the part on one core. ``start`` forks a reader that imports only
 OpenCASCADE and numpy, reads the file (``part.read_part``) and samples its surface, while this
@@ -11,30 +11,25 @@ would here, so the grasps do not depend on whether it ran.
 The command can start the reader earlier still (``start_early``, before it parses its arguments):
 the reader then imports OpenCASCADE beside the parsing and waits for ``start`` to name the part.
 
-It starts only where it pays and is safe: on Linux (the reader asks the kernel to kill it when
-this process ends, so a killed or timed-out plan leaves no reader behind), with two usable cores,
+It starts only where it pays and is safe: on Linux (the reader is ``forked``: it dies with this
+process, so a killed or timed-out plan leaves no reader behind), with two usable cores,
 in a process that has imported neither OpenCASCADE nor the mesh library yet (a warm process, such as a
 batch worker, reads faster itself) and has done no native work (``isolate``: a fork then is safe).
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import pickle
-import signal
 import sys
 
-from . import isolate
+from . import forked, isolate
 from .errors import InputError
 
-_PR_SET_PDEATHSIG = 1
 _LENGTH_BYTES = 8
-#: The reader that ``start`` forked or asked: (the arguments it reads with, its pid, the result
-#: pipe's read end, whether this process is its parent and can reap it).
+#: The reader that ``start`` forked or asked, with the arguments it reads with: (arguments, Forked).
 _pending: tuple | None = None
-#: The reader that ``start_early`` forked, not asked yet: (its pid, the request pipe's write end,
-#: the result pipe's read end, the pid of the process that forked it). A process forked after it
-#: (the plan's child) inherits it.
+#: The reader that ``start_early`` forked, not asked yet: (its Forked, the request pipe's write end,
+#: the pid of the process that forked it). A process forked after it (the plan's child) inherits it.
 _early: tuple | None = None
 
 
@@ -54,21 +49,16 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
 
     arguments = (os.fspath(path), with_defaults(**load_arguments))
     if _early is not None:
-        pid, request_end, read_end, forker = _early
+        reader, request_end, forker = _early
         _early = None
-        _write_all(request_end, _framed(pickle.dumps((arguments, spacing), protocol=pickle.HIGHEST_PROTOCOL)))
+        data = pickle.dumps((arguments, spacing), protocol=pickle.HIGHEST_PROTOCOL)
+        forked.write_all(request_end, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
         os.close(request_end)
-        _pending = (arguments, pid, read_end, forker == os.getpid())
+        _pending = (arguments, forked.Forked(reader.pid, reader.read_end, ours=forker == os.getpid()))
         return True
     if not pays():
         return False
-    read_end, write_end = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the reader
-        os.close(read_end)
-        _serve(write_end, lambda: (arguments, spacing))
-    os.close(write_end)
-    _pending = (arguments, pid, read_end, True)
+    _pending = (arguments, forked.fork(lambda: _read(arguments, spacing)))
     return True
 
 
@@ -84,10 +74,10 @@ def start_early() -> bool:
     if pid == 0:  # the reader
         os.close(request_write)
         os.close(result_read)
-        _serve(result_write, lambda: _await_request(request_read))
+        forked.serve(result_write, lambda: _read(*_await_request(request_read)))
     os.close(request_read)
     os.close(result_write)
-    _early = (pid, request_write, result_read, os.getpid())
+    _early = (forked.Forked(pid, result_read), request_write, os.getpid())
     return True
 
 
@@ -97,37 +87,12 @@ def stop_early() -> None:
     global _early
     if _early is None:
         return
-    pid, request_end, read_end, forker = _early
+    reader, request_end, forker = _early
     _early = None
     if forker != os.getpid():  # inherited: the process that forked it ends it
         return
-    for end in (request_end, read_end):
-        try:
-            os.close(end)
-        except OSError:
-            pass
-    _stop(pid)
-
-
-def _framed(data: bytes) -> bytes:
-    return len(data).to_bytes(_LENGTH_BYTES, "little") + data
-
-
-def _read_exactly(fd: int, size: int) -> bytes:
-    chunks, left = [], size
-    while left:
-        chunk = os.read(fd, left)
-        if not chunk:
-            break
-        chunks.append(chunk)
-        left -= len(chunk)
-    return b"".join(chunks)
-
-
-def _write_all(fd: int, data: bytes) -> None:
-    view = memoryview(data)
-    while view:
-        view = view[os.write(fd, view):]
+    os.close(request_end)
+    reader.stop()
 
 
 def _await_request(request_end: int) -> tuple:
@@ -135,41 +100,20 @@ def _await_request(request_end: int) -> tuple:
     its arguments, waits here for (the arguments, spacing); it exits when none comes."""
     from . import cad, part, sampling  # noqa: F401 - what reading needs, imported while nobody waits
 
-    size = int.from_bytes(_read_exactly(request_end, _LENGTH_BYTES) or b"\0", "little")
-    data = _read_exactly(request_end, size) if size else b""
+    size = int.from_bytes(forked.read_exactly(request_end, _LENGTH_BYTES) or b"\0", "little")
+    data = forked.read_exactly(request_end, size) if size else b""
     if not size or len(data) < size:
         os._exit(0)  # the command ended (or planned nothing) without asking
     os.close(request_end)
     return pickle.loads(data)
 
 
-def _serve(write_end: int, request) -> None:
-    """The reader's whole life: get (arguments, spacing) from ``request()``, read, sample, send the
-    pickled outcome, exit."""
-    try:
-        parent = os.getppid()
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-        if os.getppid() != parent:  # the parent went before the death signal was asked for
-            os._exit(0)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the planner takes Ctrl-C; we die with it
-        isolate.detach()
-        arguments, spacing = request()
-        outcome = ("ok", _read(*arguments, spacing))
-    except BaseException as error:  # noqa: BLE001 - every outcome goes to the planner
-        outcome = ("error", error)
-    try:
-        data = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
-    except Exception as error:  # noqa: BLE001 - an unpicklable error
-        data = pickle.dumps(("error", RuntimeError(f"{type(error).__name__}: {error}")))
-    _write_all(write_end, data)
-    os._exit(0)
-
-
-def _read(path: str, arguments: dict, spacing: float | None):
+def _read(arguments: tuple, spacing: float | None):
     from .part import read_part
     from .sampling import sample_surface
 
-    reading = read_part(path, **arguments)
+    path, load_arguments = arguments
+    reading = read_part(path, **load_arguments)
     samples = {}
     try:
         made = sample_surface(reading, spacing)
@@ -192,36 +136,16 @@ def claim(path: str, arguments: dict):
     global _pending
     if _pending is None:
         return None
-    (read_path, read_arguments), pid, read_end, ours = _pending
+    read_arguments, reader = _pending
     _pending = None
-    if (read_path, read_arguments) != (path, arguments):
-        os.close(read_end)
-        _stop(pid)
+    if read_arguments != (path, arguments):
+        reader.stop()
         return None
     isolate.mark(isolate.READING, path)
-    chunks = []
-    status = None
     try:
-        while chunk := os.read(read_end, 1 << 20):
-            chunks.append(chunk)
-    finally:
-        os.close(read_end)
-        if ours:
-            _, status = os.waitpid(pid, 0)
-    if not chunks:  # the reader died without a word: OpenCASCADE crashed on the file
-        if status is None or os.WIFSIGNALED(status):
-            raise InputError(isolate.CRASH_WHILE_READING, subject=path)
-        raise InputError(f"the reader ended with exit status {os.waitstatus_to_exitcode(status)}", subject=path)
-    kind, value = pickle.loads(b"".join(chunks))
-    if kind == "error":
-        raise value
-    return value
-
-
-def _stop(pid: int) -> None:
-    """Kill a reader, and reap it when it is this process's child."""
-    try:
-        os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
-    except (ProcessLookupError, ChildProcessError):
-        pass
+        return reader.outcome()
+    except forked.Crashed as crash:  # the reader died without a word: OpenCASCADE crashed on the file
+        if crash.by_signal:
+            raise InputError(isolate.CRASH_WHILE_READING, subject=path) from None
+        raise InputError(f"the reader ended with exit status {os.waitstatus_to_exitcode(crash.status)}",
+                         subject=path) from None
