@@ -6,12 +6,14 @@ one definition of what ``cadgrasp plan`` writes. Writing the file is left to the
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cluster, isolate, rank, reach, read_ahead
+from . import cluster, forked, isolate, rank, reach, raycast, read_ahead
 from .file_names import solid_file_names
 from .grasps import GraspSet
 from .families import FOOTPRINT, family
@@ -44,14 +46,7 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
 
     t0 = time.perf_counter()
     isolate.mark("planning grasps", part.path)
-    ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
-    by_family: dict[str, list[int]] = {}
-    for i, tool in enumerate(tools):
-        by_family.setdefault(tool.family, []).append(i)
-    candidates: list[GraspSet | None] = [None] * len(tools)
-    for name, members in by_family.items():
-        for i, grasp_set in zip(members, family(name).plan(ctx, [tools[i] for i in members])):
-            candidates[i] = grasp_set
+    ctx, candidates = _evaluate(part, samples, options, tools)
     timings["evaluate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -77,6 +72,70 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
         timings["poses"] = time.perf_counter() - t0
     return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings,
                       poses=poses)
+
+
+#: Set by ``share_cores``: plans in this process may put some tool families in a second process.
+_share_cores = False
+
+
+def share_cores() -> None:
+    """Let plans in this process hand some tool families to a second, forked process (the ``plan``
+    command's child calls this: the reader has read the part, and the machine's other core is free)."""
+    global _share_cores
+    _share_cores = True
+
+
+def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec]):
+    """Stage 3, evaluate per tool: the plan context and every tool's candidate grasps (in tool order).
+
+    Families are planned independently, so with ``share_cores`` and two usable cores the families
+    are split into two shares of about equal ``Family.planning_weight`` and the lighter share goes
+    to a forked process, which returns its GraspSets. The fork happens before this process starts
+    any native thread pool (OpenCASCADE, when the reader read the part; Embree): nothing is forked
+    mid-work. A second process that crashes leaves its families to this one, which meets the
+    same crash (and reports it) or plans them."""
+    by_family: dict[str, list[int]] = {}
+    for i, tool in enumerate(tools):
+        by_family.setdefault(tool.family, []).append(i)
+    names = list(by_family)
+    beside, second = [], None
+    if (_share_cores and len(names) >= 2 and sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
+            and "OCP" not in sys.modules and not raycast.embree_started):
+        here, beside = split_by_weight([family(n).planning_weight * len(by_family[n]) for n in names])
+        _ = part.mesh.bounding_sphere, part.mesh.triangles  # made once, before the fork: both use them
+        beside = [names[i] for i in beside]
+        names = [names[i] for i in here]
+        second = forked.fork(lambda: _plan_families(None, part, samples, options, tools, by_family, beside))
+    ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
+    candidates = _plan_families(ctx, part, samples, options, tools, by_family, names)
+    if second is not None:
+        try:
+            candidates.update(second.outcome())
+        except forked.Crashed:
+            candidates.update(_plan_families(ctx, part, samples, options, tools, by_family, beside))
+    return ctx, [candidates[i] for i in range(len(tools))]
+
+
+def _plan_families(ctx, part, samples, options, tools, by_family: dict, names: list) -> dict[int, GraspSet]:
+    """{tool index: candidate GraspSet} of the families ``names`` (a context is made when None)."""
+    if ctx is None and names:
+        ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
+    out = {}
+    for name in names:
+        members = by_family[name]
+        out.update(zip(members, family(name).plan(ctx, [tools[i] for i in members])))
+    return out
+
+
+def split_by_weight(weights: list[float]) -> tuple[list[int], list[int]]:
+    """Indices of ``weights`` in two shares of about equal sum (heaviest first, each to the lighter
+    share; ties keep the given order): (the share with the heaviest item, the other), each sorted."""
+    shares, sums = ([], []), [0.0, 0.0]
+    for i in sorted(range(len(weights)), key=lambda i: -weights[i]):
+        side = 0 if sums[0] <= sums[1] else 1
+        shares[side].append(i)
+        sums[side] += weights[i]
+    return sorted(shares[0]), sorted(shares[1])
 
 
 def _verified(ctx, grasps: GraspSet, verify, options: PlanOptions, eps: float) -> GraspSet:
@@ -112,8 +171,8 @@ def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | 
 
 def prepare(tools: list[ToolSpec]) -> None:
     """Import and warm up what the stages after loading need for ``tools``: the mesh library and
-    the parts of it that loading, ray casting and resting poses use (by running them on a
-    tetrahedron), the tools' planners, tool selection and the grasp document. A plan does this
+    the parts of it that loading and resting poses use (by running them on a tetrahedron), the
+    ray caster, the tools' planners, tool selection and the grasp document. A plan does this
     anyway; ``plan`` does it first while ``read_ahead`` reads the part on the other core."""
     import trimesh
 
@@ -122,8 +181,12 @@ def prepare(tools: list[ToolSpec]) -> None:
 
     tetrahedron = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
                                   [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], process=True, validate=False)
+    # No ray is cast here: Embree's threads would then keep ``_evaluate`` from forking.
     _ = tetrahedron.volume, tetrahedron.bounding_sphere, tetrahedron.convex_hull.volume
-    RayCaster(tetrahedron).first_hit(np.array([[0.2, 0.2, 5.0]]), np.array([0.0, 0.0, -1.0]))
+    try:
+        import embreex.rtcore_scene  # noqa: F401
+    except ImportError:  # pragma: no cover - the ray caster falls back to trimesh's own
+        pass
     for name in sorted({tool.family for tool in tools}):
         family(name).prepare()
 

@@ -65,7 +65,8 @@ def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: 
 
     # Before the planners' imports: the part is read on the other core meanwhile.
     read_ahead.start(part_path, spacing, **part_kwargs)
-    from ..pipeline import plan_document
+    from ..pipeline import plan_document, share_cores
+    share_cores()  # the reader will have read the part: the other core is free for planning
     if summarise:
         import rich.console  # noqa: F401 - the summary's, imported while the part is read
 

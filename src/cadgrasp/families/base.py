@@ -31,6 +31,9 @@ class Family:
     thinning: ClassVar[str] = DBSCAN
     #: True when ``verify`` re-tests cluster representatives exactly (the planner approximates).
     verifies: ClassVar[bool] = False
+    #: Planning CPU per tool relative to other families, for sharing a plan's families between two
+    #: processes (``pipeline``): it sets only who plans what, never the grasps.
+    planning_weight: ClassVar[float] = 1.0
 
     def plan(self, ctx, tools: list) -> list:
         """Candidate grasps, one GraspSet per tool (before thinning)."""

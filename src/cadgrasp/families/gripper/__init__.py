@@ -11,6 +11,7 @@ class GripperFamily(Family):
     planner = "cadgrasp.families.gripper.planner"
     spec = ParallelGripper
     thinning = FOOTPRINT
+    planning_weight = 4.0  # jaw poses per sample, each with its column and pad ray casts
 
     def caption(self, tool) -> str:
         return (f"gripper, stroke {mm_text(tool.min_opening_mm)}\u2013{mm_text(tool.max_opening_mm)} mm, "

@@ -12,6 +12,7 @@ class SpongeFamily(Family):
     spec = FoamPad
     thinning = DBSCAN
     verifies = True  # curved faces are planned on a coarser lattice; verify re-tests at full resolution
+    planning_weight = 8.0  # every pad rotation resamples the plane lattices
 
     def no_geometry_reason(self, tool, part) -> str:
         dims = sorted(part.extent)[-2:]
