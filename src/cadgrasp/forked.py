@@ -2,7 +2,7 @@
 
 The part's reader (``read_ahead``) and a plan's second planner (``pipeline``) run this way. The
 forked process asks the kernel to kill it when its parent ends (a killed or timed-out plan leaves
-nothing behind), leaves Ctrl-C to its parent, and sends its result, or the exception it raised,
+nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or the exception it raised,
 pickled through a pipe. A fork is only safe before the forking process has started native thread
 pools (OpenCASCADE's mesher, Embree): callers fork before those.
 """
@@ -12,6 +12,7 @@ import ctypes
 import os
 import pickle
 import signal
+import warnings
 from dataclasses import dataclass
 
 from . import isolate
@@ -90,6 +91,9 @@ def serve(write_end: int, work) -> None:
             os._exit(0)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent takes Ctrl-C; this one dies with it
         isolate.detach()
+        # Its streams are the command's: a warning printed here (NumPy's overflow on a file's absurd
+        # numbers) would land in the middle of the command's output. What it has to say is its outcome.
+        warnings.simplefilter("ignore")
         outcome = ("ok", work())
     except BaseException as error:  # noqa: BLE001 - every outcome goes to the parent
         outcome = ("error", error)

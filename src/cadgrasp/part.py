@@ -145,17 +145,24 @@ def read_part(path: str | os.PathLike, density: float | None = None, material: s
               linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
               angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> PartReading:
     """``load_part`` up to the mesh: the STEP file's solid set as a PartReading (OpenCASCADE only)."""
+    handle, rho = open_part(path, density, material, unit, allow_assembly)
+    return read_solid(os.fspath(path), handle, rho, linear_deflection, angular_deflection)
+
+
+def open_part(path: str | os.PathLike, density: float | None = None, material: str | None = None,
+              unit: str | None = None, allow_assembly: bool = False):
+    """``read_part`` up to the B-rep: the opened STEP file (a ``cad`` handle) and the density
+    (g/cm^3); raises what ``load_part`` raises for an unusable file."""
     from .cad.handle import open_step  # OCP is imported only when a part is loaded
 
     path = os.fspath(path)
     rho = resolve_density(density, material)
     _reading(path)
     try:
-        handle = open_step(path, unit_override=unit, allow_assembly=allow_assembly)
+        return open_step(path, unit_override=unit, allow_assembly=allow_assembly), rho
     except InputError as error:
         error.subject = error.subject or path
         raise
-    return read_solid(path, handle, rho, linear_deflection, angular_deflection)
 
 
 def load_solids(path: str | os.PathLike, density: float | None = None, material: str | None = None,

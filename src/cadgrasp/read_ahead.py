@@ -109,15 +109,30 @@ def _await_request(request_end: int) -> tuple:
 
 
 def _read(arguments: tuple, spacing: float | None):
-    from .part import read_part
-    from .sampling import sample_surface
+    """(PartReading, samples by spacing) of the part. A second process, forked before any
+    OpenCASCADE thread pool starts (the mesher's), surveys the faces for the samples
+    (``sampling.face_survey``) while this one weighs and tessellates the part."""
+    from .part import open_part, read_solid
+    from .sampling import face_survey, sample_surface
 
     path, load_arguments = arguments
-    reading = read_part(path, **load_arguments)
+    handle, rho = open_part(path, load_arguments["density"], load_arguments["material"], load_arguments["unit"],
+                            load_arguments["allow_assembly"])
+    survey = forked.fork(lambda: face_survey(handle)) if handle.n_faces else None
+    try:
+        reading = read_solid(path, handle, rho, load_arguments["linear_deflection"],
+                             load_arguments["angular_deflection"])
+    except BaseException:
+        if survey is not None:
+            survey.stop()
+        raise
     samples = {}
     try:
-        made = sample_surface(reading, spacing)
+        faces = survey.outcome() if survey is not None else []
+        made = sample_surface(reading, spacing, survey=faces)
         samples[made.spacing] = made
+    except forked.Crashed:
+        raise InputError(isolate.CRASH_WHILE_READING, subject=path) from None
     except Exception:  # noqa: BLE001 - the planner samples again and meets the same error there
         pass
     reading.brep = None  # OpenCASCADE objects do not travel; the samples hold all that needs them

@@ -98,9 +98,27 @@ def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
     return np.array([[pole.x, pole.y]])
 
 
-def sample_surface(part: "Part | PartReading", spacing: float | None = None) -> SurfaceSamples:
+def face_survey(brep) -> list[tuple]:
+    """Per face of a ``cad`` B-rep handle: (its FaceGeometry, its UV extents in mm (u, v)). It
+    depends on no spacing and no mesh: ``read_ahead`` makes it beside the tessellation."""
+    evaluator = brep.evaluator
+    survey = []
+    for index in range(brep.n_faces):
+        geometry = evaluator.geometry(index)
+        u0, u1, v0, v1 = geometry.uv_bounds
+        if geometry.is_plane:
+            lengths = (u1 - u0, v1 - v0)  # a plane's parameters are lengths in mm
+        else:
+            lengths = evaluator.iso_lengths(index)
+        survey.append((geometry, lengths))
+    return survey
+
+
+def sample_surface(part: "Part | PartReading", spacing: float | None = None,
+                   survey: list | None = None) -> SurfaceSamples:
     """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``); the
-    samples ``read_ahead`` made at that spacing when it read the part."""
+    samples ``read_ahead`` made at that spacing when it read the part. ``survey``: the part's
+    ``face_survey``, when made already."""
     spacing = default_spacing(part) if spacing is None else float(spacing)
     if not np.isfinite(spacing) or spacing <= 0:
         raise ValueError(f"spacing must be positive, got {spacing}")
@@ -109,13 +127,8 @@ def sample_surface(part: "Part | PartReading", spacing: float | None = None) -> 
         return ahead
     evaluator = part.brep.evaluator
     blocks = []
-    for index in range(part.brep.n_faces):
-        geometry = evaluator.geometry(index)
+    for index, (geometry, (length_u, length_v)) in enumerate(face_survey(part.brep) if survey is None else survey):
         u0, u1, v0, v1 = geometry.uv_bounds
-        if geometry.is_plane:
-            length_u, length_v = u1 - u0, v1 - v0  # a plane's parameters are lengths in mm
-        else:
-            length_u, length_v = evaluator.iso_lengths(index)
         face_spacing = small_face_spacing(spacing, length_u, length_v)
         if length_u * length_v / face_spacing ** 2 > _MAX_GRID_PER_FACE:
             scale = np.sqrt(length_u * length_v / face_spacing ** 2 / _MAX_GRID_PER_FACE)
