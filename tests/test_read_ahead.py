@@ -219,3 +219,44 @@ def test_a_reader_the_early_one_cannot_read_crashes_into_the_same_one_line_error
         print(json.dumps(dict(message=message)))
     """)
     assert verdict["message"] == f"{CRASHES}: is a corrupt STEP file (the reader crashed on it)"
+
+
+def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_files(tmp_path):
+    """The reader sends the tessellated part first: load_part returns while the reader is still
+    held in its sampling (here until a file appears); a reader that dies while sampling makes
+    sample_surface raise the file's crash."""
+    gate = tmp_path / "go"
+    verdict = fresh(f"""
+        import json, os, signal, time
+        from pathlib import Path
+        from cadgrasp import read_ahead, sampling
+        from cadgrasp.errors import InputError
+        MAIN = os.getpid()
+        real = sampling.sample_surface
+        def held(*args, **kwargs):
+            if os.getpid() != MAIN:
+                while not Path({str(gate)!r}).exists():
+                    time.sleep(0.01)
+                if Path({str(gate)!r}).read_text() == "crash":
+                    os.kill(os.getpid(), signal.SIGKILL)
+            return real(*args, **kwargs)
+        sampling.sample_surface = held
+        from cadgrasp.part import load_part
+        out = {{}}
+        for mode in ("go", "crash"):
+            Path({str(gate)!r}).unlink(missing_ok=True)
+            read_ahead.isolate._worked_in_process = False
+            import sys; sys.modules.pop("OCP", None); sys.modules.pop("trimesh", None)
+            assert read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
+            part = load_part({str(EXAMPLE)!r}, density=2.7)  # the reader is still held
+            out[mode + "_faces"] = int(part.triangle_face.max()) + 1
+            Path({str(gate)!r}).write_text(mode)
+            try:
+                out[mode] = len(sampling.sample_surface(part))
+            except InputError as error:
+                out[mode] = str(error)
+        print(json.dumps(out))
+    """)
+    assert verdict["go_faces"] == verdict["crash_faces"] > 10
+    assert verdict["go"] > 100
+    assert verdict["crash"] == f"{EXAMPLE}: is a corrupt STEP file (the reader crashed on it)"

@@ -48,7 +48,7 @@ PLAN_BOTH_WAYS = f"""
 
     forks = []
     fork = forked.fork
-    forked.fork = lambda work: forks.append(1) or fork(work)
+    forked.fork = lambda work, **options: forks.append(1) or fork(work, **options)
     MAIN = os.getpid()
     #PATCH
     tools = load_tools(None)

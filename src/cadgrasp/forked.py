@@ -1,9 +1,9 @@
-"""Work in a forked process that dies with the process that forked it and sends back one outcome.
+"""Work in a forked process that dies with the process that forked it and sends back its outcome.
 
 The part's reader (``read_ahead``) and a plan's second planner (``pipeline``) run this way. The
 forked process asks the kernel to kill it when its parent ends (a killed or timed-out plan leaves
 nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or the exception it raised,
-pickled through a pipe. A fork is only safe before the forking process has started native thread
+pickled through a pipe; before that it may send values the parent can use early (``tell``). A fork is only safe before the forking process has started native thread
 pools (OpenCASCADE's mesher, Embree): callers fork before those.
 """
 from __future__ import annotations
@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from . import isolate
 
 _PR_SET_PDEATHSIG = 1
+_LENGTH_BYTES = 8
 
 
 class Crashed(Exception):
@@ -43,23 +44,53 @@ class Forked:
     read_end: int
     ours: bool = True
 
+    def __post_init__(self):
+        self._final = None  # the outcome's frame, when ``told`` met it
+
+    def told(self):
+        """Wait for the next value the process ``tell``-s; None when it sent its outcome instead
+        (``outcome`` then returns it)."""
+        if self._final is None:
+            frame = self._frame()
+            if frame is not None and frame[0] == "told":
+                return frame[1]
+            self._final = frame if frame is not None else ("crashed", None)
+        return None
+
     def outcome(self):
-        """Wait for the outcome: the value, or the process's exception raised here, or Crashed."""
-        chunks = []
+        """Wait for the outcome (values still ``tell``-ed are skipped): the value, or the process's
+        exception raised here, or Crashed."""
+        frame = self._final
+        while frame is None:
+            frame = self._frame() or ("crashed", None)
+            if frame[0] == "told":
+                frame = None
+        self._final = frame
         status = None
         try:
-            while chunk := os.read(self.read_end, 1 << 20):
-                chunks.append(chunk)
-        finally:
             os.close(self.read_end)
-            if self.ours:
+        except OSError:
+            pass
+        if self.ours:
+            try:
                 _, status = os.waitpid(self.pid, 0)
-        if not chunks:
+            except ChildProcessError:
+                pass
+        kind, value = frame
+        if kind == "crashed":
             raise Crashed(status)
-        kind, value = pickle.loads(b"".join(chunks))
         if kind == "error":
             raise value
         return value
+
+    def _frame(self):
+        """The next (kind, value) the process sent, or None when its pipe ended first."""
+        header = read_exactly(self.read_end, _LENGTH_BYTES)
+        size = int.from_bytes(header, "little") if len(header) == _LENGTH_BYTES else 0
+        data = read_exactly(self.read_end, size) if size else b""
+        if not size or len(data) < size:
+            return None
+        return pickle.loads(data)
 
     def stop(self) -> None:
         """Kill the process unheard (and reap it when it is this process's child)."""
@@ -70,20 +101,22 @@ class Forked:
         kill(self.pid)
 
 
-def fork(work) -> Forked:
-    """Run ``work()`` in a forked process; ``Forked.outcome`` gives what it returned or raised."""
+def fork(work, tells: bool = False) -> Forked:
+    """Run ``work()`` in a forked process; ``Forked.outcome`` gives what it returned or raised.
+    With ``tells``, ``work(tell)`` is run instead: ``tell(value)`` sends a value ahead (``Forked.told``)."""
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:
         os.close(read_end)
-        serve(write_end, work)
+        serve(write_end, work, tells)
     os.close(write_end)
     return Forked(pid, read_end)
 
 
-def serve(write_end: int, work) -> None:
-    """The forked process's whole life: die with the parent, run ``work()``, send the pickled
-    outcome through ``write_end``, exit (without the interpreter's clean-up, which is the parent's)."""
+def serve(write_end: int, work, tells: bool = False) -> None:
+    """The forked process's whole life: die with the parent, run ``work()`` (``work(tell)`` with ``tells``),
+    send the pickled outcome through ``write_end``, exit (without the interpreter's clean-up, which
+    is the parent's)."""
     try:
         parent = os.getppid()
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
@@ -94,15 +127,19 @@ def serve(write_end: int, work) -> None:
         # Its streams are the command's: a warning printed here (NumPy's overflow on a file's absurd
         # numbers) would land in the middle of the command's output. What it has to say is its outcome.
         warnings.simplefilter("ignore")
-        outcome = ("ok", work())
+        outcome = ("ok", work(lambda value: _send(write_end, ("told", value))) if tells else work())
     except BaseException as error:  # noqa: BLE001 - every outcome goes to the parent
         outcome = ("error", error)
     try:
-        data = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
+        _send(write_end, outcome)
     except Exception as error:  # noqa: BLE001 - an unpicklable result or error
-        data = pickle.dumps(("error", RuntimeError(f"{type(error).__name__}: {error}")))
-    write_all(write_end, data)
+        _send(write_end, ("error", RuntimeError(f"{type(error).__name__}: {error}")))
     os._exit(0)
+
+
+def _send(write_end: int, frame: tuple) -> None:
+    data = pickle.dumps(frame, protocol=pickle.HIGHEST_PROTOCOL)
+    write_all(write_end, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
 
 
 def write_all(fd: int, data: bytes) -> None:

@@ -40,7 +40,8 @@ class Part:
     brep: object = field(repr=False)  # cad.BRepHandle: opaque outside the cad subpackage
     warnings: list = field(default_factory=list)
     solid: "SolidOrigin | None" = None  # set when the Part is one solid of a multi-solid file
-    #: Surface samples made while reading (``read_ahead``): SurfaceSamples by spacing (mm).
+    #: Surface samples made while reading: SurfaceSamples by spacing (mm), a mapping with ``get``
+    #: (``read_ahead.SamplesAhead`` waits for its reader when first asked).
     samples_ahead: dict = field(default_factory=dict, repr=False)
 
     @property

@@ -40,6 +40,11 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     isolate.note_native_work()
     timings = {}
     t0 = time.perf_counter()
+    # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
+    # while a reader still samples the part (read_ahead) rather than after.
+    _ = part.mesh.bounding_sphere, part.mesh.triangles
+    if options.poses != "none":
+        _ = part.mesh.convex_hull
     isolate.mark("sampling the surface", part.path)
     samples = sample_surface(part, spacing)
     timings["sample"] = time.perf_counter() - t0

@@ -18,6 +18,8 @@ batch worker, reads faster itself) and has done no native work (``isolate``: a f
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import os
 import pickle
 import sys
@@ -58,7 +60,7 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
         return True
     if not pays():
         return False
-    _pending = (arguments, forked.fork(lambda: _read(arguments, spacing)))
+    _pending = (arguments, forked.fork(lambda tell: _read(arguments, spacing, tell), tells=True))
     return True
 
 
@@ -74,7 +76,7 @@ def start_early() -> bool:
     if pid == 0:  # the reader
         os.close(request_write)
         os.close(result_read)
-        forked.serve(result_write, lambda: _read(*_await_request(request_read)))
+        forked.serve(result_write, lambda tell: _read(*_await_request(request_read), tell), tells=True)
     os.close(request_read)
     os.close(result_write)
     _early = (forked.Forked(pid, result_read), request_write, os.getpid())
@@ -108,10 +110,11 @@ def _await_request(request_end: int) -> tuple:
     return pickle.loads(data)
 
 
-def _read(arguments: tuple, spacing: float | None):
-    """(PartReading, samples by spacing) of the part. A second process, forked before any
-    OpenCASCADE thread pool starts (the mesher's), surveys the faces for the samples
-    (``sampling.face_survey``) while this one weighs and tessellates the part."""
+def _read(arguments: tuple, spacing: float | None, tell):
+    """Read the part: ``tell`` its PartReading (without the B-rep) as soon as it is tessellated,
+    then return its samples by spacing. A second process, forked before any OpenCASCADE thread pool
+    starts (the mesher's), surveys the faces for the samples (``sampling.face_survey``) while this
+    one weighs and tessellates the part."""
     from .part import open_part, read_solid
     from .sampling import face_survey, sample_surface
 
@@ -126,6 +129,7 @@ def _read(arguments: tuple, spacing: float | None):
         if survey is not None:
             survey.stop()
         raise
+    tell(dataclasses.replace(reading, brep=None))  # OpenCASCADE objects do not travel
     samples = {}
     try:
         faces = survey.outcome() if survey is not None else []
@@ -135,8 +139,7 @@ def _read(arguments: tuple, spacing: float | None):
         raise InputError(isolate.CRASH_WHILE_READING, subject=path) from None
     except Exception:  # noqa: BLE001 - the planner samples again and meets the same error there
         pass
-    reading.brep = None  # OpenCASCADE objects do not travel; the samples hold all that needs them
-    return reading, samples
+    return samples
 
 
 def reading(path) -> bool:
@@ -145,9 +148,10 @@ def reading(path) -> bool:
 
 
 def claim(path: str, arguments: dict):
-    """The reader's (PartReading, samples by spacing) for ``load_part(path, **arguments)``
-    (``arguments`` as ``part.load_arguments`` fills them), or None
-    when no reader reads that; re-raises what the reader raised. A reader of anything else is stopped."""
+    """The reader's (PartReading, SamplesAhead) for ``load_part(path, **arguments)`` (``arguments``
+    as ``part.load_arguments`` fills them), or None when no reader reads that; re-raises what the
+    reader raised. The PartReading comes as soon as the part is tessellated; the samples when first
+    asked for. A reader of anything else is stopped."""
     global _pending
     if _pending is None:
         return None
@@ -157,9 +161,40 @@ def claim(path: str, arguments: dict):
         reader.stop()
         return None
     isolate.mark(isolate.READING, path)
+    with _crash_is_the_files(path):
+        reading = reader.told()
+        if reading is None:  # the reader sent its outcome instead of a part: it raised
+            reader.outcome()
+            raise InputError("the reader sent no part", subject=path)
+    return reading, SamplesAhead(reader, path)
+
+
+class SamplesAhead:
+    """The samples a reader makes after it sent the part: SurfaceSamples by spacing (mm), a mapping
+    that waits for the reader when first asked (``sampling.sample_surface`` asks)."""
+
+    def __init__(self, reader: "forked.Forked", path: str):
+        self._reader, self._path, self._samples = reader, path, None
+
+    def _arrived(self) -> dict:
+        if self._samples is None:
+            with _crash_is_the_files(self._path):
+                self._samples = self._reader.outcome()
+        return self._samples
+
+    def get(self, spacing, default=None):
+        return self._arrived().get(spacing, default)
+
+    def __bool__(self) -> bool:
+        return bool(self._arrived())
+
+
+@contextlib.contextmanager
+def _crash_is_the_files(path: str):
+    """A reader that died without a word crashed in OpenCASCADE, on the file: InputError says so."""
     try:
-        return reader.outcome()
-    except forked.Crashed as crash:  # the reader died without a word: OpenCASCADE crashed on the file
+        yield
+    except forked.Crashed as crash:
         if crash.by_signal:
             raise InputError(isolate.CRASH_WHILE_READING, subject=path) from None
         raise InputError(f"the reader ended with exit status {os.waitstatus_to_exitcode(crash.status)}",
