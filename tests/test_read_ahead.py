@@ -232,7 +232,7 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
         from cadgrasp import read_ahead, sampling
         from cadgrasp.errors import InputError
         MAIN = os.getpid()
-        real = sampling.sample_surface
+        real = sampling.face_samples
         def held(*args, **kwargs):
             if os.getpid() != MAIN:
                 while not Path({str(gate)!r}).exists():
@@ -240,7 +240,7 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
                 if Path({str(gate)!r}).read_text() == "crash":
                     os.kill(os.getpid(), signal.SIGKILL)
             return real(*args, **kwargs)
-        sampling.sample_surface = held
+        sampling.face_samples = held  # in the reader's processes only
         from cadgrasp.part import load_part
         out = {{}}
         for mode in ("go", "crash"):

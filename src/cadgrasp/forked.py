@@ -85,12 +85,7 @@ class Forked:
 
     def _frame(self):
         """The next (kind, value) the process sent, or None when its pipe ended first."""
-        header = read_exactly(self.read_end, _LENGTH_BYTES)
-        size = int.from_bytes(header, "little") if len(header) == _LENGTH_BYTES else 0
-        data = read_exactly(self.read_end, size) if size else b""
-        if not size or len(data) < size:
-            return None
-        return pickle.loads(data)
+        return receive(self.read_end)
 
     def stop(self) -> None:
         """Kill the process unheard (and reap it when it is this process's child)."""
@@ -127,19 +122,30 @@ def serve(write_end: int, work, tells: bool = False) -> None:
         # Its streams are the command's: a warning printed here (NumPy's overflow on a file's absurd
         # numbers) would land in the middle of the command's output. What it has to say is its outcome.
         warnings.simplefilter("ignore")
-        outcome = ("ok", work(lambda value: _send(write_end, ("told", value))) if tells else work())
+        outcome = ("ok", work(lambda value: send(write_end, ("told", value))) if tells else work())
     except BaseException as error:  # noqa: BLE001 - every outcome goes to the parent
         outcome = ("error", error)
     try:
-        _send(write_end, outcome)
+        send(write_end, outcome)
     except Exception as error:  # noqa: BLE001 - an unpicklable result or error
-        _send(write_end, ("error", RuntimeError(f"{type(error).__name__}: {error}")))
+        send(write_end, ("error", RuntimeError(f"{type(error).__name__}: {error}")))
     os._exit(0)
 
 
-def _send(write_end: int, frame: tuple) -> None:
-    data = pickle.dumps(frame, protocol=pickle.HIGHEST_PROTOCOL)
-    write_all(write_end, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
+def send(fd: int, value) -> None:
+    """Write ``value`` to a pipe, pickled and framed (``receive`` reads it)."""
+    data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    write_all(fd, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
+
+
+def receive(fd: int):
+    """The next value ``send`` wrote to the pipe, or None when the pipe ended first."""
+    header = read_exactly(fd, _LENGTH_BYTES)
+    size = int.from_bytes(header, "little") if len(header) == _LENGTH_BYTES else 0
+    data = read_exactly(fd, size) if size else b""
+    if not size or len(data) < size:
+        return None
+    return pickle.loads(data)
 
 
 def write_all(fd: int, data: bytes) -> None:

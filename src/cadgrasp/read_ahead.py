@@ -27,7 +27,6 @@ import sys
 from . import forked, isolate
 from .errors import InputError
 
-_LENGTH_BYTES = 8
 #: The reader that ``start`` forked or asked, with the arguments it reads with: (arguments, Forked).
 _pending: tuple | None = None
 #: The reader that ``start_early`` forked, not asked yet: (its Forked, the request pipe's write end,
@@ -53,8 +52,7 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
     if _early is not None:
         reader, request_end, forker = _early
         _early = None
-        data = pickle.dumps((arguments, spacing), protocol=pickle.HIGHEST_PROTOCOL)
-        forked.write_all(request_end, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
+        forked.send(request_end, (arguments, spacing))
         os.close(request_end)
         _pending = (arguments, forked.Forked(reader.pid, reader.read_end, ours=forker == os.getpid()))
         return True
@@ -102,44 +100,77 @@ def _await_request(request_end: int) -> tuple:
     its arguments, waits here for (the arguments, spacing); it exits when none comes."""
     from . import cad, part, sampling  # noqa: F401 - what reading needs, imported while nobody waits
 
-    size = int.from_bytes(forked.read_exactly(request_end, _LENGTH_BYTES) or b"\0", "little")
-    data = forked.read_exactly(request_end, size) if size else b""
-    if not size or len(data) < size:
+    request = forked.receive(request_end)
+    if request is None:
         os._exit(0)  # the command ended (or planned nothing) without asking
     os.close(request_end)
-    return pickle.loads(data)
+    return request
 
 
 def _read(arguments: tuple, spacing: float | None, tell):
     """Read the part: ``tell`` its PartReading (without the B-rep) as soon as it is tessellated,
-    then return its samples by spacing. A second process, forked before any OpenCASCADE thread pool
-    starts (the mesher's), surveys the faces for the samples (``sampling.face_survey``) while this
-    one weighs and tessellates the part."""
+    then return its samples by spacing.
+
+    A second process, forked before any OpenCASCADE thread pool starts (the mesher's), surveys the
+    faces (``sampling.face_survey``) while this one weighs and tessellates the part, and then
+    samples a share of the curved faces (``sampling.sampling_shares``) while this one samples the
+    rest: the spacing and the centre of mass it needs come from the mesh and the weighing."""
     from .part import open_part, read_solid
-    from .sampling import face_survey, sample_surface
 
     path, load_arguments = arguments
     handle, rho = open_part(path, load_arguments["density"], load_arguments["material"], load_arguments["unit"],
                             load_arguments["allow_assembly"])
-    survey = forked.fork(lambda: face_survey(handle)) if handle.n_faces else None
+    request_read, request_write = os.pipe()
+    sampler = forked.fork(lambda tell_survey: _survey_and_sample(handle, request_read, tell_survey), tells=True)
+    os.close(request_read)
     try:
         reading = read_solid(path, handle, rho, load_arguments["linear_deflection"],
                              load_arguments["angular_deflection"])
     except BaseException:
-        if survey is not None:
-            survey.stop()
+        os.close(request_write)
+        sampler.stop()
         raise
     tell(dataclasses.replace(reading, brep=None))  # OpenCASCADE objects do not travel
-    samples = {}
     try:
-        faces = survey.outcome() if survey is not None else []
-        made = sample_surface(reading, spacing, survey=faces)
-        samples[made.spacing] = made
+        return _sampled_with(sampler, request_write, reading, spacing)
     except forked.Crashed:
         raise InputError(isolate.CRASH_WHILE_READING, subject=path) from None
     except Exception:  # noqa: BLE001 - the planner samples again and meets the same error there
-        pass
-    return samples
+        return {}
+    finally:
+        os.close(request_write)
+
+
+def _sampled_with(sampler: "forked.Forked", request_end: int, reading, spacing: float | None) -> dict:
+    """{spacing: SurfaceSamples} of the reading, its faces shared with ``sampler``."""
+    from .sampling import checked_spacing, face_samples, join_samples, sampling_shares
+
+    survey = sampler.told()
+    if survey is None:  # the survey failed: its outcome says how
+        sampler.outcome()
+        raise RuntimeError("the face survey sent nothing")
+    spacing = checked_spacing(reading, spacing)
+    here, there = sampling_shares(survey, spacing)
+    forked.send(request_end, (spacing, reading.centre_of_mass, there))
+    blocks = face_samples(reading, survey, spacing, here)
+    blocks.update(sampler.outcome())
+    return {spacing: join_samples(blocks, spacing)}
+
+
+def _survey_and_sample(handle, request_end: int, tell_survey) -> dict:
+    """The reader's second process: the face survey, told as soon as made, then the samples of the
+    faces the reader asks for (curved faces only: this process has no mesh)."""
+    from types import SimpleNamespace
+
+    from .sampling import face_samples, face_survey
+
+    survey = face_survey(handle)
+    tell_survey(survey)
+    request = forked.receive(request_end)
+    if request is None:  # the reader ended without asking
+        os._exit(0)
+    spacing, centre_of_mass, faces = request
+    return face_samples(SimpleNamespace(brep=handle, centre_of_mass=centre_of_mass), survey, spacing, faces)
 
 
 def reading(path) -> bool:

@@ -119,15 +119,30 @@ def sample_surface(part: "Part | PartReading", spacing: float | None = None,
     """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``); the
     samples ``read_ahead`` made at that spacing when it read the part. ``survey``: the part's
     ``face_survey``, when made already."""
-    spacing = default_spacing(part) if spacing is None else float(spacing)
-    if not np.isfinite(spacing) or spacing <= 0:
-        raise ValueError(f"spacing must be positive, got {spacing}")
+    spacing = checked_spacing(part, spacing)
     ahead = getattr(part, "samples_ahead", {}).get(spacing)
     if ahead is not None:
         return ahead
+    survey = face_survey(part.brep) if survey is None else survey
+    return join_samples(face_samples(part, survey, spacing, range(len(survey))), spacing)
+
+
+def checked_spacing(part: "Part | PartReading", spacing: float | None) -> float:
+    """The sample spacing (mm): ``spacing``, or the part's default when None; ValueError unless positive."""
+    spacing = default_spacing(part) if spacing is None else float(spacing)
+    if not np.isfinite(spacing) or spacing <= 0:
+        raise ValueError(f"spacing must be positive, got {spacing}")
+    return spacing
+
+
+def face_samples(part, survey: list, spacing: float, faces) -> dict:
+    """{face index: (points (k, 3) mm, outward normals (k, 3), flat)} of the faces ``faces`` that get
+    samples. ``part`` gives the B-rep (``brep``) and ``centre_of_mass``; plane faces also need its
+    mesh (``face_corners``: their pole), other faces do not."""
     evaluator = part.brep.evaluator
-    blocks = []
-    for index, (geometry, (length_u, length_v)) in enumerate(face_survey(part.brep) if survey is None else survey):
+    blocks = {}
+    for index in faces:
+        geometry, (length_u, length_v) = survey[index]
         u0, u1, v0, v1 = geometry.uv_bounds
         face_spacing = small_face_spacing(spacing, length_u, length_v)
         if length_u * length_v / face_spacing ** 2 > _MAX_GRID_PER_FACE:
@@ -153,14 +168,46 @@ def sample_surface(part: "Part | PartReading", spacing: float | None = None,
             points, normals = points[ok], normals[ok]  # singular points (cone apex, pole) have no normal
             if geometry.is_flat:
                 normals = np.broadcast_to(geometry.flat_normal, points.shape).copy()
-        blocks.append((points, normals, np.full(len(points), index), geometry.is_flat))
-    if not blocks:
+        blocks[index] = (points, normals, geometry.is_flat)
+    return blocks
+
+
+#: Relative cost of a sample on a curved face (its classification and exact normal) to one on a
+#: plane face (its classification), and of a plane face's pole in samples, for ``sampling_shares``.
+_CURVED_SAMPLE_COST = 3.0
+_POLE_COST = 200.0
+
+
+def sampling_shares(survey: list, spacing: float) -> tuple[list[int], list[int]]:
+    """Face indices in two shares of about equal sampling work: (the share with every plane face,
+    whose poles need the mesh; the other, of curved faces only). Only the work's split depends on
+    it, never the samples (``join_samples`` puts them back in face order)."""
+    weights = []
+    for geometry, (length_u, length_v) in survey:
+        face_spacing = small_face_spacing(spacing, length_u, length_v)
+        cells = min(max(1, round(length_u / face_spacing)) * max(1, round(length_v / face_spacing)),
+                    _MAX_GRID_PER_FACE)
+        weights.append(cells + _POLE_COST if geometry.is_plane else _CURVED_SAMPLE_COST * cells)
+    half = sum(weights) / 2.0
+    other, taken = [], 0.0
+    for index, (geometry, _) in enumerate(survey):
+        if not geometry.is_plane and taken + weights[index] <= half:
+            other.append(index)
+            taken += weights[index]
+    chosen = set(other)
+    return [i for i in range(len(survey)) if i not in chosen], other
+
+
+def join_samples(blocks: dict, spacing: float) -> SurfaceSamples:
+    """The SurfaceSamples of ``face_samples`` blocks (from one or more calls), in face order."""
+    order = sorted(blocks)
+    if not order:
         empty = np.zeros((0, 3))
         return SurfaceSamples(empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), spacing)
     return SurfaceSamples(
-        points=np.vstack([b[0] for b in blocks]),
-        normals=np.vstack([b[1] for b in blocks]),
-        face=np.concatenate([b[2] for b in blocks]).astype(np.int64),
-        planar=np.concatenate([np.full(len(b[0]), b[3]) for b in blocks]),
+        points=np.vstack([blocks[i][0] for i in order]),
+        normals=np.vstack([blocks[i][1] for i in order]),
+        face=np.concatenate([np.full(len(blocks[i][0]), i) for i in order]).astype(np.int64),
+        planar=np.concatenate([np.full(len(blocks[i][0]), blocks[i][2]) for i in order]),
         spacing=spacing,
     )
