@@ -38,25 +38,42 @@ class RayCaster:
         self.bounding_centre = np.asarray(centre, dtype=float)
         self.bounding_radius = float(np.linalg.norm(mesh.vertices - self.bounding_centre, axis=1).max())
 
-    def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distance along each unit direction to the first triangle hit, and that triangle (-1 on miss)."""
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray,
+                  max_distance: float | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Distance along each unit direction to the first triangle hit, and that triangle (-1 on miss).
+
+        ``directions``: (n, 3), or one (3,) for every ray. ``max_distance`` (mm; a number or (n,)):
+        a ray ends there, so farther hits count as misses; Embree stops searching beyond it, which
+        makes rays that would run on far past the part cheap. The bound is rounded to float32 like
+        the rays themselves: callers leave some slack beyond the distances they need."""
         origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-        directions = np.broadcast_to(np.asarray(directions, dtype=np.float64), origins.shape)
+        directions = np.asarray(directions, dtype=np.float64)
+        shared = directions.size == 3  # one direction for every ray: Embree reads it once
+        if not shared:
+            directions = np.broadcast_to(directions, origins.shape)
+        limit = None if max_distance is None else np.broadcast_to(np.asarray(max_distance, dtype=np.float64),
+                                                                  (len(origins),))
         distance = np.full(len(origins), np.inf)
         triangle = np.full(len(origins), -1, dtype=np.int64)
         for start in range(0, len(origins), _CHUNK):
-            o, d = origins[start:start + _CHUNK], directions[start:start + _CHUNK]
+            o = origins[start:start + _CHUNK]
+            d = directions.reshape(1, 3) if shared else directions[start:start + _CHUNK]
             if self._scene is not None:
-                hit = self._scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
+                far = None if limit is None else limit[start:start + len(o)].astype(np.float32)
+                hit = self._scene.run(o.astype(np.float32), d.astype(np.float32), dists=far, output=1)
                 tri = np.asarray(hit["primID"], dtype=np.int64)
                 ok = tri >= 0
                 distance[start:start + len(o)][ok] = np.asarray(hit["tfar"], dtype=np.float64)[ok]
                 triangle[start:start + len(o)][ok] = tri[ok]
                 continue
+            d = np.broadcast_to(d, o.shape)
             locations, index_ray, index_tri = self._intersector.intersects_location(o, d, multiple_hits=False)
             if len(index_ray):
                 distance[start + index_ray] = np.einsum("ij,ij->i", locations - o[index_ray], d[index_ray])
                 triangle[start + index_ray] = index_tri
+        if limit is not None and self._scene is None:
+            beyond = distance > limit
+            distance[beyond], triangle[beyond] = np.inf, -1
         return distance, triangle
 
     def all_hits(self, origins: np.ndarray, directions: np.ndarray):

@@ -62,6 +62,8 @@ _PALM_STEP_MM = 4.0      # the palm is far behind the contact; a coarser grid su
 #: Fingertips and palm must stay this far (mm) above what their rays see: a sloped edge between two
 #: rays can rise that much higher than at the rays (a 0.8 mm palm graze on caxif_as1_lbracket).
 _SWEEP_SAFETY_MM = 1.0
+#: Rays end this far (mm) beyond the farthest hit that matters (their bound is rounded to float32).
+_RAY_SLACK_MM = 1.0
 _PAD_GRID = 15           # pad overlap probes per side of the pad rectangle
 _CHUNK = 4000            # candidate poses per batch (bounds memory)
 _COARSE_STRIDE = 7       # every 7th finger ray first: most collisions show on a sparse grid
@@ -92,16 +94,18 @@ def _approach_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axis, e1)
 
 
-def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, local) -> np.ndarray:
+def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, local, lowest) -> np.ndarray:
     """Height (mm, along +Z from the contact plane) of the part's topmost surface in each column
-    through the tool-local points ``local`` (K, C, 2 as x, y); -inf where the column is empty."""
+    through the tool-local points ``local`` (K, C, 2 as x, y); -inf where the column is empty or its
+    top lies below ``lowest`` (K,) mm: the rays end there."""
     caster = ctx.caster
     # X and Y are normal to Z, so one start beyond the bounding sphere serves every column of a pose.
     start = caster.clearance_along(origin, z_axis)
     far = origin + start[:, None] * z_axis
     cells = far[:, None, :] + local[..., :1] * x_axis[:, None, :] + local[..., 1:] * y_axis[:, None, :]
     down = np.broadcast_to(-z_axis[:, None, :], cells.shape)
-    distance, _ = caster.first_hit(cells.reshape(-1, 3), down.reshape(-1, 3))
+    reach = np.broadcast_to((start - lowest)[:, None], cells.shape[:2])
+    distance, _ = caster.first_hit(cells.reshape(-1, 3), down.reshape(-1, 3), max_distance=reach.reshape(-1))
     return start[:, None] - distance.reshape(cells.shape[:2])
 
 
@@ -140,7 +144,9 @@ def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axi
     points = (contact[:, None, :] + yy[None, :, None] * y_axis[:, None, :] + zz[None, :, None] * z_axis[:, None, :]
               - probe * inward[:, None, :])
     direction = np.broadcast_to(inward[:, None, :], points.shape)
-    distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction.reshape(-1, 3))
+    # A hit farther than probe + tol cannot touch: the rays end just beyond.
+    distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction.reshape(-1, 3),
+                                       max_distance=probe + tol + _RAY_SLACK_MM)
     touching = np.abs(distance.reshape(len(contact), -1) - probe) <= tol
     return touching.mean(axis=1)
 
@@ -152,30 +158,55 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     full finger grid and the palm grid run on the rest only."""
     step_f = max(ctx.options.resolution_mm, _FINGER_STEP_MM)
     local = _finger_local(tool, width, step_f)
+    palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
     free = np.ones(len(mid), dtype=bool)
     clearance = np.full(len(mid), np.inf)
-    tip = -tool.tip_past_contact_mm
-    palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
-    palm = np.broadcast_to(palm[None], (len(mid),) + palm.shape)
-    behind = tool.palm_behind_contact_mm
-    stages = [(local[:, ::_COARSE_STRIDE], tip), (palm[:, ::_COARSE_STRIDE], behind),
-              (local, tip), (palm, behind)]
-    for cells, floor in stages:
+    floors = (-tool.tip_past_contact_mm, tool.palm_behind_contact_mm)
+    # Columns whose top lies more than the margin cap below the fingertip or palm face change
+    # neither the verdict nor the capped margin: their rays end there.
+    lowest = [floor - _SWEEP_SAFETY_MM - ctx.options.margin_cap_mm - _RAY_SLACK_MM for floor in floors]
+    finger_coarse = np.arange(local.shape[1]) % _COARSE_STRIDE == 0
+    palm_coarse = np.arange(len(palm)) % _COARSE_STRIDE == 0
+    # Sparse columns first, then the rest; a body's highest top so far is kept, so no column is cast twice.
+    stages = [(0, lambda i: local[i][:, finger_coarse]), (1, lambda i: _broadcast(palm[palm_coarse], len(i))),
+              (0, lambda i: local[i][:, ~finger_coarse]), (1, lambda i: _broadcast(palm[~palm_coarse], len(i)))]
+    highest = np.full((2, len(mid)), -np.inf)
+    for body, cells in stages:
         idx = np.flatnonzero(free)
         if len(idx) == 0:
             break
-        tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], cells[idx])
-        room = floor - tops.max(axis=1) - _SWEEP_SAFETY_MM
+        columns = cells(idx)
+        if columns.shape[1] == 0:
+            continue
+        tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], columns,
+                            np.full(len(idx), lowest[body]))
+        highest[body, idx] = np.maximum(highest[body, idx], tops.max(axis=1))
+        room = floors[body] - highest[body, idx] - _SWEEP_SAFETY_MM
         clearance[idx] = np.minimum(clearance[idx], room)
         free[idx] = room > 0
     return free, clearance
+
+
+def _broadcast(template: np.ndarray, k: int) -> np.ndarray:
+    """(k, C, 2): the same tool-local points (C, 2) for each of k poses."""
+    return np.broadcast_to(template[None], (k,) + template.shape)
 
 
 def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
     """Group label per pose: same midpoint cell and approach direction within about 10 degrees.
     The pipeline keeps at most one grasp per such neighbourhood anyway."""
     key = np.column_stack([np.floor(mid / cell_mm), np.round(z_axis * _DIRECTION_BINS)]).astype(np.int64)
-    _, label = np.unique(key, axis=0, return_inverse=True)
+    if len(key) == 0:
+        return np.zeros(0, dtype=np.int64)
+    # The rows as one mixed-radix number (first column most significant) sort like the rows
+    # themselves, and a 1-D sort is many times cheaper than sorting rows.
+    key = key - key.min(axis=0)
+    span = key.max(axis=0) + 1
+    if float(np.prod(span.astype(float))) < 2.0 ** 62:
+        weights = np.concatenate([np.cumprod(span[::-1])[::-1][1:], [1]])
+        _, label = np.unique(key @ weights, return_inverse=True)
+    else:
+        _, label = np.unique(key, axis=0, return_inverse=True)
     return label.ravel()
 
 
