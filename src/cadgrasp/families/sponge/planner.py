@@ -32,7 +32,6 @@ force needs when the force comes from vacuum x covered area)). It is a multiple 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
 
 from ...frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about, \
     tangent_frames
@@ -63,42 +62,84 @@ def shift_rings(h: float, cap_mm: float) -> tuple[np.ndarray, np.ndarray]:
     return radii, np.rint(radii[:, None, None] * _DIRECTIONS[None] / h).astype(np.int64)
 
 
+def running_max(values: np.ndarray, n: int) -> np.ndarray:
+    """Maximum of every n consecutive rows of ``values`` (n - 1 rows fewer): windows of 1, 2, 4, ...
+    rows, each the maximum of two halves, and the last from two overlapping ones."""
+    width = 1
+    while 2 * width <= n:
+        values = np.maximum(values[:len(values) - width], values[width:])
+        width *= 2
+    if width < n:
+        values = np.maximum(values[:len(values) - (n - width)], values[n - width:])
+    return values
+
+
 def window_max(heights: np.ndarray, nw: int, nh: int) -> np.ndarray:
     """(GU-nw+1, GV-nh+1): the maximum of ``heights`` over the nw x nh window starting at each node."""
-    gu, gv = heights.shape
-    m = maximum_filter1d(heights, nw, axis=0, mode="constant", cval=-np.inf)[nw // 2: nw // 2 + gu - nw + 1]
-    return maximum_filter1d(m, nh, axis=1, mode="constant", cval=-np.inf)[:, nh // 2: nh // 2 + gv - nh + 1]
+    return running_max(np.ascontiguousarray(running_max(heights, nw).T), nh).T
 
 
 def _levels(peaks: np.ndarray) -> np.ndarray:
     """Peak levels for counting, never below the peak (a higher level counts fewer cells: conservative)."""
-    level = np.ceil(peaks / _LEVEL_MM - 1e-6) * _LEVEL_MM
-    if len(np.unique(level)) > _MAX_LEVELS:
+    steps = np.ceil(peaks / _LEVEL_MM - 1e-6)
+    level = steps * _LEVEL_MM
+    # Levels are whole steps: fewer than _MAX_LEVELS steps from the lowest to the highest cannot
+    # make more than _MAX_LEVELS distinct levels.
+    if len(level) and steps.max() - steps.min() >= _MAX_LEVELS and len(np.unique(level)) > _MAX_LEVELS:
         step = max(_LEVEL_MM, float(np.ptp(level)) / _MAX_LEVELS)
         level = np.ceil(level / step - 1e-9) * step
     return level
 
 
-def window_coverage(heights: np.ndarray, starts: np.ndarray, peaks: np.ndarray, nw: int, nh: int,
-                    dp: float) -> np.ndarray:
-    """Coverage (0..1) of the windows starting at ``starts`` (K, 2), whose peaks are given: the share
-    of their cells with height >= peak - dp. Windows whose peak exceeds dp get 0 (they fail anyway)."""
-    coverage = np.zeros(len(starts))
-    live = np.flatnonzero(np.isfinite(peaks) & (peaks <= dp + _TOL_MM))
-    if len(live) == 0:
-        return coverage
-    level = _levels(peaks[live])
-    gu, gv = heights.shape
-    table = np.zeros((gu + 1, gv + 1), dtype=np.int32)
-    i, j = starts[live, 0], starts[live, 1]
-    for value in np.unique(level):
-        sel = level == value
-        covered = heights >= value - dp - _TOL_MM
-        table[1:, 1:] = covered.cumsum(axis=0, dtype=np.int32).cumsum(axis=1, dtype=np.int32)
-        a, b = i[sel], j[sel]
-        count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
-        coverage[live[sel]] = count / float(nw * nh)
-    return coverage
+class _CoverageCounter:
+    """Covered cells of nw x nh windows of one lattice of heights, at given peak levels: a cell is
+    covered at level L when its height is >= L - d_p. One summed-area table per level, made on first
+    use over the block of the lattice that all the windows of that level announced in ``plan`` span."""
+
+    def __init__(self, heights: np.ndarray, nw: int, nh: int, dp: float, starts: np.ndarray, level: np.ndarray):
+        self.heights, self.nw, self.nh, self.dp = heights, nw, nh, dp
+        self.tables: dict = {}
+        self.blocks: dict = {}
+        if len(level):
+            values, inverse = np.unique(level, return_inverse=True)
+            fill = np.iinfo(np.int64)
+            i_lo = np.full(len(values), fill.max)
+            j_lo = np.full(len(values), fill.max)
+            i_hi = np.full(len(values), fill.min)
+            j_hi = np.full(len(values), fill.min)
+            np.minimum.at(i_lo, inverse, starts[:, 0])
+            np.minimum.at(j_lo, inverse, starts[:, 1])
+            np.maximum.at(i_hi, inverse, starts[:, 0])
+            np.maximum.at(j_hi, inverse, starts[:, 1])
+            self.blocks = {float(v): (int(a), int(b), int(c) + nw, int(d) + nh)
+                           for v, a, b, c, d in zip(values, i_lo, j_lo, i_hi, j_hi)}
+
+    def coverage(self, starts: np.ndarray, level: np.ndarray) -> np.ndarray:
+        """(K,) share of covered cells of the windows starting at ``starts`` (K, 2), at ``level`` (K,)."""
+        out = np.zeros(len(starts))
+        if len(starts) == 0:
+            return out
+        values, inverse = np.unique(level, return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        bounds = np.searchsorted(inverse[order], np.arange(len(values) + 1))
+        for value, lo, hi in zip(values, bounds[:-1], bounds[1:]):
+            rows = order[lo:hi]
+            i0, j0, table = self._table(float(value))
+            a, b = starts[rows, 0] - i0, starts[rows, 1] - j0
+            nw, nh = self.nw, self.nh
+            count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
+            out[rows] = count / float(nw * nh)
+        return out
+
+    def _table(self, value: float):
+        if value not in self.tables:
+            i0, j0, i1, j1 = self.blocks[value]
+            covered = self.heights[i0:i1, j0:j1] >= value - self.dp - _TOL_MM
+            table = np.zeros((i1 - i0 + 1, j1 - j0 + 1), dtype=np.int32)
+            np.cumsum(covered, axis=0, dtype=np.int32, out=table[1:, 1:])
+            np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
+            self.tables[value] = (i0, j0, table)
+        return self.tables[value]
 
 
 def _margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -110,43 +151,106 @@ def _margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], radii])[leading]
 
 
-def _evaluate_plane(ctx, pad: FoamPad, pmap, ab: np.ndarray, angles_deg, need_shift: float):
-    """Per sample of one plane group and per rotation: peak (mm), coverage, margin (mm)."""
-    h, dp = ctx.options.resolution_mm, pad.penetration_mm
-    nw, nh = _cells(pad, h)
+def _turned_lattice(padded: np.ndarray, pmap, u_lo: float, v_lo: float, gu: int, gv: int, c, s, h: float):
+    """Node coordinates uu (gu,), vv (gv,) mm of the lattice turned by (cos c, sin s) whose first node
+    is (u_lo, v_lo), and its heights (gu, gv): those of the plane-map cells nearest to each node.
+    ``padded`` is the plane map with a border of misses (-inf), where every node off the map lands."""
+    uu = u_lo + np.arange(gu)[:, None] * h
+    vv = v_lo + np.arange(gv)[None, :] * h
+    na, nb = padded.shape[0] - 2, padded.shape[1] - 2
+    row = uu * c - vv * s
+    row -= pmap.a0
+    row /= h
+    np.rint(row, out=row)
+    row += 1.0
+    np.clip(row, 0, na + 1, out=row)
+    col = uu * s + vv * c
+    col -= pmap.b0
+    col /= h
+    np.rint(col, out=col)
+    col += 1.0
+    np.clip(col, 0, nb + 1, out=col)
+    row *= nb + 2
+    row += col
+    return uu[:, 0], vv[0], padded.ravel().take(row.astype(np.int64))
+
+
+def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts: list[float]):
+    """Per pad, per sample of one plane group and per rotation of the pad (K, R): peak (mm),
+    coverage (the lattice count) and margin (mm; measured where the unshifted pad passes, else 0).
+
+    Each rotation is resampled once, on the lattice of the pad that reaches farthest; a smaller
+    pad's lattice is a block of it (the same nodes, checked)."""
+    h = ctx.options.resolution_mm
     radii, rings = shift_rings(h, ctx.options.margin_cap_mm)
     pad_nodes = int(np.abs(rings).max()) + 2 if len(radii) else 2
-    k, r = len(ab), len(angles_deg)
-    peak, coverage, margin = np.empty((k, r)), np.empty((k, r)), np.empty((k, r))
-    na, nb = pmap.heights.shape
-    for col, angle in enumerate(np.radians(angles_deg)):
+    shifts = np.concatenate([np.zeros((1, 2), np.int64), rings.reshape(-1, 2)])   # (S, 2), unshifted first
+    k = len(ab)
+    cells = [_cells(pad, h) for pad in pads]
+    reaches = [(nw // 2 + pad_nodes, nh // 2 + pad_nodes) for nw, nh in cells]
+    wide = (max(r[0] for r in reaches), max(r[1] for r in reaches))
+    columns = [{float(a): col for col, a in enumerate(pad.rotations_deg())} for pad in pads]
+    out = [tuple(np.empty((k, len(c))) for _ in range(3)) for c in columns]
+    angles = sorted({a for c in columns for a in c})
+    padded = np.full((pmap.heights.shape[0] + 2, pmap.heights.shape[1] + 2), -np.inf)
+    padded[1:-1, 1:-1] = pmap.heights
+    for degrees, angle in zip(angles, np.radians(angles)):
         c, s = np.cos(angle), np.sin(angle)
         u = ab[:, 0] * c + ab[:, 1] * s
         v = -ab[:, 0] * s + ab[:, 1] * c
-        u_lo = (np.floor(u.min() / h) - (nw // 2 + pad_nodes)) * h
-        v_lo = (np.floor(v.min() / h) - (nh // 2 + pad_nodes)) * h
-        gu = int(np.ceil(u.max() / h) - np.floor(u.min() / h)) + 2 * (nw // 2 + pad_nodes) + 1
-        gv = int(np.ceil(v.max() / h) - np.floor(v.min() / h)) + 2 * (nh // 2 + pad_nodes) + 1
-        uu = u_lo + np.arange(gu)[:, None] * h
-        vv = v_lo + np.arange(gv)[None, :] * h
-        ia = np.rint((uu * c - vv * s - pmap.a0) / h).astype(np.int64)
-        ib = np.rint((uu * s + vv * c - pmap.b0) / h).astype(np.int64)
-        inside = (ia >= 0) & (ia < na) & (ib >= 0) & (ib < nb)
-        grid = np.where(inside, pmap.heights[np.clip(ia, 0, na - 1), np.clip(ib, 0, nb - 1)], -np.inf)
-        base = np.column_stack([np.rint((u - u_lo) / h - (nw - 1) / 2.0),
-                                np.rint((v - v_lo) / h - (nh - 1) / 2.0)]).astype(np.int64)
-        starts = (base[:, None, :] + np.concatenate([np.zeros((1, 2), np.int64), rings.reshape(-1, 2)])[None])
-        starts = starts.reshape(-1, 2)
-        peaks_map = window_max(grid, nw, nh)
-        starts[:, 0] = np.clip(starts[:, 0], 0, peaks_map.shape[0] - 1)
-        starts[:, 1] = np.clip(starts[:, 1], 0, peaks_map.shape[1] - 1)
-        peaks = peaks_map[starts[:, 0], starts[:, 1]]
-        cover = window_coverage(grid, starts, peaks, nw, nh, dp).reshape(k, -1)
-        peaks = peaks.reshape(k, -1)
-        peak[:, col], coverage[:, col] = peaks[:, 0], cover[:, 0]
-        shifted_ok = (peaks[:, 1:] <= dp + _TOL_MM) & (cover[:, 1:] >= need_shift - 1e-9)
-        margin[:, col] = _margins(shifted_ok.reshape(k, len(radii), 8).all(axis=2), radii)
-    return peak, coverage, margin
+        fu, fv = np.floor(u.min() / h), np.floor(v.min() / h)
+        span_u, span_v = int(np.ceil(u.max() / h) - fu), int(np.ceil(v.max() / h) - fv)
+        lattice = None
+        for p, pad in enumerate(pads):
+            if degrees not in columns[p]:
+                continue
+            nu, nv = reaches[p]
+            u_lo, v_lo = (fu - nu) * h, (fv - nv) * h
+            gu, gv = span_u + 2 * nu + 1, span_v + 2 * nv + 1
+            if lattice is None:
+                lattice = _turned_lattice(padded, pmap, (fu - wide[0]) * h, (fv - wide[1]) * h,
+                                          span_u + 2 * wide[0] + 1, span_v + 2 * wide[1] + 1, c, s, h)
+            du, dv = wide[0] - nu, wide[1] - nv
+            uu, vv = u_lo + np.arange(gu) * h, v_lo + np.arange(gv) * h
+            if np.array_equal(uu, lattice[0][du:du + gu]) and np.array_equal(vv, lattice[1][dv:dv + gv]):
+                grid = lattice[2][du:du + gu, dv:dv + gv]
+            else:  # a step h that is no binary fraction rounds the nodes differently
+                grid = _turned_lattice(padded, pmap, u_lo, v_lo, gu, gv, c, s, h)[2]
+            col = columns[p][degrees]
+            peak, coverage, margin = _plane_windows(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p], shifts,
+                                                    pad, radii, need_shifts[p])
+            out[p][0][:, col], out[p][1][:, col], out[p][2][:, col] = peak, coverage, margin
+    return out
+
+
+def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, shifts: np.ndarray, pad: FoamPad,
+                   radii: np.ndarray, need_shift: float):
+    """Per sample (K,), at lattice coordinates u, v (in nodes) of ``grid``: peak (mm), coverage and
+    margin (mm) of the pad's nw x nh window, shifted by ``shifts`` (S, 2) nodes for the margin (first
+    row: unshifted). Shifted windows are counted only where the unshifted one passes."""
+    nw, nh = cells
+    dp = pad.penetration_mm
+    k = len(u)
+    base = np.column_stack([np.rint(u - (nw - 1) / 2.0), np.rint(v - (nh - 1) / 2.0)]).astype(np.int64)
+    peaks_map = window_max(grid, nw, nh)
+    starts = base[:, None, :] + shifts[None]
+    np.clip(starts[..., 0], 0, peaks_map.shape[0] - 1, out=starts[..., 0])
+    np.clip(starts[..., 1], 0, peaks_map.shape[1] - 1, out=starts[..., 1])
+    peaks = peaks_map[starts[..., 0], starts[..., 1]]                       # (K, S)
+    live = np.isfinite(peaks) & (peaks <= dp + _TOL_MM)
+    level = np.zeros(peaks.shape)
+    level[live] = _levels(peaks[live])
+    candidates = live & live[:, :1]
+    counter = _CoverageCounter(grid, nw, nh, dp, starts[candidates], level[candidates])
+    coverage = np.zeros(peaks.shape)
+    centre = np.flatnonzero(live[:, 0])
+    coverage[centre, 0] = counter.coverage(starts[centre, 0], level[centre, 0])
+    passing = live[:, 0] & (coverage[:, 0] >= pad.min_coverage - 1e-9)
+    shifted = candidates & passing[:, None]
+    shifted[:, 0] = False
+    coverage[shifted] = counter.coverage(starts[shifted], level[shifted])
+    shifted_ok = (peaks[:, 1:] <= dp + _TOL_MM) & (coverage[:, 1:] >= need_shift - 1e-9)
+    return peaks[:, 0], coverage[:, 0], _margins(shifted_ok.reshape(k, len(radii), 8).all(axis=2), radii)
 
 
 def _square_lattice(radius: float, h: float):
@@ -276,25 +380,35 @@ def _force_coverage(ctx: PlanContext, pad: FoamPad) -> float:
 
 
 def evaluate(ctx: PlanContext, pad: FoamPad, groups=None):
-    """Per sample and rotation (N, R): peak (mm), coverage (0..1), margin (mm). ``groups``: cached
-    (members, plane map) pairs of the plane samples."""
+    """Per sample and rotation (N, R): peak (mm), coverage (0..1), margin (mm; measured where the
+    unshifted pad passes). ``groups``: cached (members, plane map) pairs of the plane samples."""
+    return evaluate_pads(ctx, [pad], groups)[0]
+
+
+def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None) -> list[tuple]:
+    """``evaluate`` of each pad, ``(angles, peak, coverage, margin)``; on plane faces the pads share
+    the turned lattices."""
     samples, h = ctx.samples, ctx.options.resolution_mm
-    angles = pad.rotations_deg()
-    n, r = len(samples), len(angles)
-    peak, coverage, margin = np.full((n, r), -np.inf), np.zeros((n, r)), np.zeros((n, r))
-    need_shift = max(pad.min_coverage, _force_coverage(ctx, pad))
+    n = len(samples)
     if groups is None:
-        groups = _plane_maps(ctx, pad.footprint_radius_mm())
-    plane_slack = coverage_slack(pad, h)
+        groups = _plane_maps(ctx, max(pad.footprint_radius_mm() for pad in pads))
+    results = []
+    for pad in pads:
+        r = len(pad.rotations_deg())
+        results.append((pad.rotations_deg(), np.full((n, r), -np.inf), np.zeros((n, r)), np.zeros((n, r))))
+    need_shift = [max(pad.min_coverage, _force_coverage(ctx, pad)) for pad in pads]
+    plane_slack = [coverage_slack(pad, h) for pad in pads]
     for members, pmap in groups:
-        p, c, m = _evaluate_plane(ctx, pad, pmap, pmap.coords(samples.points[members]), angles,
-                                  need_shift + plane_slack)
-        peak[members], coverage[members], margin[members] = p, _safe(c, plane_slack), m
+        planes = _evaluate_plane(ctx, pads, pmap, pmap.coords(samples.points[members]),
+                                 [need + slack for need, slack in zip(need_shift, plane_slack)])
+        for (_, peak, coverage, margin), (p, c, m), slack in zip(results, planes, plane_slack):
+            peak[members], coverage[members], margin[members] = p, _safe(c, slack), m
     curved = np.flatnonzero(~samples.planar)
-    curved_slack = coverage_slack(pad, _curved_step(pad, h))
-    p, c, m = _evaluate_curved(ctx, pad, curved, angles, need_shift + curved_slack)
-    peak[curved], coverage[curved], margin[curved] = p, _safe(c, curved_slack), m
-    return angles, peak, coverage, margin
+    for pad, (angles, peak, coverage, margin), need in zip(pads, results, need_shift):
+        curved_slack = coverage_slack(pad, _curved_step(pad, h))
+        p, c, m = _evaluate_curved(ctx, pad, curved, angles, need + curved_slack)
+        peak[curved], coverage[curved], margin[curved] = p, _safe(c, curved_slack), m
+    return results
 
 
 def coverage_slack(pad: FoamPad, step: float) -> float:
@@ -333,23 +447,26 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
     samples, opts = ctx.samples, ctx.options
     if len(samples) == 0:
         return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
-    # One set of plane maps, wide enough for the largest pad, serves every pad (built on first need).
-    groups = None
     x0, _ = tangent_frames(samples.normals)
     results = []
     required = required_force_n(ctx.part.mass, opts.acceleration, opts.safety_factor)
-    for pad in tools:
-        dp = pad.penetration_mm
+    skipped = {}
+    for i, pad in enumerate(tools):
         # A part over the payload, or over a fixed force rating, fails at every sample: skip the maps.
         if pad.max_payload_kg is not None and ctx.part.mass_kg > pad.max_payload_kg:
-            results.append(GraspSet.empty(pad, {"payload": len(samples)}, len(samples)))
+            skipped[i] = GraspSet.empty(pad, {"payload": len(samples)}, len(samples))
+        elif pad.rated_force_n is not None and pad.rated_force_n < required:
+            skipped[i] = GraspSet.empty(pad, {"force": len(samples)}, len(samples))
+    able = [pad for i, pad in enumerate(tools) if i not in skipped]
+    # One set of plane maps, wide enough for the largest pad, serves every pad.
+    evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools)))
+                     if able else [])
+    for i, pad in enumerate(tools):
+        if i in skipped:
+            results.append(skipped[i])
             continue
-        if pad.rated_force_n is not None and pad.rated_force_n < required:
-            results.append(GraspSet.empty(pad, {"force": len(samples)}, len(samples)))
-            continue
-        if groups is None:
-            groups = _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools))
-        angles, peak, coverage, margin = evaluate(ctx, pad, groups)
+        dp = pad.penetration_mm
+        angles, peak, coverage, margin = next(evaluated)
         peak_ok = peak <= dp + _TOL_MM
         geometry_ok = peak_ok & (coverage >= pad.min_coverage - 1e-9)
         scores, force_ok, checks_by_rotation = [], [], []
