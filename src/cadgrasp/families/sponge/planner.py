@@ -175,12 +175,15 @@ def _turned_lattice(padded: np.ndarray, pmap, u_lo: float, v_lo: float, gu: int,
     return uu[:, 0], vv[0], padded.ravel().take(row.astype(np.int64))
 
 
-def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts: list[float]):
+def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts: list[float],
+                    passing_only: bool = False):
     """Per pad, per sample of one plane group and per rotation of the pad (K, R): peak (mm),
     coverage (the lattice count) and margin (mm; measured where the unshifted pad passes, else 0).
 
     Each rotation is resampled once, on the lattice of the pad that reaches farthest; a smaller
-    pad's lattice is a block of it (the same nodes, checked)."""
+    pad's lattice is a block of it (the same nodes, checked). ``passing_only``: see ``evaluate_pads``;
+    where a lattice has fewer hits than a passing window must cover, only the peaks of samples whose
+    peak has not yet passed at another rotation are measured."""
     h = ctx.options.resolution_mm
     radii, rings = shift_rings(h, ctx.options.margin_cap_mm)
     pad_nodes = int(np.abs(rings).max()) + 2 if len(radii) else 2
@@ -194,6 +197,7 @@ def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts:
     angles = sorted({a for c in columns for a in c})
     padded = np.full((pmap.heights.shape[0] + 2, pmap.heights.shape[1] + 2), -np.inf)
     padded[1:-1, 1:-1] = pmap.heights
+    peak_seen = [np.zeros(k, dtype=bool) for _ in pads]   # the sample's peak passed at some rotation
     for degrees, angle in zip(angles, np.radians(angles)):
         c, s = np.cos(angle), np.sin(angle)
         u = ab[:, 0] * c + ab[:, 1] * s
@@ -217,10 +221,40 @@ def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts:
             else:  # a step h that is no binary fraction rounds the nodes differently
                 grid = _turned_lattice(padded, pmap, u_lo, v_lo, gu, gv, c, s, h)[2]
             col = columns[p][degrees]
-            peak, coverage, margin = _plane_windows(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p], shifts,
-                                                    pad, radii, need_shifts[p])
+            nw, nh = cells[p]
+            if passing_only and np.isfinite(grid).sum() < (pad.min_coverage - 1e-9) * nw * nh:
+                peak, coverage, margin = _obstruction_only(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p],
+                                                           ~peak_seen[p])
+            else:
+                peak, coverage, margin = _plane_windows(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p], shifts,
+                                                        pad, radii, need_shifts[p])
+            peak_seen[p] |= peak <= pad.penetration_mm + _TOL_MM
             out[p][0][:, col], out[p][1][:, col], out[p][2][:, col] = peak, coverage, margin
     return out
+
+
+def _base_nodes(u: np.ndarray, v: np.ndarray, nw: int, nh: int) -> np.ndarray:
+    """(K, 2) first node of the nw x nh window centred on each sample at lattice coordinates u, v."""
+    return np.column_stack([np.rint(u - (nw - 1) / 2.0), np.rint(v - (nh - 1) / 2.0)]).astype(np.int64)
+
+
+def _obstruction_only(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, todo: np.ndarray):
+    """``_plane_windows`` on a lattice where no window can pass: the unshifted peaks of the samples
+    ``todo`` (K,) bool, +inf for the others; coverage and margin 0. The peaks are the window maxima
+    of the block of the lattice their windows span."""
+    nw, nh = cells
+    k = len(u)
+    peak = np.full(k, np.inf)
+    rows = np.flatnonzero(todo)
+    if len(rows):
+        base = _base_nodes(u[rows], v[rows], nw, nh)
+        np.clip(base[:, 0], 0, grid.shape[0] - nw, out=base[:, 0])
+        np.clip(base[:, 1], 0, grid.shape[1] - nh, out=base[:, 1])
+        lo = base.min(axis=0)
+        hi = base.max(axis=0)
+        block = window_max(grid[lo[0]:hi[0] + nw, lo[1]:hi[1] + nh], nw, nh)
+        peak[rows] = block[base[:, 0] - lo[0], base[:, 1] - lo[1]]
+    return peak, np.zeros(k), np.zeros(k)
 
 
 def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, shifts: np.ndarray, pad: FoamPad,
@@ -231,7 +265,7 @@ def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, shifts
     nw, nh = cells
     dp = pad.penetration_mm
     k = len(u)
-    base = np.column_stack([np.rint(u - (nw - 1) / 2.0), np.rint(v - (nh - 1) / 2.0)]).astype(np.int64)
+    base = _base_nodes(u, v, nw, nh)
     peaks_map = window_max(grid, nw, nh)
     starts = base[:, None, :] + shifts[None]
     np.clip(starts[..., 0], 0, peaks_map.shape[0] - 1, out=starts[..., 0])
@@ -385,9 +419,11 @@ def evaluate(ctx: PlanContext, pad: FoamPad, groups=None):
     return evaluate_pads(ctx, [pad], groups)[0]
 
 
-def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None) -> list[tuple]:
+def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None, passing_only: bool = False) -> list[tuple]:
     """``evaluate`` of each pad, ``(angles, peak, coverage, margin)``; on plane faces the pads share
-    the turned lattices."""
+    the turned lattices. ``passing_only`` (what ``plan`` reads): on plane faces, coverage and margin
+    only where the pad passes (0 elsewhere), and a sample's peak may be +inf at a rotation once it
+    passed at another (whether a sample is obstructed at every rotation stays exact)."""
     samples, h = ctx.samples, ctx.options.resolution_mm
     n = len(samples)
     if groups is None:
@@ -400,7 +436,7 @@ def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None) -> list[tu
     plane_slack = [coverage_slack(pad, h) for pad in pads]
     for members, pmap in groups:
         planes = _evaluate_plane(ctx, pads, pmap, pmap.coords(samples.points[members]),
-                                 [need + slack for need, slack in zip(need_shift, plane_slack)])
+                                 [need + slack for need, slack in zip(need_shift, plane_slack)], passing_only)
         for (_, peak, coverage, margin), (p, c, m), slack in zip(results, planes, plane_slack):
             peak[members], coverage[members], margin[members] = p, _safe(c, slack), m
     curved = np.flatnonzero(~samples.planar)
@@ -459,8 +495,8 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
             skipped[i] = GraspSet.empty(pad, {"force": len(samples)}, len(samples))
     able = [pad for i, pad in enumerate(tools) if i not in skipped]
     # One set of plane maps, wide enough for the largest pad, serves every pad.
-    evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools)))
-                     if able else [])
+    evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools)),
+                                   passing_only=True) if able else [])
     for i, pad in enumerate(tools):
         if i in skipped:
             results.append(skipped[i])
