@@ -80,10 +80,10 @@ def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, o
     na, nb = (np.rint((hi - lo) / h).astype(int) + 1)
     a = lo[0] + np.arange(na) * h
     b = lo[1] + np.arange(nb) * h
-    aa, bb = np.meshgrid(a, b, indexing="ij")
     top = float((caster.mesh.vertices @ normal).max()) + 1.0
-    origins = aa.reshape(-1, 1) * e1 + bb.reshape(-1, 1) * e2 + top * normal
-    distance, _ = caster.first_hit(origins, -normal)
+    origins = a[:, None, None] * e1 + b[None, :, None] * e2   # (na, nb, 3)
+    origins += top * normal
+    distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal)
     heights = (top - distance) - offset
     return PlaneMap(normal=normal, e1=e1, e2=e2, offset=offset, a0=float(lo[0]), b0=float(lo[1]), h=h,
                     heights=heights.reshape(na, nb))
@@ -102,10 +102,12 @@ def disk_offsets(radius: float, h: float) -> np.ndarray:
 
 
 def local_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
-                  x_axes: np.ndarray | None = None) -> np.ndarray:
+                  x_axes: np.ndarray | None = None, below_mm: float | None = None) -> np.ndarray:
     """(K, C) heights above each sample's tangent plane at in-plane ``offsets`` (C, 2), in mm.
 
     The tangent axes default to ``tangent_frames``; pass ``x_axes`` for a rotated footprint.
+    ``below_mm``: the rays end that far under the tangent plane, so lower surfaces read -inf (a
+    little deeper, as ray ends are rounded to float32), and rays running past the part cost less.
     """
     k, c = len(points), len(offsets)
     if k == 0:
@@ -115,9 +117,10 @@ def local_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, of
     else:
         y_axes = np.cross(normals, x_axes)
     start = caster.clearance_above(points)
-    plane = (points[:, None, :] + offsets[None, :, 0, None] * x_axes[:, None, :]
-             + offsets[None, :, 1, None] * y_axes[:, None, :])
-    origins = plane + (start[:, None] * 1.0)[:, :, None] * normals[:, None, :]
-    directions = np.repeat(-normals, c, axis=0)
-    distance, _ = caster.first_hit(origins.reshape(-1, 3), directions)
+    origins = points[:, None, :] + offsets[None, :, 0, None] * x_axes[:, None, :]
+    origins += offsets[None, :, 1, None] * y_axes[:, None, :]
+    origins += (start[:, None] * 1.0)[:, :, None] * normals[:, None, :]
+    directions = np.repeat((-normals).astype(np.float32), c, axis=0)
+    reach = None if below_mm is None else np.repeat(start + below_mm, c)
+    distance, _ = caster.first_hit(origins.reshape(-1, 3), directions, max_distance=reach)
     return (start[:, None] - distance.reshape(k, c))

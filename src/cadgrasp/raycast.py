@@ -11,6 +11,12 @@ _OUTSIDE_MM = 1.0
 embree_started = False
 
 
+def _floats(values) -> np.ndarray:
+    """``values`` as float32 when they are float32, else as float64."""
+    values = np.asarray(values)
+    return values if values.dtype == np.float32 else values.astype(np.float64, copy=False)
+
+
 class RayCaster:
     """First-hit and all-hit ray queries on one mesh. Distances in mm, ``inf`` where a ray misses."""
 
@@ -46,8 +52,9 @@ class RayCaster:
         a ray ends there, so farther hits count as misses; Embree stops searching beyond it, which
         makes rays that would run on far past the part cheap. The bound is rounded to float32 like
         the rays themselves: callers leave some slack beyond the distances they need."""
-        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-        directions = np.asarray(directions, dtype=np.float64)
+        # Embree takes float32; rays given in float32 already are not converted twice.
+        origins = _floats(origins).reshape(-1, 3)
+        directions = _floats(directions)
         shared = directions.size == 3  # one direction for every ray: Embree reads it once
         if not shared:
             directions = np.broadcast_to(directions, origins.shape)
@@ -60,13 +67,14 @@ class RayCaster:
             d = directions.reshape(1, 3) if shared else directions[start:start + _CHUNK]
             if self._scene is not None:
                 far = None if limit is None else limit[start:start + len(o)].astype(np.float32)
-                hit = self._scene.run(o.astype(np.float32), d.astype(np.float32), dists=far, output=1)
+                hit = self._scene.run(o.astype(np.float32, copy=False), d.astype(np.float32, copy=False),
+                                      dists=far, output=1)
                 tri = np.asarray(hit["primID"], dtype=np.int64)
                 ok = tri >= 0
                 distance[start:start + len(o)][ok] = np.asarray(hit["tfar"], dtype=np.float64)[ok]
                 triangle[start:start + len(o)][ok] = tri[ok]
                 continue
-            d = np.broadcast_to(d, o.shape)
+            o, d = o.astype(np.float64), np.broadcast_to(d, o.shape).astype(np.float64)
             locations, index_ray, index_tri = self._intersector.intersects_location(o, d, multiple_hits=False)
             if len(index_ray):
                 distance[start + index_ray] = np.einsum("ij,ij->i", locations - o[index_ray], d[index_ray])

@@ -94,19 +94,20 @@ def _approach_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axis, e1)
 
 
-def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, local, lowest) -> np.ndarray:
+def _column_tops(ctx: PlanContext, origin, x_axis, y_axis, z_axis, xs, ys, lowest) -> np.ndarray:
     """Height (mm, along +Z from the contact plane) of the part's topmost surface in each column
-    through the tool-local points ``local`` (K, C, 2 as x, y); -inf where the column is empty or its
-    top lies below ``lowest`` (K,) mm: the rays end there."""
+    through the tool-local points (x, y) = (``xs`` (K, C) or (C,), ``ys`` (C,)); -inf where the column
+    is empty or its top lies below ``lowest`` (K,) mm: the rays end there."""
     caster = ctx.caster
+    k, c = len(origin), len(ys)
     # X and Y are normal to Z, so one start beyond the bounding sphere serves every column of a pose.
     start = caster.clearance_along(origin, z_axis)
     far = origin + start[:, None] * z_axis
-    cells = far[:, None, :] + local[..., :1] * x_axis[:, None, :] + local[..., 1:] * y_axis[:, None, :]
-    down = np.broadcast_to(-z_axis[:, None, :], cells.shape)
-    reach = np.broadcast_to((start - lowest)[:, None], cells.shape[:2])
-    distance, _ = caster.first_hit(cells.reshape(-1, 3), down.reshape(-1, 3), max_distance=reach.reshape(-1))
-    return start[:, None] - distance.reshape(cells.shape[:2])
+    cells = far[:, None, :] + np.broadcast_to(xs, (k, c))[:, :, None] * x_axis[:, None, :]
+    cells += ys[None, :, None] * y_axis[:, None, :]
+    down = np.repeat((-z_axis).astype(np.float32), c, axis=0)
+    distance, _ = caster.first_hit(cells.reshape(-1, 3), down, max_distance=np.repeat(start - lowest, c))
+    return start[:, None] - distance.reshape(k, c)
 
 
 def _grid(lo: float, hi: float, step: float) -> np.ndarray:
@@ -114,16 +115,14 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
 
 
 def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
-    """Tool-local (x, y) ray points over both fingers' cross-sections, (K, C, 2)."""
+    """Tool-local ray points over both fingers' cross-sections: x (K, C) and y (C,), mm."""
     clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PRE_GRASP_CLEARANCE_MM)
     frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PRE_GRASP_CLEARANCE_MM))
     ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
     reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
     offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)
     x = np.concatenate([-offset, offset], axis=1)                                    # (K, 2nx)
-    xx = np.repeat(x, len(ys), axis=1)
-    yy = np.broadcast_to(np.tile(ys, x.shape[1]), xx.shape)
-    return np.stack([xx, yy], axis=2)
+    return np.repeat(x, len(ys), axis=1), np.tile(ys, x.shape[1])
 
 
 def _palm_local(tool: ParallelGripper, step: float) -> np.ndarray:
@@ -141,12 +140,12 @@ def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axi
     zs = np.linspace(-tool.pad_mm / 2.0, tool.pad_mm / 2.0, _PAD_GRID)
     yy, zz = (g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
     probe = 2.0 * tol
-    points = (contact[:, None, :] + yy[None, :, None] * y_axis[:, None, :] + zz[None, :, None] * z_axis[:, None, :]
-              - probe * inward[:, None, :])
-    direction = np.broadcast_to(inward[:, None, :], points.shape)
+    points = contact[:, None, :] + yy[None, :, None] * y_axis[:, None, :]
+    points += zz[None, :, None] * z_axis[:, None, :]
+    points -= probe * inward[:, None, :]
+    direction = np.repeat(inward.astype(np.float32), len(yy), axis=0)
     # A hit farther than probe + tol cannot touch: the rays end just beyond.
-    distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction.reshape(-1, 3),
-                                       max_distance=probe + tol + _RAY_SLACK_MM)
+    distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction, max_distance=probe + tol + _RAY_SLACK_MM)
     touching = np.abs(distance.reshape(len(contact), -1) - probe) <= tol
     return touching.mean(axis=1)
 
@@ -157,7 +156,7 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     Coarse to fine: a sparse subset of the finger rays rejects most colliding poses cheaply, then the
     full finger grid and the palm grid run on the rest only."""
     step_f = max(ctx.options.resolution_mm, _FINGER_STEP_MM)
-    local = _finger_local(tool, width, step_f)
+    finger_x, finger_y = _finger_local(tool, width, step_f)
     palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
     free = np.ones(len(mid), dtype=bool)
     clearance = np.full(len(mid), np.inf)
@@ -165,31 +164,28 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     # Columns whose top lies more than the margin cap below the fingertip or palm face change
     # neither the verdict nor the capped margin: their rays end there.
     lowest = [floor - _SWEEP_SAFETY_MM - ctx.options.margin_cap_mm - _RAY_SLACK_MM for floor in floors]
-    finger_coarse = np.arange(local.shape[1]) % _COARSE_STRIDE == 0
+    finger_coarse = np.arange(len(finger_y)) % _COARSE_STRIDE == 0
     palm_coarse = np.arange(len(palm)) % _COARSE_STRIDE == 0
     # Sparse columns first, then the rest; a body's highest top so far is kept, so no column is cast twice.
-    stages = [(0, lambda i: local[i][:, finger_coarse]), (1, lambda i: _broadcast(palm[palm_coarse], len(i))),
-              (0, lambda i: local[i][:, ~finger_coarse]), (1, lambda i: _broadcast(palm[~palm_coarse], len(i)))]
+    stages = [(0, lambda i, m: (finger_x[i][:, m], finger_y[m]), finger_coarse),
+              (1, lambda i, m: (palm[m, 0], palm[m, 1]), palm_coarse),
+              (0, lambda i, m: (finger_x[i][:, m], finger_y[m]), ~finger_coarse),
+              (1, lambda i, m: (palm[m, 0], palm[m, 1]), ~palm_coarse)]
     highest = np.full((2, len(mid)), -np.inf)
-    for body, cells in stages:
+    for body, columns, which in stages:
         idx = np.flatnonzero(free)
         if len(idx) == 0:
             break
-        columns = cells(idx)
-        if columns.shape[1] == 0:
+        if not which.any():
             continue
-        tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], columns,
+        xs, ys = columns(idx, which)
+        tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], xs, ys,
                             np.full(len(idx), lowest[body]))
         highest[body, idx] = np.maximum(highest[body, idx], tops.max(axis=1))
         room = floors[body] - highest[body, idx] - _SWEEP_SAFETY_MM
         clearance[idx] = np.minimum(clearance[idx], room)
         free[idx] = room > 0
     return free, clearance
-
-
-def _broadcast(template: np.ndarray, k: int) -> np.ndarray:
-    """(k, C, 2): the same tool-local points (C, 2) for each of k poses."""
-    return np.broadcast_to(template[None], (k,) + template.shape)
 
 
 def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
@@ -302,8 +298,12 @@ def _pad_checks(ctx, tool, a, b, x_axis, z_axis, checks: dict):
     """Pad overlap of each free pose (the smaller pad) and the checks with the twist limit scaled by
     it; returns (overlap, checks, overlap_ok, good)."""
     y_axis = np.cross(z_axis, x_axis)
-    overlap = np.minimum(_pad_overlap(ctx, tool, a, x_axis, y_axis, z_axis),
-                         _pad_overlap(ctx, tool, b, -x_axis, y_axis, z_axis)) if len(a) else np.zeros(0)
+    overlap = _pad_overlap(ctx, tool, a, x_axis, y_axis, z_axis) if len(a) else np.zeros(0)
+    # The second pad matters only where the first touches enough: elsewhere the pose fails anyway.
+    both = np.flatnonzero(overlap >= tool.min_pad_overlap)
+    if len(both):
+        overlap[both] = np.minimum(overlap[both], _pad_overlap(ctx, tool, b[both], -x_axis[both], y_axis[both],
+                                                               z_axis[both]))
     if tool.rated_torque_nm is None and len(a):
         # Twisting friction acts over the area that touches; a partly touching pad holds less than
         # uniform pressure's square-root law says, so the capacity scales with the touching share

@@ -45,6 +45,7 @@ from .spec import FoamPad
 _TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
 _MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
+_RAY_SLACK_MM = 1.0       # rays end this far beyond the deepest hit that matters (float32 rounding)
 _CURVED_CHUNK = 64
 _CURVED_CELLS_PER_SIDE = 30
 _COARSE_SLACK = 0.8       # curved prefilter: reject when the covered-area estimate < 0.8 x p_c x pad area
@@ -93,26 +94,13 @@ def _levels(peaks: np.ndarray) -> np.ndarray:
 
 class _CoverageCounter:
     """Covered cells of nw x nh windows of one lattice of heights, at given peak levels: a cell is
-    covered at level L when its height is >= L - d_p. One summed-area table per level, made on first
-    use over the block of the lattice that all the windows of that level announced in ``plan`` span."""
+    covered at level L when its height is >= L - d_p. One summed-area table per level, over the
+    block of the lattice that the windows asked for span, widened by ``spread`` nodes (the shifted
+    windows asked for next lie there); a later window outside it makes the table again, larger."""
 
-    def __init__(self, heights: np.ndarray, nw: int, nh: int, dp: float, starts: np.ndarray, level: np.ndarray):
-        self.heights, self.nw, self.nh, self.dp = heights, nw, nh, dp
+    def __init__(self, heights: np.ndarray, nw: int, nh: int, dp: float, spread: int):
+        self.heights, self.nw, self.nh, self.dp, self.spread = heights, nw, nh, dp, spread
         self.tables: dict = {}
-        self.blocks: dict = {}
-        if len(level):
-            values, inverse = np.unique(level, return_inverse=True)
-            fill = np.iinfo(np.int64)
-            i_lo = np.full(len(values), fill.max)
-            j_lo = np.full(len(values), fill.max)
-            i_hi = np.full(len(values), fill.min)
-            j_hi = np.full(len(values), fill.min)
-            np.minimum.at(i_lo, inverse, starts[:, 0])
-            np.minimum.at(j_lo, inverse, starts[:, 1])
-            np.maximum.at(i_hi, inverse, starts[:, 0])
-            np.maximum.at(j_hi, inverse, starts[:, 1])
-            self.blocks = {float(v): (int(a), int(b), int(c) + nw, int(d) + nh)
-                           for v, a, b, c, d in zip(values, i_lo, j_lo, i_hi, j_hi)}
 
     def coverage(self, starts: np.ndarray, level: np.ndarray) -> np.ndarray:
         """(K,) share of covered cells of the windows starting at ``starts`` (K, 2), at ``level`` (K,)."""
@@ -122,24 +110,32 @@ class _CoverageCounter:
         values, inverse = np.unique(level, return_inverse=True)
         order = np.argsort(inverse, kind="stable")
         bounds = np.searchsorted(inverse[order], np.arange(len(values) + 1))
+        nw, nh = self.nw, self.nh
         for value, lo, hi in zip(values, bounds[:-1], bounds[1:]):
             rows = order[lo:hi]
-            i0, j0, table = self._table(float(value))
-            a, b = starts[rows, 0] - i0, starts[rows, 1] - j0
-            nw, nh = self.nw, self.nh
+            i, j = starts[rows, 0], starts[rows, 1]
+            i0, j0, table = self._table(float(value), i.min(), j.min(), i.max() + nw, j.max() + nh)
+            a, b = i - i0, j - j0
             count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
             out[rows] = count / float(nw * nh)
         return out
 
-    def _table(self, value: float):
-        if value not in self.tables:
-            i0, j0, i1, j1 = self.blocks[value]
-            covered = self.heights[i0:i1, j0:j1] >= value - self.dp - _TOL_MM
-            table = np.zeros((i1 - i0 + 1, j1 - j0 + 1), dtype=np.int32)
-            np.cumsum(covered, axis=0, dtype=np.int32, out=table[1:, 1:])
-            np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
-            self.tables[value] = (i0, j0, table)
-        return self.tables[value]
+    def _table(self, value: float, i0: int, j0: int, i1: int, j1: int):
+        """The table of ``value`` covering rows i0:i1 and columns j0:j1 of the lattice."""
+        if value in self.tables:
+            block, table = self.tables[value]
+            if block[0] <= i0 and block[1] <= j0 and block[2] >= i1 and block[3] >= j1:
+                return block[0], block[1], table
+            i0, j0, i1, j1 = min(i0, block[0]), min(j0, block[1]), max(i1, block[2]), max(j1, block[3])
+        gu, gv = self.heights.shape
+        i0, j0 = max(0, i0 - self.spread), max(0, j0 - self.spread)
+        i1, j1 = min(gu, i1 + self.spread), min(gv, j1 + self.spread)
+        covered = self.heights[i0:i1, j0:j1] >= value - self.dp - _TOL_MM
+        table = np.zeros((i1 - i0 + 1, j1 - j0 + 1), dtype=np.int32)
+        np.cumsum(covered, axis=0, dtype=np.int32, out=table[1:, 1:])
+        np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
+        self.tables[value] = ((i0, j0, i1, j1), table)
+        return i0, j0, table
 
 
 def _margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -151,28 +147,87 @@ def _margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], radii])[leading]
 
 
-def _turned_lattice(padded: np.ndarray, pmap, u_lo: float, v_lo: float, gu: int, gv: int, c, s, h: float):
-    """Node coordinates uu (gu,), vv (gv,) mm of the lattice turned by (cos c, sin s) whose first node
-    is (u_lo, v_lo), and its heights (gu, gv): those of the plane-map cells nearest to each node.
-    ``padded`` is the plane map with a border of misses (-inf), where every node off the map lands."""
-    uu = u_lo + np.arange(gu)[:, None] * h
-    vv = v_lo + np.arange(gv)[None, :] * h
-    na, nb = padded.shape[0] - 2, padded.shape[1] - 2
+def _node_cells(pmap, uu: np.ndarray, vv: np.ndarray, c, s, h: float):
+    """Row and column (float, whole numbers) of the plane-map cell nearest to each node of the
+    turned lattice with node coordinates uu (gu, 1), vv (1, gv) mm, turned by (cos c, sin s). Each
+    is monotonic along both lattice axes, so the lattice's corners hold its extremes."""
     row = uu * c - vv * s
     row -= pmap.a0
-    row /= h
-    np.rint(row, out=row)
-    row += 1.0
-    np.clip(row, 0, na + 1, out=row)
     col = uu * s + vv * c
     col -= pmap.b0
-    col /= h
-    np.rint(col, out=col)
-    col += 1.0
-    np.clip(col, 0, nb + 1, out=col)
-    row *= nb + 2
+    if h != 1.0:  # x / 1.0 is x
+        row /= h
+        col /= h
+    return np.rint(row, out=row), np.rint(col, out=col)
+
+
+def _turned_lattice(padded: np.ndarray, border: int, pmap, u_lo: float, v_lo: float, rows: np.ndarray,
+                    cols: np.ndarray, c, s, h: float) -> np.ndarray:
+    """Heights (len(rows), len(cols)) of the nodes ``rows`` x ``cols`` of the lattice turned by
+    (cos c, sin s) whose node (i, j) lies at (u_lo + i h, v_lo + j h) mm: those of the plane-map
+    cells nearest to each node. ``padded`` is the plane map with ``border`` cells of misses (-inf)
+    around it, where nodes off the map land."""
+    uu = u_lo + rows[:, None] * h
+    vv = v_lo + cols[None, :] * h
+    width = padded.shape[1]
+    if c == 1.0 and s == 0.0:  # unturned: rows depend on uu only, columns on vv only
+        row, col = _node_cells(pmap, uu, vv[:, :1], c, s, h)[0], _node_cells(pmap, uu[:1], vv, c, s, h)[1]
+        at_row = np.clip(row[:, 0] + border, 0, padded.shape[0] - 1).astype(np.int64)
+        at_col = np.clip(col[0] + border, 0, width - 1).astype(np.int64)
+        return padded[at_row][:, at_col]
+    row, col = _node_cells(pmap, uu, vv, c, s, h)
+    corners = np.ix_([0, -1], [0, -1])
+    if (row[corners].min() < -border or row[corners].max() >= padded.shape[0] - border
+            or col[corners].min() < -border or col[corners].max() >= width - border):
+        np.clip(row, -border, padded.shape[0] - 1 - border, out=row)
+        np.clip(col, -border, width - 1 - border, out=col)
+    row *= width
     row += col
-    return uu[:, 0], vv[0], padded.ravel().take(row.astype(np.int64))
+    row += border * width + border
+    return padded.ravel().take(row.astype(np.int64))
+
+
+class _Turn:
+    """One pad rotation over a plane group: the samples' turned coordinates u, v (K,) mm and the
+    lowest lattice node below them (fu, fv) and their spans (nodes)."""
+
+    def __init__(self, ab: np.ndarray, degrees: float, angle, h: float):
+        self.degrees, self.h = degrees, h
+        self.c, self.s = c, s = np.cos(angle), np.sin(angle)
+        self.u = ab[:, 0] * c + ab[:, 1] * s
+        self.v = -ab[:, 0] * s + ab[:, 1] * c
+        self.fu, self.fv = np.floor(self.u.min() / h), np.floor(self.v.min() / h)
+        self.span_u = int(np.ceil(self.u.max() / h) - self.fu)
+        self.span_v = int(np.ceil(self.v.max() / h) - self.fv)
+
+    def lattice(self, reach) -> tuple[float, float, int, int]:
+        """First node (u_lo, v_lo) mm and size (gu, gv) of the lattice reaching ``reach`` nodes beyond
+        the samples."""
+        h = self.h
+        return ((self.fu - reach[0]) * h, (self.fv - reach[1]) * h,
+                self.span_u + 2 * reach[0] + 1, self.span_v + 2 * reach[1] + 1)
+
+    def multiplicity(self, exact_nodes: bool) -> int:
+        """At most this many nodes of the turned lattice share a plane-map cell. Nodes of one cell
+        lie less than a cell's width apart along both map axes, so they differ by one lattice step,
+        or by a diagonal step whose turned components reach |cos| + |sin|: when that exceeds one,
+        at most two nodes share a cell. Unturned with exact nodes, each cell has one node."""
+        if self.c == 1.0 and self.s == 0.0 and exact_nodes:
+            return 1
+        return 2 if abs(self.c) + abs(self.s) > 1.0 + 1e-6 else 4
+
+
+def _map_border(pmap, turns: list[_Turn], reach) -> int:
+    """Cells by which the turned lattices reaching ``reach`` nodes beyond the samples overhang the
+    plane map, at most (the lattice's corners hold the extremes of its cell indices)."""
+    over = 1
+    na, nb = pmap.heights.shape
+    for turn in turns:
+        u_lo, v_lo, gu, gv = turn.lattice(reach)
+        row, col = _node_cells(pmap, u_lo + np.array([[0], [gu - 1]]) * turn.h,
+                               v_lo + np.array([[0, gv - 1]]) * turn.h, turn.c, turn.s, turn.h)
+        over = max(over, int(-min(row.min(), col.min())), int(row.max()) - na + 1, int(col.max()) - nb + 1)
+    return over + 1
 
 
 def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts: list[float],
@@ -183,7 +238,7 @@ def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts:
     Each rotation is resampled once, on the lattice of the pad that reaches farthest; a smaller
     pad's lattice is a block of it (the same nodes, checked). ``passing_only``: see ``evaluate_pads``;
     where a lattice has fewer hits than a passing window must cover, only the peaks of samples whose
-    peak has not yet passed at another rotation are measured."""
+    peak has not yet passed at another rotation are measured, on the block their windows span."""
     h = ctx.options.resolution_mm
     radii, rings = shift_rings(h, ctx.options.margin_cap_mm)
     pad_nodes = int(np.abs(rings).max()) + 2 if len(radii) else 2
@@ -195,41 +250,56 @@ def _evaluate_plane(ctx, pads: list[FoamPad], pmap, ab: np.ndarray, need_shifts:
     columns = [{float(a): col for col, a in enumerate(pad.rotations_deg())} for pad in pads]
     out = [tuple(np.empty((k, len(c))) for _ in range(3)) for c in columns]
     angles = sorted({a for c in columns for a in c})
-    padded = np.full((pmap.heights.shape[0] + 2, pmap.heights.shape[1] + 2), -np.inf)
-    padded[1:-1, 1:-1] = pmap.heights
+    turns = [_Turn(ab, degrees, angle, h) for degrees, angle in zip(angles, np.radians(angles))]
+    border = _map_border(pmap, turns, wide)
+    padded = np.full((pmap.heights.shape[0] + 2 * border, pmap.heights.shape[1] + 2 * border), -np.inf)
+    padded[border:-border, border:-border] = pmap.heights
+    hits = int(np.isfinite(pmap.heights).sum())
+    # Nodes are whole multiples of a step that is a power of two: the same numbers however summed.
+    exact_nodes = float(np.log2(h)).is_integer()
     peak_seen = [np.zeros(k, dtype=bool) for _ in pads]   # the sample's peak passed at some rotation
-    for degrees, angle in zip(angles, np.radians(angles)):
-        c, s = np.cos(angle), np.sin(angle)
-        u = ab[:, 0] * c + ab[:, 1] * s
-        v = -ab[:, 0] * s + ab[:, 1] * c
-        fu, fv = np.floor(u.min() / h), np.floor(v.min() / h)
-        span_u, span_v = int(np.ceil(u.max() / h) - fu), int(np.ceil(v.max() / h) - fv)
-        lattice = None
+    for turn in turns:
+        wide_grid = []   # the widest pad's lattice at this turn, made on first need
+
+        def lattice_of(p, u_lo, v_lo, gu, gv):
+            """Pad p's whole lattice: a block of the widest one, when its nodes are the same numbers."""
+            w_lo, v_wide, w_gu, w_gv = turn.lattice(wide)
+            du, dv = wide[0] - reaches[p][0], wide[1] - reaches[p][1]
+            if exact_nodes or (np.array_equal(u_lo + np.arange(gu) * h, w_lo + np.arange(du, du + gu) * h)
+                               and np.array_equal(v_lo + np.arange(gv) * h, v_wide + np.arange(dv, dv + gv) * h)):
+                if not wide_grid:
+                    wide_grid.append(_turned_lattice(padded, border, pmap, w_lo, v_wide, np.arange(w_gu),
+                                                     np.arange(w_gv), turn.c, turn.s, h))
+                return wide_grid[0][du:du + gu, dv:dv + gv]
+            # A step h that is no binary fraction rounds the nodes differently.
+            return _turned_lattice(padded, border, pmap, u_lo, v_lo, np.arange(gu), np.arange(gv), turn.c, turn.s, h)
+
         for p, pad in enumerate(pads):
-            if degrees not in columns[p]:
+            if turn.degrees not in columns[p]:
                 continue
-            nu, nv = reaches[p]
-            u_lo, v_lo = (fu - nu) * h, (fv - nv) * h
-            gu, gv = span_u + 2 * nu + 1, span_v + 2 * nv + 1
-            if lattice is None:
-                lattice = _turned_lattice(padded, pmap, (fu - wide[0]) * h, (fv - wide[1]) * h,
-                                          span_u + 2 * wide[0] + 1, span_v + 2 * wide[1] + 1, c, s, h)
-            du, dv = wide[0] - nu, wide[1] - nv
-            uu, vv = u_lo + np.arange(gu) * h, v_lo + np.arange(gv) * h
-            if np.array_equal(uu, lattice[0][du:du + gu]) and np.array_equal(vv, lattice[1][dv:dv + gv]):
-                grid = lattice[2][du:du + gu, dv:dv + gv]
-            else:  # a step h that is no binary fraction rounds the nodes differently
-                grid = _turned_lattice(padded, pmap, u_lo, v_lo, gu, gv, c, s, h)[2]
-            col = columns[p][degrees]
+            u_lo, v_lo, gu, gv = turn.lattice(reaches[p])
+            u, v = (turn.u - u_lo) / h, (turn.v - v_lo) / h
             nw, nh = cells[p]
-            if passing_only and np.isfinite(grid).sum() < (pad.min_coverage - 1e-9) * nw * nh:
-                peak, coverage, margin = _obstruction_only(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p],
-                                                           ~peak_seen[p])
+            need = (pad.min_coverage - 1e-9) * nw * nh
+            if passing_only and turn.multiplicity(exact_nodes) * hits < need:
+                # No window can pass, whatever the lattice holds: only a block of it is needed, made
+                # on its own when small (the samples whose peak is still open), else cut from the whole.
+                def block(rows, cols, p=p, u_lo=u_lo, v_lo=v_lo, gu=gu, gv=gv):
+                    if len(rows) * len(cols) < gu * gv / 2 and not wide_grid:
+                        return _turned_lattice(padded, border, pmap, u_lo, v_lo, rows, cols, turn.c, turn.s, h)
+                    return lattice_of(p, u_lo, v_lo, gu, gv)[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+
+                result = _obstruction_only(block, gu, gv, u, v, cells[p], pad.penetration_mm, ~peak_seen[p])
             else:
-                peak, coverage, margin = _plane_windows(grid, (u - u_lo) / h, (v - v_lo) / h, cells[p], shifts,
-                                                        pad, radii, need_shifts[p])
-            peak_seen[p] |= peak <= pad.penetration_mm + _TOL_MM
-            out[p][0][:, col], out[p][1][:, col], out[p][2][:, col] = peak, coverage, margin
+                grid = lattice_of(p, u_lo, v_lo, gu, gv)
+                if passing_only and np.isfinite(grid).sum() < need:
+                    result = _obstruction_only(lambda rows, cols: grid[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1],
+                                               gu, gv, u, v, cells[p], pad.penetration_mm, ~peak_seen[p])
+                else:
+                    result = _plane_windows(grid, u, v, cells[p], shifts, pad, radii, need_shifts[p])
+            peak_seen[p] |= result[0] <= pad.penetration_mm + _TOL_MM
+            for kind, values in zip(out[p], result):
+                kind[:, columns[p][turn.degrees]] = values
     return out
 
 
@@ -238,22 +308,29 @@ def _base_nodes(u: np.ndarray, v: np.ndarray, nw: int, nh: int) -> np.ndarray:
     return np.column_stack([np.rint(u - (nw - 1) / 2.0), np.rint(v - (nh - 1) / 2.0)]).astype(np.int64)
 
 
-def _obstruction_only(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, todo: np.ndarray):
-    """``_plane_windows`` on a lattice where no window can pass: the unshifted peaks of the samples
-    ``todo`` (K,) bool, +inf for the others; coverage and margin 0. The peaks are the window maxima
-    of the block of the lattice their windows span."""
+def _obstruction_only(block, gu: int, gv: int, u: np.ndarray, v: np.ndarray, cells, dp: float,
+                      todo: np.ndarray):
+    """``_plane_windows`` on a (gu, gv) lattice where no window can pass, for ``plan``: per sample (K,)
+    a peak that passes (-inf) or not (+inf), measured for the samples ``todo`` (K,) bool only (+inf
+    for the others); coverage and margin 0. ``block(rows, cols)`` gives the heights of those lattice
+    nodes. A window's peak passes when none of its cells stands higher than d_p: the cells that do
+    are few, and often none."""
     nw, nh = cells
     k = len(u)
     peak = np.full(k, np.inf)
     rows = np.flatnonzero(todo)
     if len(rows):
         base = _base_nodes(u[rows], v[rows], nw, nh)
-        np.clip(base[:, 0], 0, grid.shape[0] - nw, out=base[:, 0])
-        np.clip(base[:, 1], 0, grid.shape[1] - nh, out=base[:, 1])
+        np.clip(base[:, 0], 0, gu - nw, out=base[:, 0])
+        np.clip(base[:, 1], 0, gv - nh, out=base[:, 1])
         lo = base.min(axis=0)
         hi = base.max(axis=0)
-        block = window_max(grid[lo[0]:hi[0] + nw, lo[1]:hi[1] + nh], nw, nh)
-        peak[rows] = block[base[:, 0] - lo[0], base[:, 1] - lo[1]]
+        above = block(np.arange(lo[0], hi[0] + nw), np.arange(lo[1], hi[1] + nh)) > dp + _TOL_MM
+        if above.any():
+            blocked = window_max(above, nw, nh)[base[:, 0] - lo[0], base[:, 1] - lo[1]]
+        else:
+            blocked = np.zeros(len(rows), dtype=bool)
+        peak[rows] = np.where(blocked, np.inf, -np.inf)
     return peak, np.zeros(k), np.zeros(k)
 
 
@@ -275,7 +352,7 @@ def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, cells, shifts
     level = np.zeros(peaks.shape)
     level[live] = _levels(peaks[live])
     candidates = live & live[:, :1]
-    counter = _CoverageCounter(grid, nw, nh, dp, starts[candidates], level[candidates])
+    counter = _CoverageCounter(grid, nw, nh, dp, int(np.abs(shifts).max()))
     coverage = np.zeros(peaks.shape)
     centre = np.flatnonzero(live[:, 0])
     coverage[centre, 0] = counter.coverage(starts[centre, 0], level[centre, 0])
@@ -303,10 +380,18 @@ def _coarse_rejection(ctx, pad: FoamPad, pts, nrm, h: float):
     dp = pad.penetration_mm
     step = max(h, min(pad.width_mm, pad.height_mm) / 12.0)
     coarse = disk_offsets(pad.footprint_radius_mm(), step)
-    coarse_r = np.hypot(coarse[:, 0], coarse[:, 1])
-    rough = local_heights(ctx.caster, pts, nrm, coarse)
-    blocked = np.any((rough > dp + _TOL_MM) & (coarse_r <= min(pad.width_mm, pad.height_mm) / 2.0)[None], axis=1)
-    area_estimate = (rough >= -dp - _TOL_MM).sum(axis=1) * step * step
+    inner = np.hypot(coarse[:, 0], coarse[:, 1]) <= min(pad.width_mm, pad.height_mm) / 2.0
+    # Nothing lower than d_p under the sample counts here: the rays end just below that. The
+    # inscribed disk is cast first; a blocked sample needs no area estimate.
+    below = dp + _TOL_MM + _RAY_SLACK_MM
+    rough = local_heights(ctx.caster, pts, nrm, coarse[inner], below_mm=below)
+    blocked = np.any(rough > dp + _TOL_MM, axis=1)
+    count = (rough >= -dp - _TOL_MM).sum(axis=1)
+    open_ = np.flatnonzero(~blocked)
+    if len(open_) and not inner.all():
+        rough = local_heights(ctx.caster, pts[open_], nrm[open_], coarse[~inner], below_mm=below)
+        count[open_] += (rough >= -dp - _TOL_MM).sum(axis=1)
+    area_estimate = count * step * step
     return blocked, area_estimate < _COARSE_SLACK * pad.min_coverage * pad.area_mm2
 
 
@@ -427,7 +512,7 @@ def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None, passing_on
     samples, h = ctx.samples, ctx.options.resolution_mm
     n = len(samples)
     if groups is None:
-        groups = _plane_maps(ctx, max(pad.footprint_radius_mm() for pad in pads))
+        groups = _plane_maps(ctx, pads)
     results = []
     for pad in pads:
         r = len(pad.rotations_deg())
@@ -468,9 +553,10 @@ def _curved_step(pad: FoamPad, resolution: float) -> float:
     return max(resolution, min(pad.width_mm, pad.height_mm) / _CURVED_CELLS_PER_SIDE)
 
 
-def _plane_maps(ctx: PlanContext, half_diag: float):
+def _plane_maps(ctx: PlanContext, pads: list[FoamPad]):
+    """(members, plane map) of each plane group, wide enough for every pad of ``pads``."""
     h = ctx.options.resolution_mm
-    reach = half_diag + ctx.options.margin_cap_mm + 3 * h
+    reach = max(pad.footprint_radius_mm() for pad in pads) + ctx.options.margin_cap_mm + 3 * h
     pts, nrm = ctx.samples.points, ctx.samples.normals
     index = np.flatnonzero(ctx.samples.planar)
     return [(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h))
@@ -495,7 +581,7 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
             skipped[i] = GraspSet.empty(pad, {"force": len(samples)}, len(samples))
     able = [pad for i, pad in enumerate(tools) if i not in skipped]
     # One set of plane maps, wide enough for the largest pad, serves every pad.
-    evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, max(t.footprint_radius_mm() for t in tools)),
+    evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, tools),
                                    passing_only=True) if able else [])
     for i, pad in enumerate(tools):
         if i in skipped:
