@@ -172,11 +172,16 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
               (0, lambda i, m: (finger_x[i][:, m], finger_y[m]), ~finger_coarse),
               (1, lambda i, m: (palm[m, 0], palm[m, 1]), ~palm_coarse)]
     highest = np.full((2, len(mid)), -np.inf)
+    palm_clear = None
     for body, columns, which in stages:
         idx = np.flatnonzero(free)
-        if len(idx) == 0:
-            break
-        if not which.any():
+        if body == 1 and len(idx):
+            # Where the part cannot reach that high, no palm column changes the verdict or the capped margin.
+            if palm_clear is None:
+                palm_clear = np.zeros(len(mid), dtype=bool)
+                palm_clear[idx] = _below(ctx, mid[idx], z_axis[idx], lowest[1])
+            idx = idx[~palm_clear[idx]]
+        if len(idx) == 0 or not which.any():
             continue
         xs, ys = columns(idx, which)
         tops = _column_tops(ctx, mid[idx], x_axis[idx], y_axis[idx], z_axis[idx], xs, ys,
@@ -186,6 +191,15 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
         clearance[idx] = np.minimum(clearance[idx], room)
         free[idx] = room > 0
     return free, clearance
+
+
+def _below(ctx: PlanContext, origin, z_axis, height: float) -> np.ndarray:
+    """(K,) bool: no point of the part lies ``height`` mm or higher along each +Z above its origin
+    (bounded by the part's box and its bounding sphere), so no column there can meet it."""
+    lo, hi = ctx.part.mesh.bounds
+    box = np.maximum(z_axis * lo, z_axis * hi).sum(axis=1)
+    sphere = z_axis @ ctx.caster.bounding_centre + ctx.caster.bounding_radius
+    return np.minimum(box, sphere) - np.einsum("ij,ij->i", origin, z_axis) < height
 
 
 def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
