@@ -15,13 +15,18 @@ Every sample is tried at each pad rotation (``FoamPad.rotations_deg``); the best
 is kept, so the exported quaternion carries it (tool +X along the pad's width).
 
 Speed. On plane faces no per-sample rays are cast: the plane's shared height lattice is resampled
-onto a lattice aligned with the rotated pad, where every footprint is an axis-aligned window. The
-window maximum (the peak) is then two 1-D running maxima over the whole lattice, and the count of
-covered cells a summed-area table per distinct peak level (peaks are rounded to 1 um, and a plane
-face has few levels: itself and whatever stands on it). Shifted windows for the margin cost a
-look-up each. On curved faces each sample gets one local lattice (after a coarse rejection) that
-serves all rotations; its step is max(res, the pad's shorter side / 30), and margins there are
-measured only at the sample's best-covered rotation.
+onto a lattice aligned with the rotated pad, where every footprint is an axis-aligned window; each
+rotation is resampled once for all pads (a smaller pad's lattice is a block of the largest one's).
+The window maximum (the peak) is two 1-D running maxima over the lattice, each a few passes of
+doubling windows, and the count of covered cells a summed-area table per distinct peak level over
+the block its windows span (peaks are rounded to 1 um, and a plane face has few levels: itself and
+whatever stands on it). Shifted windows for the margin cost a look-up each, and are counted only
+where the unshifted pad passes. ``plan`` reads no coverage below p_c: a lattice with fewer hits than
+p_c of a window (the turned lattice puts at most two nodes on one map cell) only says, for the
+samples not yet cleared at another rotation, whether anything stands above d_p. On curved faces
+each sample gets one local lattice (after a coarse rejection) that serves all rotations; its step
+is max(res, the pad's shorter side / 30), and margins there are measured only at the sample's
+best-covered rotation.
 
 Positional margin: the pad is shifted by k x res mm (k = 1, 2, ... up to the margin cap) in 8
 directions of its plane (along its edges and diagonals); the margin is the largest radius all of
@@ -507,8 +512,9 @@ def evaluate(ctx: PlanContext, pad: FoamPad, groups=None):
 def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None, passing_only: bool = False) -> list[tuple]:
     """``evaluate`` of each pad, ``(angles, peak, coverage, margin)``; on plane faces the pads share
     the turned lattices. ``passing_only`` (what ``plan`` reads): on plane faces, coverage and margin
-    only where the pad passes (0 elsewhere), and a sample's peak may be +inf at a rotation once it
-    passed at another (whether a sample is obstructed at every rotation stays exact)."""
+    only where the pad can pass (0 elsewhere); where it cannot, a peak only says whether it is within
+    d_p (-inf) or not (+inf), and it is +inf once the sample's peak passed at another rotation, so
+    whether a sample is obstructed at every rotation stays exact."""
     samples, h = ctx.samples, ctx.options.resolution_mm
     n = len(samples)
     if groups is None:
