@@ -2,9 +2,10 @@
 
 The part's reader (``read_ahead``) and a plan's second planner (``pipeline``) run this way. The
 forked process asks the kernel to kill it when its parent ends (a killed or timed-out plan leaves
-nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or the exception it raised,
-pickled through a pipe; before that it may send values the parent can use early (``tell``). A fork is only safe before the forking process has started native thread
-pools (OpenCASCADE's mesher, Embree): callers fork before those.
+nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or the
+exception it raised, pickled through a pipe; before that it may send values the parent can use
+early (``tell``). A fork is only safe before the forking process has started native thread pools
+(OpenCASCADE's mesher, Embree): callers fork before those.
 """
 from __future__ import annotations
 
@@ -109,9 +110,9 @@ def fork(work, tells: bool = False) -> Forked:
 
 
 def serve(write_end: int, work, tells: bool = False) -> None:
-    """The forked process's whole life: die with the parent, run ``work()`` (``work(tell)`` with ``tells``),
-    send the pickled outcome through ``write_end``, exit (without the interpreter's clean-up, which
-    is the parent's)."""
+    """The forked process's whole life: die with the parent, run ``work()`` (``work(tell)`` with
+    ``tells``), send the pickled outcome through ``write_end``, exit (without the interpreter's
+    clean-up, which is the parent's)."""
     try:
         parent = os.getppid()
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
