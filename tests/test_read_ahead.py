@@ -250,7 +250,8 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
             assert read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
             part = load_part({str(EXAMPLE)!r}, density=2.7)  # the reader is still held
             out[mode + "_faces"] = int(part.triangle_face.max()) + 1
-            Path({str(gate)!r}).write_text(mode)
+            Path({str(gate)!r} + ".new").write_text(mode)
+            os.replace({str(gate)!r} + ".new", {str(gate)!r})  # whole, or not yet there
             try:
                 out[mode] = len(sampling.sample_surface(part))
             except InputError as error:
