@@ -41,7 +41,8 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     timings = {}
     t0 = time.perf_counter()
     # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
-    # while a reader still samples the part (read_ahead) rather than after.
+    # while a reader still samples the part (read_ahead) rather than after, and before a second
+    # planner is forked (``_evaluate``), which then has them too.
     _ = part.mesh.bounding_sphere, part.mesh.triangles
     if options.poses != "none":
         _ = part.mesh.convex_hull
@@ -107,7 +108,6 @@ def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: 
     if (_share_cores and len(names) >= 2 and sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
             and "OCP" not in sys.modules and not raycast.embree_started):
         here, beside = split_by_weight([family(n).planning_weight * len(by_family[n]) for n in names])
-        _ = part.mesh.bounding_sphere, part.mesh.triangles  # made once, before the fork: both use them
         beside = [names[i] for i in beside]
         names = [names[i] for i in here]
         second = forked.fork(lambda: _plan_families(None, part, samples, options, tools, by_family, beside))
