@@ -97,14 +97,21 @@ class Forked:
         kill(self.pid)
 
 
-def fork(work, tells: bool = False) -> Forked:
+def fork(work, tells: bool = False, ends: tuple = ()) -> Forked:
     """Run ``work()`` in a forked process; ``Forked.outcome`` gives what it returned or raised.
-    With ``tells``, ``work(tell)`` is run instead: ``tell(value)`` sends a value ahead (``Forked.told``)."""
+    With ``tells``, ``work(tell)`` is run instead: ``tell(value)`` sends a value ahead (``Forked.told``).
+    ``ends``: (the read end, the write end) of a pipe this process writes requests into: the forked
+    process keeps only the read end (so it sees the pipe end when this process closes it), this
+    process only the write end."""
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:
         os.close(read_end)
+        if ends:
+            os.close(ends[1])
         serve(write_end, work, tells)
+    if ends:
+        os.close(ends[0])
     os.close(write_end)
     return Forked(pid, read_end)
 

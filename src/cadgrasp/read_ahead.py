@@ -68,15 +68,9 @@ def start_early() -> bool:
     if _early is not None or _pending is not None or not pays():
         return False
     request_read, request_write = os.pipe()
-    result_read, result_write = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the reader
-        os.close(request_write)
-        os.close(result_read)
-        forked.serve(result_write, lambda tell: _read(*_await_request(request_read), tell), tells=True)
-    os.close(request_read)
-    os.close(result_write)
-    _early = (forked.Forked(pid, result_read), request_write, os.getpid())
+    reader = forked.fork(lambda tell: _read(*_await_request(request_read), tell), tells=True,
+                         ends=(request_read, request_write))
+    _early = (reader, request_write, os.getpid())
     return True
 
 
@@ -120,8 +114,8 @@ def _read(arguments: tuple, spacing: float | None, tell):
     handle, rho = open_part(path, load_arguments["density"], load_arguments["material"], load_arguments["unit"],
                             load_arguments["allow_assembly"])
     request_read, request_write = os.pipe()
-    sampler = forked.fork(lambda tell_survey: _survey_and_sample(handle, request_read, tell_survey), tells=True)
-    os.close(request_read)
+    sampler = forked.fork(lambda tell_survey: _survey_and_sample(handle, request_read, tell_survey), tells=True,
+                          ends=(request_read, request_write))
     try:
         reading = read_solid(path, handle, rho, load_arguments["linear_deflection"],
                              load_arguments["angular_deflection"])
