@@ -21,11 +21,13 @@ def run_cli(*args, timeout: float = 300) -> subprocess.CompletedProcess:
 
 @pytest.fixture(autouse=True, scope="session")
 def private_cache(tmp_path_factory):
-    """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's; child
-    processes inherit it through the environment."""
+    """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's, and
+    plans leave no warm reader behind (the tests of ``warm_reader`` ask for one); child processes
+    inherit both through the environment."""
     folder = tmp_path_factory.mktemp("cadgrasp-cache")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("CADGRASP_CACHE", os.fspath(folder))
+        patch.setenv("CADGRASP_WARM_READER_S", "0")
         yield folder
 
 

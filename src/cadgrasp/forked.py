@@ -38,10 +38,11 @@ class Crashed(Exception):
 
 @dataclass
 class Forked:
-    """A forked process at work: its pid, the read end of its outcome pipe, and whether this process
-    forked it (and so reaps it)."""
+    """A forked process at work: its pid (None for a warm reader's fork, which its own parent ends
+    when the connection closes), the read end of its outcome pipe (or socket), and whether this
+    process forked it (and so reaps it)."""
 
-    pid: int
+    pid: int | None
     read_end: int
     ours: bool = True
 
@@ -94,7 +95,8 @@ class Forked:
             os.close(self.read_end)
         except OSError:
             pass
-        kill(self.pid)
+        if self.pid is not None:
+            kill(self.pid)
 
 
 def fork(work, tells: bool = False, ends: tuple = ()) -> Forked:

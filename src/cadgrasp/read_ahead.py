@@ -21,15 +21,17 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import signal
 import sys
 
-from . import forked, isolate
+from . import forked, isolate, warm_reader
 from .errors import InputError
 
 #: The reader that ``start`` forked or asked, with the arguments it reads with: (arguments, Forked).
 _pending: tuple | None = None
-#: The reader that ``start_early`` forked, not asked yet: (its Forked, the request pipe's write end,
-#: the pid of the process that forked it). A process forked after it (the plan's child) inherits it.
+#: The reader that ``start_early`` forked or connected to, not asked yet: (its Forked, the end to
+#: write the request to, the pid of the process that started it, whether it is a warm reader's
+#: fork). A process forked after it (the plan's child) inherits it.
 _early: tuple | None = None
 
 
@@ -49,12 +51,15 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
 
     arguments = (os.fspath(path), with_defaults(**load_arguments))
     if _early is not None:
-        reader, request_end, forker = _early
+        reader, request_end, forker, warm = _early
         _early = None
-        forked.send(request_end, (arguments, spacing))
-        os.close(request_end)
-        _pending = (arguments, forked.Forked(reader.pid, reader.read_end, ours=forker == os.getpid()))
-        return True
+        if not warm or warm_reader.greeted(reader):
+            forked.send(request_end, (arguments, spacing, os.getcwd()))
+            os.close(request_end)
+            _pending = (arguments, forked.Forked(reader.pid, reader.read_end, ours=not warm and forker == os.getpid()))
+            return True
+        os.close(request_end)  # a warm reader that does not answer: a reader of our own instead
+        reader.stop()
     if not pays():
         return False
     _pending = (arguments, forked.fork(lambda tell: _read(arguments, spacing, tell), tells=True))
@@ -62,15 +67,20 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
 
 
 def start_early() -> bool:
-    """Fork a reader that imports OpenCASCADE now and reads the part a later ``start`` names (here or
-    in a process forked from here); True when one started. ``stop_early`` ends it."""
+    """Have a reader ready for the part a later ``start`` names (here or in a process forked from
+    here): a warm reader's fork (``warm_reader``), else a reader forked now that imports
+    OpenCASCADE meanwhile (and leaves a warm reader behind); True when one is. ``stop_early`` ends it."""
     global _early
     if _early is not None or _pending is not None or not pays():
         return False
+    connection = warm_reader.connect()
+    if connection is not None:
+        _early = (forked.Forked(None, connection, ours=False), os.dup(connection), os.getpid(), True)
+        return True
     request_read, request_write = os.pipe()
-    reader = forked.fork(lambda tell: _read(*_await_request(request_read), tell), tells=True,
+    reader = forked.fork(lambda tell: _read(*_await_request(request_read, leave_warm=True), tell), tells=True,
                          ends=(request_read, request_write))
-    _early = (reader, request_write, os.getpid())
+    _early = (reader, request_write, os.getpid(), False)
     return True
 
 
@@ -80,7 +90,7 @@ def stop_early() -> None:
     global _early
     if _early is None:
         return
-    reader, request_end, forker = _early
+    reader, request_end, forker, _ = _early
     _early = None
     if forker != os.getpid():  # inherited: the process that forked it ends it
         return
@@ -88,16 +98,43 @@ def stop_early() -> None:
     reader.stop()
 
 
-def _await_request(request_end: int) -> tuple:
+def _await_request(request_end: int, leave_warm: bool = False) -> tuple:
     """An early reader, with OpenCASCADE and the reading modules imported while the command parses
-    its arguments, waits here for (the arguments, spacing); it exits when none comes."""
+    its arguments (and, with ``leave_warm``, a warm reader forked from it then), waits here for
+    (the arguments, spacing); it exits when none comes."""
     from . import cad, part, sampling  # noqa: F401 - what reading needs, imported while nobody waits
 
+    if leave_warm:
+        warm_reader.leave_behind(_answer_warm)
     request = forked.receive(request_end)
     if request is None:
         os._exit(0)  # the command ended (or planned nothing) without asking
     os.close(request_end)
-    return request
+    return _requested(request)
+
+
+def _answer_warm(connection: int) -> None:
+    """A warm reader's fork: greet the plan, then read what it asks, as an early reader does."""
+    def work(tell):
+        tell(warm_reader.GREETING)
+        request = forked.receive(connection)
+        if request is None:
+            os._exit(0)  # the plan ended without asking
+        if request == warm_reader.STOP:
+            os.kill(os.getppid(), signal.SIGTERM)
+            os._exit(0)
+        return _read(*_requested(request), tell)
+
+    forked.serve(connection, work, tells=True)
+
+
+def _requested(request: tuple) -> tuple:
+    """(arguments, spacing) of a request, read from the folder of the plan that sent it (its paths
+    may be relative to it)."""
+    arguments, spacing, folder = request
+    if os.getcwd() != folder:
+        os.chdir(folder)
+    return arguments, spacing
 
 
 def _read(arguments: tuple, spacing: float | None, tell):
