@@ -6,12 +6,12 @@ Runs ``python -m cadgrasp plan PART -o TMP`` as a fresh process for every STEP f
 part folder (default ``../shared/cad``), once with the four catalogue suction cups
 (``tools/catalogue/suction_cups.json``) and once with the whole built-in catalogue, for the base
 revision (default ``HEAD``; exported with ``git archive``) and for the working tree, both as it
-runs by default (the first plan leaves a warm reader that the later ones read through, see
-``cadgrasp.warm_reader``) and with ``CADGRASP_WARM_READER_S=0`` (every plan imports OpenCASCADE
-itself). The sides alternate part by part, so load from other work on the machine falls on all
+runs by default (the first plan leaves a warm reader and a warm planner whose forks do the later
+plans' work, see ``cadgrasp.warm``) and with ``CADGRASP_WARM_S=0`` (every plan imports
+everything itself). The sides alternate part by part, so load from other work on the machine falls on all
 alike; the numbers are wall-clock seconds including interpreter start, imports, reading the STEP
 file, printing the tables and writing the JSON, and the CPU seconds (user + system) of the process
-and of the warm reader's fork that read its part, which other work on the machine disturbs less.
+and of the warm processes' forks that worked for it, which other work on the machine disturbs less.
 Parts that ``plan`` refuses (assemblies, ...) are timed too: a catalogue run pays for them.
 Both sides are compiled to bytecode first, as an installed package is. ``--python`` names the
 interpreter (default: this one); an environment made with ``pip install .`` measures what a user
@@ -30,34 +30,34 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_outputs import export_tree, find_parts, stop_warm_reader  # noqa: E402
+from compare_outputs import export_tree, find_parts, stop_warm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CUPS = ROOT / "src" / "cadgrasp" / "tools" / "catalogue" / "suction_cups.json"
 
 
 def plan_seconds(python: str, env: dict, part: Path, tools: list[str], out: Path) -> tuple[float, float, int]:
-    """Wall-clock and CPU (user + system, with the warm reader's) seconds of one ``plan`` process,
-    and its exit code."""
+    """Wall-clock and CPU (user + system, with the warm processes' forks) seconds of one ``plan``
+    process, and its exit code."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    warm_before = warm_reader_cpu(env)
+    warm_before = warm_cpu(env)
     t0 = time.perf_counter()
     run = subprocess.run([python, "-m", "cadgrasp", "plan", str(part), "-o", str(out), *tools],
                          env=env, capture_output=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
-    time.sleep(0.05)  # the warm reader reaps its fork once the plan has hung up
-    return wall, cpu + warm_reader_cpu(env) - warm_before, run.returncode
+    time.sleep(0.05)  # a warm process reaps its fork once the plan has hung up
+    return wall, cpu + warm_cpu(env) - warm_before, run.returncode
 
 
-def warm_readers(env: dict) -> list[int]:
-    """Pids of the warm readers that plans run with ``env`` left (found by their PYTHONPATH)."""
+def warm_processes(env: dict) -> list[int]:
+    """Pids of the warm processes that plans run with ``env`` left (found by their PYTHONPATH)."""
     mark = f"PYTHONPATH={env['PYTHONPATH']}".encode()
     found = []
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
-            if (Path("/proc", pid, "comm").read_bytes().strip() == b"cadgrasp-reader"
+            if (Path("/proc", pid, "comm").read_bytes().strip() in (b"cadgrasp-reader", b"cadgrasp-plan")
                     and mark in Path("/proc", pid, "environ").read_bytes().split(b"\0")):
                 found.append(int(pid))
         except OSError:
@@ -65,10 +65,10 @@ def warm_readers(env: dict) -> list[int]:
     return found
 
 
-def warm_reader_cpu(env: dict) -> float:
-    """CPU seconds of the warm readers of ``env`` and of their reaped forks."""
+def warm_cpu(env: dict) -> float:
+    """CPU seconds of the warm processes of ``env`` and of their reaped forks."""
     total = 0
-    for pid in warm_readers(env):
+    for pid in warm_processes(env):
         try:
             fields = Path("/proc", str(pid), "stat").read_text().rsplit(")", 1)[1].split()
         except OSError:
@@ -93,10 +93,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="cadgrasp-latency-") as tmp:
         tmp = Path(tmp)
         base, new = export_tree(args.base, tmp / "base"), export_tree(None, tmp / "new")
-        cold = {"CADGRASP_WARM_READER_S": "0"}
+        cold = {"CADGRASP_WARM_S": "0"}
         sides = {f"base {args.base}": {**os.environ, **cold, "PYTHONPATH": str(base)},
                  "working tree": {**os.environ, "PYTHONPATH": str(new)},
-                 "  no warm reader": {**os.environ, **cold, "PYTHONPATH": str(new)}}
+                 "  no warm processes": {**os.environ, **cold, "PYTHONPATH": str(new)}}
         seconds = {(s, t): [] for s in sides for t in tool_sets}
         cpu = {(s, t): [] for s in sides for t in tool_sets}
         refused = {t: 0 for t in tool_sets}
@@ -109,7 +109,7 @@ def main() -> None:
                         cpu[side, label].append(used)
                         refused[label] += code != 0 and side == "working tree"
             for env in sides.values():
-                stop_warm_reader(args.python, env)  # each tool set starts as a user's first plan does
+                stop_warm(args.python, env)  # each tool set starts as a user's first plan does
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"load average after the run {load}")
     print(f"{'tools':<18}{'side':<26}{'median wall s':>14}{'max wall s':>11}{'median CPU s':>13}")

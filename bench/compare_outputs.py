@@ -8,8 +8,8 @@ working tree is read as it is) and plans every STEP file of the part folders (de
 ``../shared/cad`` and ``examples/``) with ``cadgrasp plan`` in a process of its own, on its own
 ``src/``. A part that ``plan`` refuses is compared by its exit code and error line.
 
-After its first part a side plans through the warm reader that part left (``cadgrasp.warm_reader``),
-as a user's later plans do; both sides' warm readers are ended at the end.
+After its first part a side plans through the warm processes that part left (``cadgrasp.warm``),
+as a user's later plans do; both sides' warm processes are ended at the end.
 
 The grasp files must be identical except ``export_time`` and ``meta.run.timings_s``; numbers are
 compared exactly (``--tolerance`` loosens that, for a change meant to move the last bits). Exit 0
@@ -84,9 +84,9 @@ def plan_one(src: Path, part: Path, out: Path, plan_args: list[str]) -> dict:
     return outcome
 
 
-def stop_warm_reader(python: str, env: dict) -> None:
-    """End the warm reader that plans run with ``env`` left (a side without one prints nothing)."""
-    subprocess.run([python, "-c", "from cadgrasp import warm_reader; warm_reader.stop()"], env=env, capture_output=True)
+def stop_warm(python: str, env: dict) -> None:
+    """End the warm processes that plans run with ``env`` left (a side without them prints nothing)."""
+    subprocess.run([python, "-c", "from cadgrasp import warm; warm.stop()"], env=env, capture_output=True)
 
 
 def differences(a, b, path: str, tolerance: float, found: list[str], limit: int = 20) -> None:
@@ -142,7 +142,7 @@ def main() -> int:
                 lambda job: plan_one(job[1], job[3], tmp / f"{job[0]}_{job[2]}.json", plan_args), jobs))
         by_key = {(side, i): outcome for (side, _, i, _), outcome in zip(jobs, outcomes)}
         for src in sides.values():
-            stop_warm_reader(sys.executable, {**os.environ, "PYTHONPATH": str(src)})
+            stop_warm(sys.executable, {**os.environ, "PYTHONPATH": str(src)})
 
     changed = 0
     for i, part in enumerate(parts):

@@ -27,7 +27,7 @@ def private_cache(tmp_path_factory):
     folder = tmp_path_factory.mktemp("cadgrasp-cache")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("CADGRASP_CACHE", os.fspath(folder))
-        patch.setenv("CADGRASP_WARM_READER_S", "0")
+        patch.setenv("CADGRASP_WARM_S", "0")
         yield folder
 
 

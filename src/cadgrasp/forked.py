@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from . import isolate
 
 _PR_SET_PDEATHSIG = 1
-_LENGTH_BYTES = 8
+LENGTH_BYTES = 8
 
 
 class Crashed(Exception):
@@ -145,13 +145,13 @@ def serve(write_end: int, work, tells: bool = False) -> None:
 def send(fd: int, value) -> None:
     """Write ``value`` to a pipe, pickled and framed (``receive`` reads it)."""
     data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-    write_all(fd, len(data).to_bytes(_LENGTH_BYTES, "little") + data)
+    write_all(fd, len(data).to_bytes(LENGTH_BYTES, "little") + data)
 
 
 def receive(fd: int):
     """The next value ``send`` wrote to the pipe, or None when the pipe ended first."""
-    header = read_exactly(fd, _LENGTH_BYTES)
-    size = int.from_bytes(header, "little") if len(header) == _LENGTH_BYTES else 0
+    header = read_exactly(fd, LENGTH_BYTES)
+    size = int.from_bytes(header, "little") if len(header) == LENGTH_BYTES else 0
     data = read_exactly(fd, size) if size else b""
     if not size or len(data) < size:
         return None

@@ -13,6 +13,12 @@ before it loads anything; a fork is a few milliseconds). A process that has alre
 itself may hold thread pools (OpenMP, OpenCASCADE's mesher) whose locks a forked child inherits
 locked, and would hang; from such a process the child comes from a fork server instead, which
 never plans.
+
+``cadgrasp plan`` asks for its child from the warm planner (``warm``) when there is one: a process
+with the planners imported whose fork runs ``_child`` exactly as a forked child does, with the
+plan's environment, folder and standard streams, on a pipe the plan passes to it. A plan that
+finds none forks its child here and that child leaves the warm planner behind
+(``leave_warm_planner``).
 """
 from __future__ import annotations
 
@@ -21,11 +27,13 @@ import io
 import multiprocessing
 import os
 import resource
+import select
 import signal
 import sys
 import time
 import traceback
 
+from . import forked
 from .errors import CadGraspError, InputError
 
 #: Stage names ``mark`` takes. A crash in READING is the input file's: OpenCASCADE died on it.
@@ -37,6 +45,10 @@ _channel = None
 #: True once this process has run native work itself (see the module docstring).
 _worked_in_process = False
 _fork_server = None
+#: What a warm planner's fork sends first, before it is sent the plan.
+_GREETING = "cadgrasp warm planner"
+#: True in a child asked to leave the warm planner behind (``leave_warm_planner``).
+_leave_warm = False
 #: Seconds an interrupted child gets to clean up before it is killed.
 _INTERRUPT_GRACE_S = 2.0
 
@@ -113,9 +125,9 @@ class _Forward(io.TextIOBase):
         return self._original.fileno()
 
 
-def _child(conn, fn, args, kwargs, environment: dict, cwd: str) -> None:
-    global _channel
-    _channel = conn
+def _child(conn, fn, args, kwargs, environment: dict, cwd: str, leave_warm: bool = False) -> None:
+    global _channel, _leave_warm
+    _channel, _leave_warm = conn, leave_warm
     # A fork server's child has the server's environment and folder; the work needs the caller's.
     if dict(os.environ) != environment:
         os.environ.clear()
@@ -150,12 +162,14 @@ class Outcome:
 
 
 def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | None = None,
-                 outcome: Outcome | None = None, **kwargs):
+                 outcome: Outcome | None = None, warm_child: bool = False, **kwargs):
     """``fn(*args, **kwargs)`` in a child process; its return value, or its exception re-raised here.
 
     ``subject`` names the part in errors. A child killed by a signal while ``mark``-ed READING raises
     InputError(CRASH_WHILE_READING); elsewhere ChildCrashed. Past ``time_limit_s`` seconds the child
     is killed and InputError says so. Inside a child (or where there is no fork) ``fn`` runs here.
+    With ``warm_child`` the child is the warm planner's fork when there is one (its fork must
+    start within ``warm.GREETING_S``), else a child forked here that leaves one behind.
     """
     context = _context()
     if _channel is not None or context is None:
@@ -164,14 +178,20 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
         raise InputError(f"--time-limit must be a positive number of seconds, got {time_limit_s}")
     started = time.perf_counter()
     deadline = None
-    parent_end, child_end = context.Pipe(duplex=False)
-    process = context.Process(target=_child, args=(child_end, fn, args, kwargs, dict(os.environ), os.getcwd()), daemon=True)
+    job = (fn, args, kwargs, dict(os.environ), os.getcwd())
+    child = (_warm_planners_child(job) if warm_child else None) or _forked_child(context, job, leave_warm=warm_child)
+    process, parent_end = child
+    awaiting_warm = isinstance(process, _WarmChild)
     stage, stage_subject = None, subject
-    process.start()
-    child_end.close()
     try:
         while True:
             wait = None if deadline is None else max(0.0, deadline - time.perf_counter())
+            if awaiting_warm and not parent_end.poll(_warm().GREETING_S):
+                process.kill()  # the warm planner took the plan but does not start it: plan here
+                parent_end.close()
+                process, parent_end = _forked_child(context, job, leave_warm=False)
+                awaiting_warm = False
+                continue
             if not parent_end.poll(wait):
                 process.kill()
                 process.join()
@@ -183,6 +203,7 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
                 process.join()
                 raise _crash(process.exitcode, stage, stage_subject or subject) from None
             if message[0] == "started":
+                awaiting_warm = False
                 deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
                 continue
             if message[0] == "stage":
@@ -195,7 +216,7 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
                 continue
             break
     except BaseException as error:
-        if isinstance(error, KeyboardInterrupt):
+        if isinstance(error, KeyboardInterrupt) and not isinstance(process, _WarmChild):
             process.join(_INTERRUPT_GRACE_S)  # the child got the interrupt too: let it remove its temp files
         if process.is_alive():
             process.kill()
@@ -213,6 +234,128 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
     if not isinstance(error, CadGraspError):
         error.add_note("in the isolated child:\n" + child_traceback)
     raise error
+
+
+def _forked_child(context, job: tuple, leave_warm: bool) -> tuple:
+    """(the child process, the read end of its pipe) for ``job``, forked here."""
+    parent_end, child_end = context.Pipe(duplex=False)
+    process = context.Process(target=_child, args=(child_end, *job), kwargs={"leave_warm": leave_warm}, daemon=True)
+    process.start()
+    child_end.close()
+    return process, parent_end
+
+
+def _warm():
+    from . import warm
+
+    return warm
+
+
+def _warm_planners_child(job: tuple) -> tuple | None:
+    """(_WarmChild, the read end of its pipe) for ``job``, run by the warm planner's fork; None when
+    there is no warm planner or the job cannot travel (unpicklable, a closed standard stream)."""
+    import multiprocessing.connection
+
+    from . import read_ahead
+
+    warm = _warm()
+    control = warm.connect(warm.PLANNER)
+    if control is None:
+        return None
+    # Files sent to a socket nobody reads stay open in it: only a fork that has answered gets the
+    # plan's streams (a caller waiting for their end would otherwise wait for the warm planner).
+    if not (warm.answered(control) and forked.receive(control) == _GREETING):
+        os.close(control)
+        return None
+    read_end, write_end = os.pipe()
+    reader = read_ahead.warm_connection()  # the warm reader's fork readied here: the child asks it
+    try:
+        warm.send_with_files(control, job, [write_end, 0, 1, 2] + ([reader] if reader is not None else []))
+    except Exception:  # noqa: BLE001 - any reason the job cannot go: the child is forked here
+        for fd in (control, read_end):
+            os.close(fd)
+        return None
+    finally:
+        os.close(write_end)
+    return _WarmChild(control), multiprocessing.connection.Connection(read_end, writable=False)
+
+
+class _WarmChild:
+    """The warm planner's fork that runs our child, seen as a ``multiprocessing.Process``: the warm
+    planner ends it when we hang up, and sends its wait status when it ends."""
+
+    def __init__(self, control: int):
+        self._control, self.exitcode = control, None
+
+    def is_alive(self) -> bool:
+        self._status(0)
+        return self.exitcode is None
+
+    def join(self, timeout: float | None = None) -> None:
+        self._status(timeout)
+
+    def kill(self) -> None:
+        if self._control is not None:
+            os.close(self._control)
+            self._control = None
+            if self.exitcode is None:
+                self.exitcode = -signal.SIGKILL
+
+    def _status(self, timeout: float | None) -> None:
+        if self._control is None or not select.select([self._control], [], [], timeout)[0]:
+            return
+        frame = forked.receive(self._control)
+        os.close(self._control)
+        self._control = None
+        self.exitcode = os.waitstatus_to_exitcode(frame[1]) if frame and frame[0] == "exit" else -signal.SIGKILL
+
+
+def leave_warm_planner() -> None:
+    """In a child that ``run_isolated(warm_child=True)`` forked: fork the warm planner from here.
+    Called once the planners are imported and before any native work (``pipeline.plan``)."""
+    global _leave_warm
+    if not _leave_warm:
+        return
+    _leave_warm = False
+    warm = _warm()
+    warm.leave_behind(warm.PLANNER, _answer_warm, ready=_forget_the_plan)
+
+
+def _forget_the_plan() -> None:
+    """The warm planner as it starts: no parent to talk to, no reader of its own, and every
+    family's planner and the summary's tables imported for the plans to come."""
+    global _channel
+    from . import read_ahead
+    from .families import all_families
+
+    _channel = None
+    sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
+    read_ahead.forget()
+    for family in all_families().values():
+        family.prepare()
+    import rich.table  # noqa: F401
+
+
+def _answer_warm(connection: int) -> None:
+    """A warm planner's fork: take the plan's pipe and standard streams, then be its child."""
+    import multiprocessing.connection
+
+    warm = _warm()
+    forked.send(connection, _GREETING)
+    job, files = warm.receive_with_files(connection)
+    warm.obey_stop(job)
+    if job is None or len(files) not in (4, 5):
+        os._exit(0)
+    write_end, *streams = files[:4]
+    if len(files) == 5:
+        from . import read_ahead
+
+        read_ahead.adopt(files[4])
+    for number, fd in enumerate(streams):
+        os.dup2(fd, number)
+        os.close(fd)
+    os.close(connection)
+    _child(multiprocessing.connection.Connection(write_end, readable=False), *job)
 
 
 def _crash(exitcode: int | None, stage: str | None, subject: str | None) -> CadGraspError:

@@ -167,6 +167,7 @@ def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | 
     t0 = time.perf_counter()
     if read_ahead.reading(path):
         prepare(tools)  # while the reader reads: this work no longer waits for it
+        isolate.leave_warm_planner()  # the planners are imported and no native work has started
     part = load_part(path, **load_options)
     load_time = time.perf_counter() - t0
     result = plan_part(part, tools, spacing=spacing, options=options)

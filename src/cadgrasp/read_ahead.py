@@ -21,12 +21,13 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import signal
 import sys
 
-from . import forked, isolate, warm_reader
+from . import forked, isolate, warm
 from .errors import InputError
 
+#: What a warm reader's fork tells first, before it is asked for a part.
+_GREETING = "cadgrasp warm reader"
 #: The reader that ``start`` forked or asked, with the arguments it reads with: (arguments, Forked).
 _pending: tuple | None = None
 #: The reader that ``start_early`` forked or connected to, not asked yet: (its Forked, the end to
@@ -43,20 +44,24 @@ def pays() -> bool:
 
 def start(path, spacing: float | None = None, **load_arguments) -> bool:
     """Have a reader read ``path`` (``load_part``'s arguments; ``spacing`` mm for the samples, None =
-    the default): the one ``start_early`` forked, else a new one when it pays; True when one reads."""
+    the default): the one ``start_early`` readied, else a warm reader's fork, else a new one when
+    it pays; True when one reads."""
     global _pending, _early
     if _pending is not None:
         return False
     from .part import load_arguments as with_defaults
 
     arguments = (os.fspath(path), with_defaults(**load_arguments))
+    if _early is None:
+        _connect_warm()  # a process that cannot fork a reader (a warm planner's fork) can ask one
     if _early is not None:
-        reader, request_end, forker, warm = _early
+        reader, request_end, forker, from_warm = _early
         _early = None
-        if not warm or warm_reader.greeted(reader):
+        if not from_warm or _greeted(reader):
             forked.send(request_end, (arguments, spacing, os.getcwd()))
             os.close(request_end)
-            _pending = (arguments, forked.Forked(reader.pid, reader.read_end, ours=not warm and forker == os.getpid()))
+            _pending = (arguments, forked.Forked(reader.pid, reader.read_end,
+                                                 ours=not from_warm and forker == os.getpid()))
             return True
         os.close(request_end)  # a warm reader that does not answer: a reader of our own instead
         reader.stop()
@@ -68,20 +73,46 @@ def start(path, spacing: float | None = None, **load_arguments) -> bool:
 
 def start_early() -> bool:
     """Have a reader ready for the part a later ``start`` names (here or in a process forked from
-    here): a warm reader's fork (``warm_reader``), else a reader forked now that imports
+    here): a warm reader's fork (``warm``), else a reader forked now that imports
     OpenCASCADE meanwhile (and leaves a warm reader behind); True when one is. ``stop_early`` ends it."""
     global _early
     if _early is not None or _pending is not None or not pays():
         return False
-    connection = warm_reader.connect()
-    if connection is not None:
-        _early = (forked.Forked(None, connection, ours=False), os.dup(connection), os.getpid(), True)
+    if _connect_warm():
         return True
     request_read, request_write = os.pipe()
     reader = forked.fork(lambda tell: _read(*_await_request(request_read, leave_warm=True), tell), tells=True,
                          ends=(request_read, request_write))
     _early = (reader, request_write, os.getpid(), False)
     return True
+
+
+def _connect_warm() -> bool:
+    """Ready a warm reader's fork as the early reader; True when there is one to ask."""
+    connection = warm.connect(warm.READER)
+    if connection is None:
+        return False
+    adopt(connection)
+    return True
+
+
+def warm_connection() -> int | None:
+    """The connection to the warm reader's fork that ``start_early`` readied and nobody asked yet,
+    for another process to ``adopt`` (None when there is none)."""
+    return _early[0].read_end if _early is not None and _early[3] else None
+
+
+def adopt(connection: int) -> None:
+    """Take the warm reader's fork behind ``connection`` (``warm_connection`` of another process)
+    as this process's early reader."""
+    global _early
+    _early = (forked.Forked(None, connection, ours=False), os.dup(connection), os.getpid(), True)
+
+
+def forget() -> None:
+    """Let go of every reader, unheard (the warm planner as it starts: its forks ask their own)."""
+    global _pending, _early
+    _pending = _early = None
 
 
 def stop_early() -> None:
@@ -105,7 +136,7 @@ def _await_request(request_end: int, leave_warm: bool = False) -> tuple:
     from . import cad, part, sampling  # noqa: F401 - what reading needs, imported while nobody waits
 
     if leave_warm:
-        warm_reader.leave_behind(_answer_warm)
+        warm.leave_behind(warm.READER, _answer_warm)
     request = forked.receive(request_end)
     if request is None:
         os._exit(0)  # the command ended (or planned nothing) without asking
@@ -116,16 +147,18 @@ def _await_request(request_end: int, leave_warm: bool = False) -> tuple:
 def _answer_warm(connection: int) -> None:
     """A warm reader's fork: greet the plan, then read what it asks, as an early reader does."""
     def work(tell):
-        tell(warm_reader.GREETING)
+        tell(_GREETING)
         request = forked.receive(connection)
         if request is None:
             os._exit(0)  # the plan ended without asking
-        if request == warm_reader.STOP:
-            os.kill(os.getppid(), signal.SIGTERM)
-            os._exit(0)
+        warm.obey_stop(request)
         return _read(*_requested(request), tell)
 
     forked.serve(connection, work, tells=True)
+
+
+def _greeted(reader: "forked.Forked") -> bool:
+    return warm.answered(reader.read_end) and reader.told() == _GREETING
 
 
 def _requested(request: tuple) -> tuple:

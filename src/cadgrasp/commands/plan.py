@@ -40,7 +40,7 @@ def run(args) -> int:
     # tool files (a bad one fails it before any planning) while its reader reads the part.
     document, summary = run_isolated(plan_and_summarise, args.part, args.tools, output, args.spacing,
                                      plan_options(args), part_kwargs(args), not args.quiet,
-                                     time_limit_s=args.time_limit, subject=args.part)
+                                     time_limit_s=args.time_limit, subject=args.part, warm_child=True)
     _write(document, output, exports, summary, args)
     sys.stdout.flush()
     return 0
