@@ -219,11 +219,26 @@ def test_a_reader_of_other_code_or_settings_is_not_used(warm, tmp_path):
         os.utime(module, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
         touched = warm.address(warm.READER)
         os.utime(module, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+        import sys, tempfile
+        packages = pathlib.Path(tempfile.mkdtemp()) / "site-packages"
+        packages.mkdir()
+        sys.path.append(str(packages))
+        with_folder = warm.address(warm.READER)
+        os.utime(packages, ns=(1, 10 ** 18))  # what installing a package into it does
+        installed = warm.address(warm.READER)
+        sys.path.remove(str(packages))
+        sys.path[0] = os.getcwd()  # as ``python -m`` runs: the folder it runs from comes first
+        here = warm.address(warm.READER)
+        os.chdir(tempfile.mkdtemp())
+        sys.path[0] = os.getcwd()
+        elsewhere = warm.address(warm.READER)
         print(json.dumps(dict(debug=debug != before, idle=idle == before, touched=touched != before,
                               back=warm.address(warm.READER) == before, abstract=before.startswith(b"\\0"),
-                              kinds=warm.address(warm.PLANNER) != before)))
+                              kinds=warm.address(warm.PLANNER) != before, folder=with_folder != before,
+                              installed=installed != with_folder, cwd=here == elsewhere)))
     """, warm)
-    assert verdict == {"debug": True, "idle": True, "touched": True, "back": True, "abstract": True, "kinds": True}
+    assert verdict == {"debug": True, "idle": True, "touched": True, "back": True, "abstract": True, "kinds": True,
+                       "folder": True, "installed": True, "cwd": True}
 
 
 @pytest.mark.parametrize("stalled", ["cadgrasp-reader", "cadgrasp-plan"])
@@ -298,3 +313,16 @@ def test_a_plan_through_the_warm_planner_prints_to_its_terminal_as_one_without(w
     both_warm(warm)
     assert on_a_terminal(warm, EXAMPLE, tmp_path / "g.json") == cold
     assert on_a_terminal(warm, EXAMPLE, tmp_path / "g.json", columns=60) != cold  # the terminal's width counts
+
+
+def test_a_plan_through_the_warm_planner_stamps_its_file_in_its_own_time_zone(warm, tmp_path):
+    """The fork takes the plan's environment, time zone included (TZ is no CADGRASP_ setting, so
+    both plans below go through the same warm planner)."""
+    assert plan({**warm, "TZ": "UTC0"}, EXAMPLE, tmp_path / "g.json").returncode == 0
+    both_warm(warm)
+    stamps = {}
+    for zone in ("UTC0", "JST-9"):
+        assert plan({**warm, "TZ": zone}, EXAMPLE, tmp_path / f"{zone}.json").returncode == 0
+        stamps[zone] = time.mktime(time.strptime(json.loads((tmp_path / f"{zone}.json").read_text())["export_time"]))
+    assert len(warm_planners(warm)) == 1
+    assert abs(stamps["JST-9"] - stamps["UTC0"] - 9 * 3600) < 120

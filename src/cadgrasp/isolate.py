@@ -132,6 +132,7 @@ def _child(conn, fn, args, kwargs, environment: dict, cwd: str, leave_warm: bool
     if dict(os.environ) != environment:
         os.environ.clear()
         os.environ.update(environment)
+        time.tzset()  # the local time the grasp file is stamped with is the caller's
     if os.getcwd() != cwd:
         os.chdir(cwd)
     sys.stdout, sys.stderr = _Forward("stdout", sys.stdout), _Forward("stderr", sys.stderr)

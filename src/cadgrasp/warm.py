@@ -17,12 +17,13 @@ Neither warm process reads a file or plans a part itself: every plan gets a fres
 passes from one plan to the next.
 
 Each listens on a Unix socket in Linux's abstract namespace under a name made of what the work
-depends on: the kind, this user, the interpreter, cadgrasp's files (their sizes and modification
-times), OpenCASCADE's build, the mount namespace the paths are opened in and the ``CADGRASP_``
-settings of the environment. Another version of the code makes another name, so a plan never
-talks to a warm process of other code; each side also checks that the other runs as the same user.
-A plan that finds none, or one whose fork does not answer within ``GREETING_S``, does the work
-itself.
+depends on: the kind, this user, the interpreter, the folders it imports from (with the
+modification times of the package folders, which installing or upgrading a package changes),
+cadgrasp's files (their sizes and modification times), OpenCASCADE's build, the mount namespace
+the paths are opened in and the ``CADGRASP_`` settings of the environment. Other code or other
+libraries make another name, so a plan never talks to a warm process of other code; each side also
+checks that the other runs as the same user. A plan that finds none, or one whose fork does not
+answer within ``GREETING_S``, does the work itself.
 
 A warm process ends ``CADGRASP_WARM_S`` seconds (default ``DEFAULT_IDLE_S``) after its last plan;
 0 keeps none. It ends the fork of a plan that hung up (time limit, Ctrl-C, kill). On SIGTERM it
@@ -81,7 +82,7 @@ def address(kind: str) -> bytes:
     digest = hashlib.sha256()
     settings = sorted(f"{k}={v}" for k, v in os.environ.items() if k.startswith("CADGRASP_") and k != IDLE_ENV)
     for fact in (kind, str(os.getuid()), os.path.realpath(sys.executable), sys.version, package,
-                 _mount_namespace(), _opencascade_build(), *settings):
+                 _mount_namespace(), _opencascade_build(), *settings, *_import_folders()):
         digest.update(fact.encode() + b"\0")
     for folder, subfolders, files in os.walk(package):
         subfolders[:] = sorted(name for name in subfolders if name != "__pycache__")
@@ -89,6 +90,25 @@ def address(kind: str) -> bytes:
             stat = os.stat(os.path.join(folder, name))
             digest.update(f"{os.path.relpath(folder, package)}/{name} {stat.st_size} {stat.st_mtime_ns}\0".encode())
     return b"\0cadgrasp-" + kind.encode() + b"-" + digest.hexdigest()[:32].encode()
+
+
+def _import_folders() -> list[str]:
+    """The folders Python imports from, and the modification times of those packages are installed
+    in: installing, upgrading or removing one (NumPy, trimesh...) changes its folder's entries, and
+    so the name. The folder a ``python -m`` runs from is left out: a plan's output written there
+    changes it too, and cadgrasp's own files are in the name already."""
+    facts = []
+    for i, folder in enumerate(sys.path):
+        if i == 0 and folder in ("", os.getcwd()):
+            continue
+        fact = folder
+        if os.path.basename(folder.rstrip(os.sep)) in ("site-packages", "dist-packages"):
+            try:
+                fact += f" {os.stat(folder).st_mtime_ns}"
+            except OSError:
+                pass
+        facts.append(fact)
+    return facts
 
 
 def _mount_namespace() -> str:
@@ -209,6 +229,7 @@ def leave_behind(kind: str, serve_request, ready=None) -> None:
     if os.fork():
         return
     try:
+        name = address(kind)  # from the plan's folder, as the plans to come name it
         if ready is not None:
             ready()
         os.setsid()  # Ctrl-C and hang-ups of the plan's terminal are not its
@@ -223,7 +244,7 @@ def leave_behind(kind: str, serve_request, ready=None) -> None:
             os.close(null)
         listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
-            listener.bind(address(kind))
+            listener.bind(name)
         except OSError:  # another plan left one a moment ago
             os._exit(0)
         listener.listen(_BACKLOG)
