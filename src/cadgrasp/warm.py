@@ -275,14 +275,14 @@ def _serve(listener: socket.socket, idle_s: float, serve_request, reports_exit: 
     poller = select.poll()
     poller.register(listener, select.POLLIN)
     poller.register(wake_read, select.POLLIN)
-    serving: dict[int, tuple[socket.socket, int]] = {}  # connection fd -> (connection, its reader's pid)
+    serving: dict[int, tuple[socket.socket, int]] = {}  # connection fd -> (connection, its fork's pid)
     accepting, last_plan = True, time.monotonic()
     while accepting or serving:
         wait_s = None if serving or math.isinf(idle_s) else last_plan + idle_s - time.monotonic()
         if wait_s is not None and wait_s <= 0:
             break
         events = [fd for fd, _ in poller.poll(None if wait_s is None else math.ceil(wait_s * 1000))]
-        # Hang-ups and ended readers first, new plans last: a connection accepted now may reuse the
+        # Hang-ups and ended forks first, new plans last: a connection accepted now may reuse the
         # number of one that an event of this same poll is about.
         for fd in events:
             if fd == wake_read:
@@ -292,8 +292,8 @@ def _serve(listener: socket.socket, idle_s: float, serve_request, reports_exit: 
                     poller.unregister(listener)
                     listener.close()
                 if signal.SIGCHLD in signals:
-                    # A reader that ended (or crashed) leaves: the plan then meets the end of what it
-                    # sent, which this process's copy of the connection would otherwise hold open.
+                    # A fork that ended (or crashed) lets go of its plan: the plan then meets the end of
+                    # what it sent, which this process's copy of the connection would otherwise hold open.
                     for number, (connection, pid) in list(serving.items()):
                         status = _ended(pid)
                         if status is None:
