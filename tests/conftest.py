@@ -22,7 +22,7 @@ def run_cli(*args, timeout: float = 300) -> subprocess.CompletedProcess:
 @pytest.fixture(autouse=True, scope="session")
 def private_cache(tmp_path_factory):
     """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's, and
-    plans leave no warm reader behind (the tests of ``warm_reader`` ask for one); child processes
+    plans leave no warm processes behind (``tests/test_warm.py`` asks for them); child processes
     inherit both through the environment."""
     folder = tmp_path_factory.mktemp("cadgrasp-cache")
     with pytest.MonkeyPatch.context() as patch:

@@ -144,13 +144,19 @@ def serve(write_end: int, work, tells: bool = False) -> None:
 
 def send(fd: int, value) -> None:
     """Write ``value`` to a pipe, pickled and framed (``receive`` reads it)."""
+    write_all(fd, framed(value))
+
+
+def framed(value) -> bytes:
+    """``value`` pickled, after its length (``LENGTH_BYTES``, little-endian)."""
     data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-    write_all(fd, len(data).to_bytes(LENGTH_BYTES, "little") + data)
+    return len(data).to_bytes(LENGTH_BYTES, "little") + data
 
 
-def receive(fd: int):
-    """The next value ``send`` wrote to the pipe, or None when the pipe ended first."""
-    header = read_exactly(fd, LENGTH_BYTES)
+def receive(fd: int, header: bytes = b""):
+    """The next value ``send`` wrote to the pipe, or None when the pipe ended first. ``header``:
+    the frame's first bytes when they were read already."""
+    header += read_exactly(fd, LENGTH_BYTES - len(header))
     size = int.from_bytes(header, "little") if len(header) == LENGTH_BYTES else 0
     data = read_exactly(fd, size) if size else b""
     if not size or len(data) < size:

@@ -39,7 +39,6 @@ import hashlib
 import importlib.util
 import math
 import os
-import pickle
 import select
 import signal
 import socket
@@ -163,8 +162,7 @@ def answered(fd: int) -> bool:
 def send_with_files(fd: int, value, files: list[int]) -> None:
     """``forked.send`` over a connection, with open files passed along (``receive_with_files``
     gives the receiver its own numbers for them)."""
-    data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-    frame = len(data).to_bytes(forked.LENGTH_BYTES, "little") + data
+    frame = forked.framed(value)
     with socket.socket(fileno=os.dup(fd)) as connection:
         sent = connection.sendmsg([frame], [(socket.SOL_SOCKET, socket.SCM_RIGHTS, array.array("i", files))])
     forked.write_all(fd, frame[sent:])
@@ -175,13 +173,7 @@ def receive_with_files(fd: int, most: int = 8) -> tuple:
     when the connection ended first."""
     with socket.socket(fileno=os.dup(fd)) as connection:
         header, files, _, _ = socket.recv_fds(connection, forked.LENGTH_BYTES, most)
-    if header:
-        header += forked.read_exactly(fd, forked.LENGTH_BYTES - len(header))
-    if len(header) < forked.LENGTH_BYTES:
-        return None, files
-    size = int.from_bytes(header, "little")
-    data = forked.read_exactly(fd, size)
-    return (pickle.loads(data) if len(data) == size else None), files
+    return (forked.receive(fd, header) if header else None), files
 
 
 def obey_stop(request) -> None:
@@ -203,11 +195,11 @@ def stop(timeout_s: float = 10.0) -> list[str]:
         while os.read(fd, 1 << 16):  # until the fork that took it has ended (a hang-up first would end it unheard)
             pass
         os.close(fd)
-        deadline = time.monotonic() + timeout_s
+        name, deadline = address(kind), time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
             try:
-                probe.connect(address(kind))
+                probe.connect(name)
             except OSError:
                 stopped.append(kind)
                 break
