@@ -19,7 +19,7 @@ from cadgrasp.export import robot
 from cadgrasp.export.csv import write_csv
 from cadgrasp.export.picks import read_picks
 from cadgrasp.export.ros2 import write_bag, write_yaml
-from cadgrasp.pipeline import plan_document
+from cadgrasp.planning.pipeline import plan_document
 from cadgrasp.tools import builtin_catalogue
 
 ROOT = Path(__file__).resolve().parents[1]

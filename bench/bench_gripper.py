@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import cadgrasp
-from cadgrasp.errors import InputError
+from cadgrasp.core.errors import InputError
 from cadgrasp.tools import load_tools
 
 SHARED_CAD = Path(__file__).resolve().parents[1].parent / "shared" / "cad"

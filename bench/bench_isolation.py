@@ -23,13 +23,13 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import cadgrasp.batch  # noqa: E402,F401 - imported before the children fork, as a batch worker has them
 import cadgrasp.cad.handle  # noqa: E402,F401
-import cadgrasp.pipeline  # noqa: E402,F401
-from cadgrasp.errors import CadGraspError  # noqa: E402
-from cadgrasp.isolate import Outcome, run_isolated  # noqa: E402
+import cadgrasp.planning.pipeline  # noqa: E402,F401
+from cadgrasp.core.errors import CadGraspError  # noqa: E402
+from cadgrasp.runtime.isolate import Outcome, run_isolated  # noqa: E402
 
 
 def load_arrays(path: str):
-    from cadgrasp.part import load_part
+    from cadgrasp.part.model import load_part
 
     t0 = time.perf_counter()
     part = load_part(path, allow_assembly=True)
@@ -38,7 +38,7 @@ def load_arrays(path: str):
 
 def plan_timed(path: str):
     from cadgrasp.batch import document_of
-    from cadgrasp.planners.base import PlanOptions
+    from cadgrasp.families.planning import PlanOptions
     from cadgrasp.tools import builtin_catalogue
 
     t0 = time.perf_counter()

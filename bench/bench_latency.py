@@ -7,7 +7,7 @@ part folder (default ``../shared/cad``), once with the four catalogue suction cu
 (``tools/catalogue/suction_cups.json``) and once with the whole built-in catalogue, for the base
 revision (default ``HEAD``; exported with ``git archive``) and for the working tree, both as it
 runs by default (the first plan leaves a warm reader and a warm planner whose forks do the later
-plans' work, see ``cadgrasp.warm``) and with ``CADGRASP_WARM_S=0`` (every plan imports
+plans' work, see ``cadgrasp.runtime.warm``) and with ``CADGRASP_WARM_S=0`` (every plan imports
 everything itself). The sides alternate part by part, so load from other work on the machine falls on all
 alike; the numbers are wall-clock seconds including interpreter start, imports, reading the STEP
 file, printing the tables and writing the JSON, and the CPU seconds (user + system) of the process

@@ -34,9 +34,9 @@ DRIVER = r"""
 import json, sys, time
 from cadgrasp import load_part
 from cadgrasp.families import family
-from cadgrasp.planners.base import PlanContext, PlanOptions
-from cadgrasp.raycast import RayCaster
-from cadgrasp.sampling import sample_surface
+from cadgrasp.families.planning import PlanContext, PlanOptions
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import sample_surface
 from cadgrasp.tools import builtin_catalogue
 
 families, repeat = sys.argv[1].split(","), int(sys.argv[2])

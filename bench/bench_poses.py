@@ -18,10 +18,10 @@ import time
 from pathlib import Path
 
 from cadgrasp.batch import find_parts
-from cadgrasp.errors import CadGraspError
-from cadgrasp.pipeline import plan
-from cadgrasp.reach import select_in_pose
-from cadgrasp.selection import select_tools
+from cadgrasp.core.errors import CadGraspError
+from cadgrasp.planning.pipeline import plan
+from cadgrasp.planning.reach import select_in_pose
+from cadgrasp.planning.selection import select_tools
 
 ROOT = Path(__file__).resolve().parents[1]
 

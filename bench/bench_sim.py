@@ -46,7 +46,7 @@ def _cpu(summary: list[dict]) -> tuple[int, float]:
 
 def _profile(part, document) -> None:
     from cadgrasp.families.gripper import simulation as gripper
-    from cadgrasp.sim import part_trials
+    from cadgrasp.trials import part_trials
     from cadgrasp.sim.world import CONTACT_BREAKING_THRESHOLD_M, PartWorld, SimOptions, lift_profile
 
     sets = [s for s in part_trials.tool_sets(document, part.path)
@@ -94,9 +94,10 @@ def main() -> int:
     parser.add_argument("--no-profile", action="store_true")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "src"))
-    from cadgrasp.grasp_file import read_grasp_file
-    from cadgrasp.part import load_part
-    from cadgrasp.sim import part_trials, runner
+    from cadgrasp.io.grasp_file import read_grasp_file
+    from cadgrasp.part.model import load_part
+    from cadgrasp.trials import part_trials
+    from cadgrasp.sim import runner
 
     parts = args.parts or [str(ROOT / "examples" / "mounting_plate.step")] + \
         [str(SHARED_CAD / name) for name in DEFAULT_SHARED if (SHARED_CAD / name).exists()]

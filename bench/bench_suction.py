@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from cadgrasp import PlanOptions, load_part, plan_part
-from cadgrasp.frames import tangent_frames
-from cadgrasp.heightmap import disk_offsets, local_heights
-from cadgrasp.raycast import RayCaster
-from cadgrasp.sampling import sample_surface
+from cadgrasp.core.frames import tangent_frames
+from cadgrasp.geometry.heightmap import disk_offsets, local_heights
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import sample_surface
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.tools import builtin_catalogue
 

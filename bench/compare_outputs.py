@@ -8,7 +8,7 @@ working tree is read as it is) and plans every STEP file of the part folders (de
 ``../shared/cad`` and ``examples/``) with ``cadgrasp plan`` in a process of its own, on its own
 ``src/``. A part that ``plan`` refuses is compared by its exit code and error line.
 
-After its first part a side plans through the warm processes that part left (``cadgrasp.warm``),
+After its first part a side plans through the warm processes that part left (``cadgrasp.runtime.warm``),
 as a user's later plans do; both sides' warm processes are ended at the end.
 
 The grasp files must be identical except ``export_time`` and ``meta.run.timings_s``; numbers are
@@ -34,7 +34,7 @@ VOLATILE = (("export_time",), ("meta", "run", "timings_s"))
 # one JSON line {"code", "stderr"}; the grasp file goes to argv[2].
 DRIVER = r"""
 import contextlib, io, json, sys
-from cadgrasp.cli import main
+from cadgrasp.cli.main import main
 err = io.StringIO()
 with contextlib.redirect_stderr(err):
     code = main(["plan", sys.argv[1], "-o", sys.argv[2], "--quiet", *sys.argv[3:]])
@@ -86,7 +86,7 @@ def plan_one(src: Path, part: Path, out: Path, plan_args: list[str]) -> dict:
 
 def stop_warm(python: str, env: dict) -> None:
     """End the warm processes that plans run with ``env`` left (a side without them prints nothing)."""
-    subprocess.run([python, "-c", "from cadgrasp import warm; warm.stop()"], env=env, capture_output=True)
+    subprocess.run([python, "-c", "from cadgrasp.runtime import warm; warm.stop()"], env=env, capture_output=True)
 
 
 def differences(a, b, path: str, tolerance: float, found: list[str], limit: int = 20) -> None:

@@ -22,12 +22,12 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from mutations import KINDS, mutate  # noqa: E402
 
-from cadgrasp.errors import InputError  # noqa: E402
-from cadgrasp.isolate import CRASH_WHILE_READING, ChildCrashed, run_isolated  # noqa: E402
+from cadgrasp.core.errors import InputError  # noqa: E402
+from cadgrasp.runtime.isolate import CRASH_WHILE_READING, ChildCrashed, run_isolated  # noqa: E402
 
 
 def load(path: str) -> str:
-    from cadgrasp.part import load_part
+    from cadgrasp.part.model import load_part
 
     part = load_part(path, allow_assembly=True)
     return f"{len(part.mesh.faces)} triangles"

@@ -15,11 +15,11 @@ import os
 
 import numpy as np
 
-from cadgrasp.frames import quaternions_from_matrices
-from cadgrasp.part import load_part
+from cadgrasp.core.frames import quaternions_from_matrices
+from cadgrasp.part.model import load_part
 from cadgrasp.families.gripper import simulation as sim_gripper
 from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM
-from cadgrasp.sim.part_trials import grasp_poses
+from cadgrasp.trials.part_trials import grasp_poses
 from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 from cadgrasp.tools import load_tools
 

@@ -19,7 +19,7 @@ import json
 import os
 from collections import defaultdict
 
-from cadgrasp.atomic import write_text_atomic
+from cadgrasp.io.atomic import write_text_atomic
 from cadgrasp.sim.report import summary_csv, totals
 
 

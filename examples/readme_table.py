@@ -25,9 +25,9 @@ _NUMERIC = {"grasps", "best safety factor", "best margin mm"}
 
 def example_table() -> str:
     """The plain-text selection table and its summary line for the example part."""
-    from cadgrasp.commands.plan import SELECTION_COLUMNS, selection_cells
-    from cadgrasp.pipeline import plan
-    from cadgrasp.selection import select_tools
+    from cadgrasp.cli.plan import SELECTION_COLUMNS, selection_cells
+    from cadgrasp.planning.pipeline import plan
+    from cadgrasp.planning.selection import select_tools
 
     selection = select_tools(plan(str(PART), material=MATERIAL))
     rows = [SELECTION_COLUMNS, *selection_cells(selection)]

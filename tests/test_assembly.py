@@ -16,15 +16,15 @@ from cadgrasp.batch import run_batch
 from cadgrasp.cad import shapes
 from cadgrasp.cad.brep import mass_properties
 from cadgrasp.cad.reader import read_step
-from cadgrasp.errors import InputError
+from cadgrasp.core.errors import InputError
 from cadgrasp.export import load_schema
-from cadgrasp.file_names import solid_file_names
-from cadgrasp.part import SolidOrigin, load_solids
-from cadgrasp.pipeline import plan
+from cadgrasp.io.file_names import solid_file_names
+from cadgrasp.part.model import SolidOrigin, load_solids
+from cadgrasp.planning.pipeline import plan
 from cadgrasp.families.gripper import planner as gripper
-from cadgrasp.planners.base import PlanContext, PlanOptions
-from cadgrasp.raycast import RayCaster
-from cadgrasp.sampling import sample_surface
+from cadgrasp.families.planning import PlanContext, PlanOptions
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import sample_surface
 
 from conftest import SHARED_CAD
 

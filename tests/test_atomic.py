@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from cadgrasp.atomic import atomic_path, write_text_atomic
+from cadgrasp.io.atomic import atomic_path, write_text_atomic
 
 
 def test_success_replaces_the_target_and_failure_leaves_it_and_nothing_else(tmp_path):

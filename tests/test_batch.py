@@ -13,9 +13,9 @@ import pytest
 from cadgrasp.batch import EXIT_SOME_FAILED, find_parts, output_paths, plan_task, run_batch
 from cadgrasp.batch.executors import run_local as _run_local
 from cadgrasp.cad import shapes
-from cadgrasp.errors import InputError
+from cadgrasp.core.errors import InputError
 from cadgrasp.export import load_schema
-from cadgrasp.planners.base import PlanOptions
+from cadgrasp.families.planning import PlanOptions
 from conftest import run_cli
 
 CUP = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}]

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cadgrasp.cluster import dbscan_labels, two_stage_labels
+from cadgrasp.planning.cluster import dbscan_labels, two_stage_labels
 
 
 def brute_force_labels(values: np.ndarray, eps: float) -> np.ndarray:

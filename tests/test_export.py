@@ -501,7 +501,7 @@ def test_schema_has_no_key_twice():
         assert len(keys) == len(set(keys)), sorted(k for k in keys if keys.count(k) > 1)
         return dict(pairs)
 
-    json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(), object_pairs_hook=unique)
+    json.loads((resources.files("cadgrasp.io") / "grasps.schema.json").read_text(), object_pairs_hook=unique)
 
 
 def _smallest_real_parts(k):
@@ -518,10 +518,10 @@ def test_real_part_robot_targets_and_outputs(path, tmp_path):
     formats read back with one row, Grasp and pose per grasp."""
     from rosbags.highlevel import AnyReader
 
-    from cadgrasp.commands.export import write_exports
-    from cadgrasp.pipeline import plan_document
+    from cadgrasp.cli.export import write_exports
+    from cadgrasp.planning.pipeline import plan_document
     from cadgrasp.tools import builtin_catalogue
-    from cadgrasp.grasp_file import read_grasp_file
+    from cadgrasp.io.grasp_file import read_grasp_file
 
     tools = builtin_catalogue()
     _, _, document = plan_document(str(path), tools, material="abs", allow_assembly=True)

@@ -18,13 +18,13 @@ import cadgrasp
 from cadgrasp import families
 from cadgrasp.cad import shapes
 from cadgrasp.export import load_schema, to_document
-from cadgrasp.frames import matrices_from_axes, quaternions_from_matrices, tangent_frames
-from cadgrasp.grasps import GraspSet
-from cadgrasp.pipeline import plan
-from cadgrasp.planners import loads
-from cadgrasp.selection import select_tools
+from cadgrasp.core.frames import matrices_from_axes, quaternions_from_matrices, tangent_frames
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.planning.pipeline import plan
+from cadgrasp.families import loads
+from cadgrasp.planning.selection import select_tools
 from cadgrasp.tools import load_tools
-from cadgrasp.tools.base import ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import ToolSpec, in_part_frame, prism_corners
 
 
 class MagnetDisk(ToolSpec):
@@ -128,9 +128,9 @@ def test_an_unregistered_family_is_an_unknown_tool_type(tmp_path):
 
 
 def test_the_viewers_draw_the_family_from_its_shape_data(magnet, write_part, tmp_path):
-    from cadgrasp.grasp_file import write_grasp_file
-    from cadgrasp.part import load_part
-    from cadgrasp.viewer.data import tool_grasps
+    from cadgrasp.io.grasp_file import write_grasp_file
+    from cadgrasp.part.model import load_part
+    from cadgrasp.export.views import tool_grasps
     from cadgrasp.viewer.html import page_data
     from cadgrasp.viewer.render import grasp_marker
 
@@ -154,7 +154,7 @@ def test_the_page_script_places_shapes_as_the_png_does():
     from importlib import resources
 
     from cadgrasp.families import drawing
-    from cadgrasp.frames import matrices_from_quaternions
+    from cadgrasp.core.frames import matrices_from_quaternions
 
     node = shutil.which("node")
     if node is None:
@@ -187,8 +187,8 @@ def test_the_page_script_places_shapes_as_the_png_does():
 
 
 def _simulate(path, magnet, **options):
-    from cadgrasp.part import load_part
-    from cadgrasp.sim import part_trials
+    from cadgrasp.part.model import load_part
+    from cadgrasp.trials import part_trials
 
     result = plan(path, magnet, spacing=4.0, density=1.0)
     document = json.loads(json.dumps(to_document(result)))

@@ -8,8 +8,8 @@ import sys
 import pytest
 
 from cadgrasp.cad import shapes
-from cadgrasp.errors import InputError
-from cadgrasp.grasp_file import read_grasp_file, thesis_layout
+from cadgrasp.core.errors import InputError
+from cadgrasp.io.grasp_file import read_grasp_file, thesis_layout
 
 CUP = [{"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 0.5, "rated_force_n": 30}]
 

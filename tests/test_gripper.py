@@ -206,7 +206,7 @@ def test_catalogue_has_two_grippers_and_export_writes_contacts(write_part):
 def test_hits_within_matches_all_hits():
     import trimesh
 
-    from cadgrasp.raycast import RayCaster
+    from cadgrasp.geometry.raycast import RayCaster
 
     caster = RayCaster(trimesh.creation.annulus(15, 25, 200))
     rng = np.random.default_rng(3)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from cadgrasp import isolate
-from cadgrasp.errors import InputError
+from cadgrasp.runtime import isolate
+from cadgrasp.core.errors import InputError
 
 CORPUS = sorted((Path(__file__).resolve().parent / "data" / "crash_corpus").glob("*.step"))
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "mounting_plate.step"

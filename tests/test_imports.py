@@ -19,12 +19,12 @@ def _loaded_after(code: str) -> set[str]:
 
 
 def test_building_the_cli_and_the_package_import_no_heavy_library():
-    loaded = _loaded_after("import cadgrasp, cadgrasp.cli\ncadgrasp.cli.build_parser()")
+    loaded = _loaded_after("import cadgrasp, cadgrasp.cli.main\ncadgrasp.cli.main.build_parser()")
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
 
 
 def test_the_public_api_is_imported_on_first_use():
-    loaded = _loaded_after("import cadgrasp\nassert cadgrasp.plan.__module__ == 'cadgrasp.pipeline'")
+    loaded = _loaded_after("import cadgrasp\nassert cadgrasp.plan.__module__ == 'cadgrasp.planning.pipeline'")
     assert "scipy" in loaded and "matplotlib" not in loaded and "pybullet" not in loaded
 
 
@@ -32,9 +32,9 @@ def test_plan_reaches_its_child_with_the_part_unread_so_the_reader_can_start():
     """What ``cadgrasp plan`` runs before its isolated child (parsing, options) loads none of the
     heavy libraries: the child then reads the part on the other core (read_ahead) while it imports."""
     loaded = _loaded_after(
-        "from cadgrasp import cli\nfrom cadgrasp.commands.common import part_kwargs, plan_options\n"
+        "from cadgrasp.cli import main as cli\nfrom cadgrasp.cli.common import part_kwargs, plan_options\n"
         "args = cli.build_parser().parse_args(['plan', 'part.step', '--density', '2.7'])\n"
-        "plan_options(args), part_kwargs(args)\nfrom cadgrasp import read_ahead\n"
+        "plan_options(args), part_kwargs(args)\nfrom cadgrasp.runtime import read_ahead\n"
         "import sys, os\nassert read_ahead.pays() or len(os.sched_getaffinity(0)) < 2, sorted(sys.modules)")
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
 
@@ -44,7 +44,7 @@ def test_the_command_runs_numpy_without_a_blas_thread_pool_unless_the_caller_ask
     import os
 
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
-    probe = "import cadgrasp.cli, os\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))"
+    probe = "import cadgrasp.cli.main, os\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))"
     assert _run(probe, env) == "1"
     assert _run(probe, {**env, "OPENBLAS_NUM_THREADS": "2"}) == "2"
 

@@ -4,7 +4,7 @@ import pytest
 
 from cadgrasp import load_part
 from cadgrasp.cad import shapes
-from cadgrasp.errors import InputError
+from cadgrasp.core.errors import InputError
 
 from conftest import SHARED_CAD
 

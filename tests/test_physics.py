@@ -6,15 +6,15 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cadgrasp import physics
+from cadgrasp.core import physics
 from cadgrasp.cad import shapes
-from cadgrasp.part import load_part
+from cadgrasp.part.model import load_part
 from cadgrasp.families.sponge import planner as sponge
 from cadgrasp.families.suction import planner as suction
-from cadgrasp.planners import loads
-from cadgrasp.planners.base import PlanContext, PlanOptions
-from cadgrasp.raycast import RayCaster
-from cadgrasp.sampling import SurfaceSamples
+from cadgrasp.families import loads
+from cadgrasp.families.planning import PlanContext, PlanOptions
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import SurfaceSamples
 from cadgrasp.tools import parse_tool
 
 

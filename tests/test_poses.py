@@ -16,12 +16,12 @@ from scipy.spatial.transform import Rotation
 
 import cadgrasp
 from cadgrasp.cad import shapes
-from cadgrasp.cli import main
+from cadgrasp.cli.main import main
 from cadgrasp.export import load_schema
-from cadgrasp.pipeline import plan_document
-from cadgrasp.planners.base import PlanOptions
-from cadgrasp.poses import pose_from_up, rotation_to_up, stable_poses
-from cadgrasp.reach import SUPPORT_CLEARANCE_MM, reach
+from cadgrasp.planning.pipeline import plan_document
+from cadgrasp.families.planning import PlanOptions
+from cadgrasp.geometry.poses import pose_from_up, rotation_to_up, stable_poses
+from cadgrasp.planning.reach import SUPPORT_CLEARANCE_MM, reach
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM, ParallelGripper
 from cadgrasp.families.sponge.spec import FoamPad
@@ -306,8 +306,8 @@ def test_document_poses_section(box_part, write_part, tmp_path):
 
 
 def test_pose_verdict_names_why_a_tool_is_out_of_reach(plate_part):
-    from cadgrasp.reach import select_in_pose
-    from cadgrasp.selection import select_tools
+    from cadgrasp.planning.reach import select_in_pose
+    from cadgrasp.planning.selection import select_tools
 
     result = cadgrasp.plan_part(plate_part, [CUP, GRIPPER], spacing=5.0)
     selection = select_tools(result)
@@ -338,8 +338,9 @@ def test_cli_pose_options(write_part, tmp_path, capsys):
 # --------------------------------------------------------------------------- drawn as it lies
 
 def test_render_and_view_draw_the_part_as_it_lies(write_part, tmp_path, capsys):
-    from cadgrasp.grasp_file import read_grasp_file
-    from cadgrasp.viewer.data import as_it_lies, tool_grasps
+    from cadgrasp.io.grasp_file import read_grasp_file
+    from cadgrasp.export.views import tool_grasps
+    from cadgrasp.viewer.data import as_it_lies
     from cadgrasp.viewer.html import read_page_data
 
     path = write_part(shapes.box(100, 60, 40), "box")

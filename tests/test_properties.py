@@ -11,9 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cadgrasp.commands.common import positive_seconds
-from cadgrasp.errors import InputError
-from cadgrasp.planners.base import PlanOptions
+from cadgrasp.cli.common import positive_seconds
+from cadgrasp.core.errors import InputError
+from cadgrasp.families.planning import PlanOptions
 from cadgrasp.tools import parse_tool
 from cadgrasp.tools.loader import parse_tools
 from test_tools import THESIS_CUP
@@ -89,7 +89,7 @@ def test_a_misspelt_template_key_is_named_and_never_accepted(data):
 def _declared(path) -> set:
     """Keys the template model declares for the object at ``path`` (a path of keys)."""
     from cadgrasp.tools.loader import _known_keys
-    from cadgrasp.tools.template import TemplateTool
+    from cadgrasp.families.template import TemplateTool
 
     return set(_known_keys(TemplateTool, path))
 

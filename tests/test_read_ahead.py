@@ -32,10 +32,10 @@ def fresh(script: str) -> dict:
 def test_the_part_and_samples_read_ahead_equal_those_read_here():
     verdict = fresh(f"""
         import json, numpy as np
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         started = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
-        from cadgrasp.part import load_part
-        from cadgrasp.sampling import sample_surface
+        from cadgrasp.part.model import load_part
+        from cadgrasp.part.sampling import sample_surface
         ahead = load_part({str(EXAMPLE)!r}, density=2.7)
         had_samples = bool(ahead.samples_ahead)
         a = sample_surface(ahead)
@@ -60,10 +60,10 @@ def test_the_part_and_samples_read_ahead_equal_those_read_here():
 def test_a_reader_of_other_arguments_is_stopped_and_not_used():
     verdict = fresh(f"""
         import json, os
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
         pid = read_ahead._pending[1].pid
-        from cadgrasp.part import load_part
+        from cadgrasp.part.model import load_part
         part = load_part({str(EXAMPLE)!r}, density=7.85)
         try:
             os.kill(pid, 0)
@@ -78,12 +78,12 @@ def test_a_reader_of_other_arguments_is_stopped_and_not_used():
 def test_a_reader_crash_is_the_files_fault_and_a_refusal_comes_back_as_it_was():
     verdict = fresh(f"""
         import json
-        from cadgrasp import read_ahead
-        from cadgrasp.errors import InputError
+        from cadgrasp.runtime import read_ahead
+        from cadgrasp.core.errors import InputError
         out = {{}}
         for name, path in (("crash", {str(CRASHES)!r}), ("missing", "/nonexistent/part.step")):
             read_ahead.start(path, None)
-            from cadgrasp.part import load_part
+            from cadgrasp.part.model import load_part
             try:
                 load_part(path)
                 out[name] = "loaded"
@@ -122,14 +122,14 @@ def test_it_does_not_start_in_a_warm_process():
     verdict = fresh("""
         import json
         import OCP
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         print(json.dumps(dict(pays=read_ahead.pays(), started=read_ahead.start("x.step", None))))
     """)
     assert verdict == {"pays": False, "started": False}
 
 
 def test_plan_of_one_part_starts_the_reader_before_parsing_and_nothing_else_does():
-    from cadgrasp.cli import plans_one_part
+    from cadgrasp.cli.main import plans_one_part
 
     assert plans_one_part(["plan", "part.step"]) and plans_one_part(["--debug", "plan", "part.step", "-o", "g.json"])
     for argv in (["plan", "part.step", "--per-solid"], ["plan", "-h"], ["plan", "--help"], ["tools"],
@@ -143,7 +143,7 @@ def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent
     leaves no reader, and an early reader nobody asks is ended the same way."""
     verdict = fresh(f"""
         import json, os, pickle
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         assert read_ahead.start_early()
         early_pid = read_ahead._early[0].pid
         read_end, write_end = os.pipe()
@@ -151,8 +151,8 @@ def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent
         if child == 0:
             os.close(read_end)
             started = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
-            from cadgrasp.part import load_part
-            from cadgrasp.sampling import sample_surface
+            from cadgrasp.part.model import load_part
+            from cadgrasp.part.sampling import sample_surface
             ahead = load_part({str(EXAMPLE)!r}, density=2.7)
             had = bool(ahead.samples_ahead)
             samples = sample_surface(ahead)
@@ -167,8 +167,8 @@ def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent
         read_ahead.stop_early()
         gone = not os.path.exists(f"/proc/{{early_pid}}")
         import numpy as np
-        from cadgrasp.part import load_part
-        from cadgrasp.sampling import sample_surface
+        from cadgrasp.part.model import load_part
+        from cadgrasp.part.sampling import sample_surface
         here = load_part({str(EXAMPLE)!r}, density=2.7)
         same = np.array_equal(vertices, here.mesh.vertices) and np.array_equal(points, sample_surface(here).points)
         print(json.dumps(dict(started=started, had=had, same=bool(same), gone=gone)))
@@ -179,7 +179,7 @@ def test_an_early_reader_serves_a_child_forked_after_it_and_ends_with_its_parent
 def test_an_early_reader_nobody_asks_is_ended_by_stop_early():
     verdict = fresh("""
         import json, os, time
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         started = read_ahead.start_early()
         pid = read_ahead._early[0].pid
         time.sleep(0.2)
@@ -196,15 +196,15 @@ def test_a_reader_the_early_one_cannot_read_crashes_into_the_same_one_line_error
     ends without a word is still the file's crash."""
     verdict = fresh(f"""
         import json, os
-        from cadgrasp import read_ahead
-        from cadgrasp.errors import InputError
+        from cadgrasp.runtime import read_ahead
+        from cadgrasp.core.errors import InputError
         read_ahead.start_early()
         read_end, write_end = os.pipe()
         child = os.fork()
         if child == 0:
             os.close(read_end)
             read_ahead.start({str(CRASHES)!r}, None)
-            from cadgrasp.part import load_part
+            from cadgrasp.part.model import load_part
             try:
                 load_part({str(CRASHES)!r})
                 message = "loaded"
@@ -229,8 +229,8 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
     verdict = fresh(f"""
         import json, os, signal, time
         from pathlib import Path
-        from cadgrasp import read_ahead, sampling
-        from cadgrasp.errors import InputError
+        from cadgrasp.runtime import read_ahead; from cadgrasp.part import sampling
+        from cadgrasp.core.errors import InputError
         MAIN = os.getpid()
         real = sampling.face_samples
         def held(*args, **kwargs):
@@ -241,7 +241,7 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
                     os.kill(os.getpid(), signal.SIGKILL)
             return real(*args, **kwargs)
         sampling.face_samples = held  # in the reader's processes only
-        from cadgrasp.part import load_part
+        from cadgrasp.part.model import load_part
         out = {{}}
         for mode in ("go", "crash"):
             Path({str(gate)!r}).unlink(missing_ok=True)

@@ -4,7 +4,7 @@ import pytest
 
 from cadgrasp import load_part
 from cadgrasp.cad import shapes
-from cadgrasp.sampling import sample_surface
+from cadgrasp.part.sampling import sample_surface
 
 
 @pytest.mark.parametrize("shape, area", [

@@ -7,12 +7,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cadgrasp import cli
+from cadgrasp.cli import main as cli
 from cadgrasp.cad import shapes
-from cadgrasp.grasps import GraspSet
-from cadgrasp.pipeline import plan
-from cadgrasp.planners.base import PlanOptions
-from cadgrasp.selection import count_directions, select_tools
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.planning.pipeline import plan
+from cadgrasp.families.planning import PlanOptions
+from cadgrasp.planning.selection import count_directions, select_tools
 from cadgrasp.tools import load_tools, parse_tool
 
 CUPS = [t for t in load_tools() if t.family == "suction"]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cadgrasp.pipeline import split_by_weight
+from cadgrasp.planning.pipeline import split_by_weight
 
 TESTS = Path(__file__).resolve().parent
 EXAMPLE = TESTS.parent / "examples" / "mounting_plate.step"
@@ -42,8 +42,8 @@ def fresh(script: str) -> dict:
 PLAN_BOTH_WAYS = f"""
     import json, os
     import numpy as np
-    from cadgrasp import forked, pipeline, read_ahead
-    from cadgrasp.part import load_part
+    from cadgrasp.runtime import forked, read_ahead; from cadgrasp.planning import pipeline
+    from cadgrasp.part.model import load_part
     from cadgrasp.tools import load_tools
 
     forks = []
@@ -90,8 +90,8 @@ def test_a_second_process_that_dies_leaves_its_families_to_this_one():
 def test_an_error_in_the_second_process_is_raised_here():
     verdict = fresh(f"""
         import json, os
-        from cadgrasp import pipeline
-        from cadgrasp.part import load_part
+        from cadgrasp.planning import pipeline
+        from cadgrasp.part.model import load_part
         from cadgrasp.tools import load_tools
         MAIN = os.getpid()
         plan_families = pipeline._plan_families
@@ -101,7 +101,7 @@ def test_an_error_in_the_second_process_is_raised_here():
             return plan_families(*args)
         pipeline._plan_families = failing
         pipeline.share_cores()
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         read_ahead.start({str(EXAMPLE)!r}, None)
         try:
             pipeline.plan_part(load_part({str(EXAMPLE)!r}), load_tools(None))
@@ -114,7 +114,7 @@ def test_an_error_in_the_second_process_is_raised_here():
 
 @needs_two_cores
 def test_no_fork_once_embree_may_have_threads_or_with_one_family():
-    embree_first = "from cadgrasp.raycast import RayCaster\n    import trimesh\n    RayCaster(trimesh.creation.box())"
+    embree_first = "from cadgrasp.geometry.raycast import RayCaster\n    import trimesh\n    RayCaster(trimesh.creation.box())"
     verdict = fresh(plan_both_ways(before=embree_first))
     assert verdict == {**verdict, "forks": 0, "same": True}
     one_family = plan_both_ways().replace(

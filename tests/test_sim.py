@@ -8,7 +8,7 @@ pytest.importorskip("pybullet")
 
 from cadgrasp import load_part  # noqa: E402
 from cadgrasp.cad import shapes  # noqa: E402
-from cadgrasp.raycast import RayCaster  # noqa: E402
+from cadgrasp.geometry.raycast import RayCaster  # noqa: E402
 from cadgrasp.families import family  # noqa: E402
 from cadgrasp.families.gripper import simulation as gripper  # noqa: E402
 from cadgrasp.families.gripper.spec import ParallelGripper  # noqa: E402

@@ -40,9 +40,10 @@ def planned(tmp_path_factory):
 
 
 def test_pool_gives_the_trials_of_one_process(planned):
-    from cadgrasp.grasp_file import read_grasp_file
-    from cadgrasp.part import load_part
-    from cadgrasp.sim import part_trials, runner
+    from cadgrasp.io.grasp_file import read_grasp_file
+    from cadgrasp.part.model import load_part
+    from cadgrasp.trials import part_trials
+    from cadgrasp.sim import runner
 
     part_path, grasps, _ = planned
     document = read_grasp_file(os.fspath(grasps), need_tools=True)
@@ -62,7 +63,7 @@ def test_pool_gives_the_trials_of_one_process(planned):
 def test_a_trial_does_not_depend_on_the_trials_before_it(planned):
     from cadgrasp.families import family
     from cadgrasp.families.gripper import simulation as gripper
-    from cadgrasp.part import load_part
+    from cadgrasp.part.model import load_part
     from cadgrasp.sim.world import PartWorld, SimOptions
     from cadgrasp.tools import parse_tool
 

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from cadgrasp.cad import shapes
-from cadgrasp.part import load_part
-from cadgrasp.pipeline import plan, plan_part
+from cadgrasp.part.model import load_part
+from cadgrasp.planning.pipeline import plan, plan_part
 from cadgrasp.families.sponge import planner as sponge
-from cadgrasp.planners.base import PlanContext, PlanOptions
-from cadgrasp.raycast import RayCaster
-from cadgrasp.sampling import SurfaceSamples, sample_surface
-from cadgrasp.selection import select_tools
+from cadgrasp.families.planning import PlanContext, PlanOptions
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import SurfaceSamples, sample_surface
+from cadgrasp.planning.selection import select_tools
 from cadgrasp.tools import parse_tool
 
 SHARED_TEMPLATE = Path(__file__).resolve().parents[1].parent / "shared" / "tool-template-example.json"
@@ -164,7 +164,7 @@ def test_nothing_may_stand_above_the_pad(write_part):
     low = (grasps.approach[:, 2] > 0.999) & (np.abs(grasps.positions[:, 2] - 10) < 1e-6)
     assert low.sum() > 100
     # Footprint corners at the exported rotation: none may fall within the boss's square (+1 mm).
-    from cadgrasp.frames import rotate_about
+    from cadgrasp.core.frames import rotate_about
     angle = np.radians(grasps.extras["rotation_deg"][low])
     x = rotate_about(np.tile([1.0, 0, 0], (low.sum(), 1)), grasps.approach[low], angle)[:, :2]
     y = np.column_stack([-x[:, 1], x[:, 0]])

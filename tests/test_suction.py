@@ -166,7 +166,7 @@ def test_small_boss_gets_a_cup_exactly_where_it_fits_with_room(write_part, boss)
 
 
 def test_pole_of_a_plane_face_is_sampled(write_part):
-    from cadgrasp.sampling import sample_surface
+    from cadgrasp.part.sampling import sample_surface
 
     # An L-shaped top (60 x 60 with a 40 x 40 notch): the largest circle inside touches both outer
     # edges at the corner and the notch's inner corner (20, 20): centre c (1, 1) with

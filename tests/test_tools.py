@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from cadgrasp.errors import InputError
+from cadgrasp.core.errors import InputError
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.tools import builtin_catalogue, load_tools
 

@@ -9,10 +9,11 @@ from matplotlib.colors import to_rgb
 from PIL import Image
 
 from cadgrasp.cad import shapes
-from cadgrasp.part import load_part
+from cadgrasp.part.model import load_part
 from cadgrasp.viewer import render as render_module
-from cadgrasp.grasp_file import read_grasp_file
-from cadgrasp.viewer.data import decimate, tool_grasps
+from cadgrasp.io.grasp_file import read_grasp_file
+from cadgrasp.export.views import tool_grasps
+from cadgrasp.viewer.data import decimate
 from cadgrasp.viewer.html import decode_mesh, read_page_data
 from conftest import run_cli as run
 
@@ -139,7 +140,7 @@ class _InProcess:
         self.capsys = capsys
 
     def __call__(self, *args):
-        from cadgrasp.cli import main
+        from cadgrasp.cli.main import main
 
         self.capsys.readouterr()
         code = main([str(a) for a in args])

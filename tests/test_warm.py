@@ -121,12 +121,12 @@ def test_a_plan_leaves_warm_processes_and_the_next_plans_through_them_to_the_sam
         assert sorted(os.listdir(f"/proc/{pid}/fd")) == ["0", "1", "2", "3", "4", "5"]  # null x 3, socket, wake pipe
     verdict = fresh(f"""
         import json, numpy as np
-        from cadgrasp import read_ahead
+        from cadgrasp.runtime import read_ahead
         started = read_ahead.start_early()
         warm = read_ahead._early[3]
         read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
-        from cadgrasp.part import load_part
-        from cadgrasp.sampling import sample_surface
+        from cadgrasp.part.model import load_part
+        from cadgrasp.part.sampling import sample_surface
         ahead = load_part({str(EXAMPLE)!r}, density=2.7)
         a = sample_surface(ahead)
         here = load_part({str(EXAMPLE)!r}, density=2.7)
@@ -197,7 +197,7 @@ def test_it_ends_when_idle_or_asked_and_none_is_left_when_turned_off(warm, tmp_p
     both_warm(warm)
     assert fresh("""
         import json
-        from cadgrasp import warm
+        from cadgrasp.runtime import warm
         print(json.dumps(dict(stopped=warm.stop(), again=warm.stop())))
     """, warm) == {"stopped": ["reader", "planner"], "again": []}
     assert warm_readers(warm) == [] and warm_planners(warm) == []
@@ -207,14 +207,14 @@ def test_a_reader_of_other_code_or_settings_is_not_used(warm, tmp_path):
     """Every file of the package and every CADGRASP_ setting makes the warm reader's name."""
     verdict = fresh(f"""
         import json, os, pathlib
-        from cadgrasp import warm
+        from cadgrasp.runtime import warm
         before = warm.address(warm.READER)
         os.environ["CADGRASP_DEBUG"] = "1"
         debug = warm.address(warm.READER)
         del os.environ["CADGRASP_DEBUG"]
         os.environ["CADGRASP_WARM_S"] = "30"
         idle = warm.address(warm.READER)
-        module = pathlib.Path(warm.__file__).parent / "physics.py"
+        module = pathlib.Path(warm.__file__).parents[1] / "core" / "physics.py"
         stat = module.stat()
         os.utime(module, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
         touched = warm.address(warm.READER)

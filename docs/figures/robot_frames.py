@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cadgrasp.export.robot import robot_targets  # noqa: E402
-from cadgrasp.frames import matrices_from_quaternions  # noqa: E402
+from cadgrasp.core.frames import matrices_from_quaternions  # noqa: E402
 from cadgrasp.families.sponge.spec import FoamPad  # noqa: E402
 from cadgrasp.families.suction.spec import SuctionCup  # noqa: E402
 

@@ -11,9 +11,9 @@ and ``tools`` included) does not pay for trimesh, SciPy or OpenCASCADE until a p
 __version__ = "0.1.0"
 
 _PUBLIC = {
-    "Part": "part", "load_part": "part",
-    "PlanResult": "pipeline", "plan": "pipeline", "plan_part": "pipeline",
-    "PlanOptions": "planners.base",
+    "Part": "part.model", "load_part": "part.model",
+    "PlanResult": "planning.pipeline", "plan": "planning.pipeline", "plan_part": "planning.pipeline",
+    "PlanOptions": "families.planning",
     "load_tools": "tools",
 }
 

@@ -17,12 +17,12 @@ The single-part step, shared with ``cadgrasp plan``, is ``pipeline.plan_document
 """
 from __future__ import annotations
 
-from ..errors import EXIT_SOME_FAILED
-from .executors import default_jobs
-from .inputs import MANIFEST_COLUMNS, STEP_SUFFIXES, find_parts, output_paths, read_manifest
-from .run import run_batch, run_batch_from
-from .summary import SUMMARY_COLUMNS, BatchReport, PartRow, row_from_document
-from .task import document_of, plan_task, solid_documents_of
+from cadgrasp.core.errors import EXIT_SOME_FAILED
+from cadgrasp.batch.executors import default_jobs
+from cadgrasp.batch.inputs import MANIFEST_COLUMNS, STEP_SUFFIXES, find_parts, output_paths, read_manifest
+from cadgrasp.batch.run import run_batch, run_batch_from
+from cadgrasp.batch.summary import SUMMARY_COLUMNS, BatchReport, PartRow, row_from_document
+from cadgrasp.batch.task import document_of, plan_task, solid_documents_of
 
 __all__ = ["EXIT_SOME_FAILED", "MANIFEST_COLUMNS", "STEP_SUFFIXES", "SUMMARY_COLUMNS", "BatchReport", "PartRow",
            "default_jobs", "document_of", "find_parts", "output_paths", "plan_task", "read_manifest",

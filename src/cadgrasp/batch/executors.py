@@ -9,8 +9,8 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from ..errors import InputError
-from .task import one_line, plan_task
+from cadgrasp.core.errors import InputError
+from cadgrasp.batch.task import one_line, plan_task
 
 #: Parts in flight per local worker: enough to keep each busy, few enough that a crash loses little.
 _IN_FLIGHT_PER_JOB = 2
@@ -49,7 +49,7 @@ def _process_context():
     context = multiprocessing.get_context("forkserver")
     # The fork server imports OpenCASCADE and the planners once (seconds); every worker forked from
     # it starts with them loaded, which matters for the one-part pools that isolate a crash.
-    context.set_forkserver_preload(["cadgrasp.pipeline", "cadgrasp.selection", "cadgrasp.export",
+    context.set_forkserver_preload(["cadgrasp.planning.pipeline", "cadgrasp.planning.selection", "cadgrasp.export",
                                     "cadgrasp.cad.handle"])
     return context
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import csv
 import os
 
-from ..errors import InputError
-from ..file_names import GRASPS_SUFFIX, STEP_SUFFIXES
+from cadgrasp.core.errors import InputError
+from cadgrasp.io.file_names import GRASPS_SUFFIX, STEP_SUFFIXES
 
 MANIFEST_COLUMNS = ("path", "material", "density", "unit")
 
@@ -88,7 +88,7 @@ def read_manifest(path) -> dict[str, dict]:
 def _manifest_entry(row: dict, where: str) -> dict:
     """One manifest row's overrides, its material or density checked now (not after an hour of
     other parts); ``where`` names the file and line in the error."""
-    from ..part import resolve_density
+    from cadgrasp.part.model import resolve_density
 
     entry = {}
     material, density = row.get("material") or None, row.get("density") or None

@@ -9,8 +9,8 @@ import glob
 import json
 import os
 
-from ..file_names import GRASPS_SUFFIX, solid_name_of
-from .inputs import path_key
+from cadgrasp.io.file_names import GRASPS_SUFFIX, solid_name_of
+from cadgrasp.batch.inputs import path_key
 
 
 def tools_mtime(tools_source) -> float:
@@ -56,7 +56,7 @@ def still_current(output: str, part: str, newer_than: float, task: dict) -> dict
 def _made_like(document: dict, task: dict) -> bool:
     """Whether the grasp file records the task's density, options, sample spacing and tools.
     Raises KeyError/TypeError on a file without cadgrasp's ``meta.run`` layout."""
-    from ..part import resolve_density
+    from cadgrasp.part.model import resolve_density
 
     meta, run = document["meta"], document["meta"]["run"]
     options = task["options"]

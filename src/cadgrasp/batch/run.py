@@ -10,11 +10,11 @@ from __future__ import annotations
 import os
 import time
 
-from ..file_names import solid_output
-from .executors import run_tasks
-from .inputs import find_parts, output_paths, path_key, read_manifest
-from .resume import earlier_solid_files, kept_files, tools_mtime
-from .summary import BatchReport, PartRow, row_from_document
+from cadgrasp.io.file_names import solid_output
+from cadgrasp.batch.executors import run_tasks
+from cadgrasp.batch.inputs import find_parts, output_paths, path_key, read_manifest
+from cadgrasp.batch.resume import earlier_solid_files, kept_files, tools_mtime
+from cadgrasp.batch.summary import BatchReport, PartRow, row_from_document
 
 
 def run_batch(parts: list[str], out_dir, tools=None, spacing: float | None = None, options=None,
@@ -56,7 +56,7 @@ def run_batch_from(source, out_dir, **kwargs) -> BatchReport:
 def _tool_list(tools) -> tuple[list, str | None]:
     """The tools as a list of ToolSpec, and the file or folder they came from (None: the built-in
     catalogue, or a list given as it is), whose mtime ``--resume`` compares."""
-    from ..tools import load_tools
+    from cadgrasp.tools import load_tools
 
     if tools is None or isinstance(tools, (str, os.PathLike)):
         return list(load_tools(tools)), None if tools is None else os.fspath(tools)
@@ -67,8 +67,8 @@ def _tasks(parts: list[str], tool_list: list, spacing, options, part_kwargs, man
            per_solid: bool) -> list[dict]:
     """One task per part, in input order (``task["index"]``), its load options the run's with the
     manifest's row over them. Every option is checked here, before any part is planned."""
-    from ..part import resolve_density
-    from ..planners.base import PlanOptions
+    from cadgrasp.part.model import resolve_density
+    from cadgrasp.families.planning import PlanOptions
 
     options = (options or PlanOptions()).validate()
     base_kwargs = dict(part_kwargs or {})
@@ -133,7 +133,7 @@ class _Rows:
                      if self.written.get(path_key(path), part) != part), None)
 
     def _write(self, part: str, solid: str | None, path: str, document: dict, seconds) -> PartRow:
-        from ..grasp_file import write_grasp_file
+        from cadgrasp.io.grasp_file import write_grasp_file
 
         os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
         write_grasp_file(document, path)

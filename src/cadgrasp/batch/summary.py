@@ -8,9 +8,9 @@ import json
 import os
 from dataclasses import asdict, dataclass, field
 
-from .. import __version__
-from ..atomic import write_text_atomic
-from ..errors import EXIT_SOME_FAILED
+from cadgrasp import __version__
+from cadgrasp.io.atomic import write_text_atomic
+from cadgrasp.core.errors import EXIT_SOME_FAILED
 
 SUMMARY_COLUMNS = ("path", "solid", "output", "status", "error", "mass_g", "samples", "seconds", "best_tool",
                    "qualifying_tools", "resumed")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..errors import CadGraspError
+from cadgrasp.core.errors import CadGraspError
 
 
 def one_line(error: BaseException) -> str:
@@ -16,14 +16,14 @@ def one_line(error: BaseException) -> str:
 
 def document_of(part_path, tools, spacing, options, part_kwargs: dict) -> dict:
     """Only the grasp document of ``pipeline.plan_document`` (what a child process can send back)."""
-    from ..pipeline import plan_document
+    from cadgrasp.planning.pipeline import plan_document
 
     return plan_document(part_path, tools, spacing=spacing, options=options, **part_kwargs)[2]
 
 
 def solid_documents_of(part_path, tools, spacing, options, part_kwargs: dict) -> list:
     """Only ``[(name, document)]`` of ``pipeline.solid_documents`` (what a child process can send back)."""
-    from ..pipeline import solid_documents
+    from cadgrasp.planning.pipeline import solid_documents
 
     return [(name, document) for name, _, _, document in
             solid_documents(part_path, tools, spacing=spacing, options=options, **part_kwargs)]
@@ -38,7 +38,7 @@ def plan_task(task: dict) -> dict:
     that part's error, not the batch's. Returns ``{"document", "seconds"}`` (``{"documents": [(name,
     document)], "seconds"}`` for ``task["per_solid"]``) or ``{"error", "seconds"}``; seconds of wall time.
     """
-    from ..isolate import run_isolated
+    from cadgrasp.runtime.isolate import run_isolated
 
     t0 = time.perf_counter()
     planner, key = (solid_documents_of, "documents") if task.get("per_solid") else (document_of, "document")

@@ -9,8 +9,10 @@ import gc
 _collecting = gc.isenabled()
 gc.disable()
 try:
-    from .brep import FaceEvaluator, FaceGeometry, MassProperties, faces_of, mass_properties, tessellate
-    from .reader import MM_PER_UNIT, StepFile, read_step
+    from cadgrasp.cad.brep import (
+        FaceEvaluator, FaceGeometry, MassProperties, faces_of, mass_properties, tessellate
+    )
+    from cadgrasp.cad.reader import MM_PER_UNIT, StepFile, read_step
 finally:
     gc.freeze()
     if _collecting:

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .brep import FaceEvaluator, faces_of, mass_properties, merged_body, tessellate
-from .reader import StepFile, read_step
+from cadgrasp.cad.brep import FaceEvaluator, faces_of, mass_properties, merged_body, tessellate
+from cadgrasp.cad.reader import StepFile, read_step
 
 
 class BRepHandle:

@@ -31,8 +31,8 @@ from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape
 from OCP.XCAFDoc import XCAFDoc_DocumentTool, XCAFDoc_ShapeTool
 from OCP.collections import Sequence_TDF_Label as TDF_LabelSequence
 
-from ..errors import InputError
-from ..file_names import STEP_SUFFIXES
+from cadgrasp.core.errors import InputError
+from cadgrasp.io.file_names import STEP_SUFFIXES
 
 #: Millimetres per unit, for the length units STEP files declare.
 MM_PER_UNIT = {

@@ -28,8 +28,8 @@ from OCP.TopLoc import TopLoc_Location
 from OCP.XCAFDoc import XCAFDoc_DocumentTool
 from OCP.collections import List_TopoDS_Shape as TopTools_ListOfShape
 
-from ..atomic import atomic_path
-from . import reader  # noqa: F401 - its import silences OpenCASCADE's messages on stdout
+from cadgrasp.io.atomic import atomic_path
+from cadgrasp.cad import reader  # noqa: F401 - its import silences OpenCASCADE's messages on stdout
 
 
 def box(dx: float, dy: float, dz: float, x: float = 0.0, y: float = 0.0, z: float = 0.0):

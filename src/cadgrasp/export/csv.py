@@ -10,8 +10,8 @@ import io
 
 import numpy as np
 
-from ..atomic import write_text_atomic
-from .picks import Picks
+from cadgrasp.io.atomic import write_text_atomic
+from cadgrasp.export.picks import Picks
 
 COLUMNS = [
     "tool", "tool_key", "family", "rank", "point", "frame", "pose", "reachable",

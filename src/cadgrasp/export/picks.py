@@ -13,11 +13,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..errors import InputError
-from ..frames import matrices_from_quaternions, quaternions_from_matrices
-from ..tools.registry import FAMILIES
-from ..viewer.data import select_tools, tool_grasps
-from .robot import retreat_positions
+from cadgrasp.core.errors import InputError
+from cadgrasp.core.frames import matrices_from_quaternions, quaternions_from_matrices
+from cadgrasp.tools.registry import FAMILIES
+from cadgrasp.export.views import select_tools, tool_grasps
+from cadgrasp.export.robot import retreat_positions
 
 _POSE_FIELDS = ("tcp", "pre_grasp", "retreat")
 

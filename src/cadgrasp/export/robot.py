@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import matrices_from_quaternions, quaternions_from_matrices
+from cadgrasp.core.frames import matrices_from_quaternions, quaternions_from_matrices
 
 #: Default distances (mm) of the pre-grasp and the retreat from the TCP.
 APPROACH_MM = 50.0

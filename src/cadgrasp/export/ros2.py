@@ -37,10 +37,10 @@ from importlib import resources
 
 import numpy as np
 
-from .. import __version__
-from ..atomic import replace_tree_atomic, write_text_atomic
-from ..errors import InputError
-from .picks import Picks, ToolPicks
+from cadgrasp import __version__
+from cadgrasp.io.atomic import replace_tree_atomic, write_text_atomic
+from cadgrasp.core.errors import InputError
+from cadgrasp.export.picks import Picks, ToolPicks
 
 #: Message types defined in ``ros2_msgs/`` (dependencies first).
 OWN_TYPES = ("trajectory_msgs/msg/JointTrajectoryPoint", "trajectory_msgs/msg/JointTrajectory",

@@ -11,13 +11,12 @@ from __future__ import annotations
 import json
 import math
 import time
-from importlib import resources
 
 import numpy as np
 
-from .. import __version__
-from ..physics import NM_TO_GMM, required_force_n
-from . import robot
+from cadgrasp import __version__
+from cadgrasp.core.physics import NM_TO_GMM, required_force_n
+from cadgrasp.export import robot
 
 SCHEMA_VERSION = "1.0"
 
@@ -152,8 +151,3 @@ def to_document(result, selection: dict | None = None, pose_selections: list | N
         document["poses"] = [_pose(entry, i, pose_selections[i] if pose_selections else None)
                              for i, entry in enumerate(result.poses)]
     return document
-
-
-def load_schema() -> dict:
-    return json.loads((resources.files("cadgrasp.export") / "grasps.schema.json").read_text(encoding="utf-8"))
-

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 
-from .base import DBSCAN, FOOTPRINT, Family
+from cadgrasp.families.base import DBSCAN, FOOTPRINT, Family
 
 #: The registry: tool ``type`` -> the module whose ``FAMILY`` implements it.
 BUILT_IN = {

@@ -6,7 +6,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..tools.base import ToolSpec
+from cadgrasp.families.spec import ToolSpec
 
 #: How the pipeline thins a family's candidates: two-stage DBSCAN (approach directions, then
 #: positions; the best grasp per cluster), or the thesis's f5 (best first, drop any grasp closer
@@ -59,7 +59,7 @@ class Family:
 
     def drawing(self, tool) -> dict:
         """Shape data the PNG and the HTML viewer draw at every grasp (see ``families.drawing``)."""
-        from .drawing import disk
+        from cadgrasp.families.drawing import disk
 
         return disk(tool.footprint_radius_mm())
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..frames import orthogonal_unit, tangent_frames
+from cadgrasp.core.frames import orthogonal_unit, tangent_frames
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

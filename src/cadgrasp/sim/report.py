@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import io
 
-from .trial import KINDS
+from cadgrasp.sim.trial import KINDS
 
 
 def _rate(trials, attr: str):

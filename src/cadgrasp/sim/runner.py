@@ -88,8 +88,8 @@ _WORLDS: dict = {}                       # worker-side: part key -> (PartWorld, 
 
 
 def _world(chunk: Chunk):
-    from ..raycast import RayCaster
-    from .world import PartWorld
+    from cadgrasp.geometry.raycast import RayCaster
+    from cadgrasp.sim.world import PartWorld
 
     key = (chunk.part_key, chunk.options, chunk.friction)
     if key not in _WORLDS:
@@ -158,7 +158,7 @@ class Runner:
             context = multiprocessing.get_context(method)
             if method == "forkserver":
                 adapters = sorted({type(c.simulation).__module__ for c in chunks})
-                context.set_forkserver_preload(["cadgrasp.sim.runner", "cadgrasp.raycast", *adapters])
+                context.set_forkserver_preload(["cadgrasp.sim.runner", "cadgrasp.geometry.raycast", *adapters])
             me = multiprocessing.current_process()
             if me.daemon:
                 # A part's isolated child (isolate.run_isolated) is daemonic, which multiprocessing takes

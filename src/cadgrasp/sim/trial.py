@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from . import baseline
+from cadgrasp.sim import baseline
 
 #: The kinds of trial, in the order rows and tables list them.
 KINDS = ("ours", "random", "noisy")

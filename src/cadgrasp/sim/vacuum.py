@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..frames import orthogonal_unit
-from ..physics import G, vacuum_force_n
-from . import baseline
-from .trial import Simulation, Trial
-from .world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
+from cadgrasp.core.frames import orthogonal_unit
+from cadgrasp.core.physics import G, vacuum_force_n
+from cadgrasp.sim import baseline
+from cadgrasp.sim.trial import Simulation, Trial
+from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 
 _BIG_FORCE_N = 1e7
 _RIM_POINTS_MIN = 48
@@ -345,12 +345,12 @@ class VacuumSimulation(Simulation):
 
 
 def _lift(options):
-    from .world import lift_profile
+    from cadgrasp.sim.world import lift_profile
 
     return lift_profile(options)
 
 
 def _quaternion(matrix: np.ndarray) -> np.ndarray:
-    from ..frames import quaternions_from_matrices
+    from cadgrasp.core.frames import quaternions_from_matrices
 
     return quaternions_from_matrices(matrix[None])[0]

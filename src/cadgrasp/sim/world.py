@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ..errors import InputError
-from ..frames import quaternions_from_matrices
-from ..physics import DEFAULT_ACCELERATION, G
+from cadgrasp.io.atomic import atomic_path
+from cadgrasp.core.errors import InputError
+from cadgrasp.core.frames import quaternions_from_matrices
+from cadgrasp.core.physics import DEFAULT_ACCELERATION, G
 
 M_PER_MM = 1e-3
 KG_PER_G = 1e-3

@@ -13,10 +13,10 @@ from importlib import resources
 
 from pydantic import BaseModel, ValidationError
 
-from ..errors import InputError
-from .base import ToolSpec
-from .registry import FAMILIES
-from .template import MissingField, TemplateTool
+from cadgrasp.core.errors import InputError
+from cadgrasp.families.spec import ToolSpec
+from cadgrasp.tools.registry import FAMILIES
+from cadgrasp.families.template import MissingField, TemplateTool
 
 
 def _json_path(prefix: str, loc) -> str:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from .base import ToolSpec
+from cadgrasp.families.spec import ToolSpec
 
 
 class _Specs(Mapping):
@@ -11,7 +11,7 @@ class _Specs(Mapping):
 
     @staticmethod
     def _all() -> dict[str, type[ToolSpec]]:
-        from ..families import all_families
+        from cadgrasp.families import all_families
 
         return {name: fam.spec for name, fam in all_families().items()}
 

@@ -14,8 +14,9 @@ from importlib import resources
 
 import numpy as np
 
-from ..atomic import write_text_atomic
-from .data import decimate, tool_grasps
+from cadgrasp.io.atomic import write_text_atomic
+from cadgrasp.export.views import tool_grasps
+from cadgrasp.viewer.data import decimate
 
 #: Triangles embedded at most: ~1.2 MB of base64 and still smooth to rotate on a 2-D canvas.
 MESH_BUDGET = 50_000

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ..families import drawing
-from .data import ToolGrasps, decimate
+from cadgrasp.io.atomic import atomic_path
+from cadgrasp.families import drawing
+from cadgrasp.export.views import ToolGrasps
+from cadgrasp.viewer.data import decimate
 
 #: Colours. The marker colour is a saturated vermilion that no shade of the grey-blue part takes.
 MARKER_COLOR = "#e4572e"
@@ -143,7 +144,7 @@ class _PartScene:
     """What every panel shares: the projected, sorted, shaded front faces and the visible edges."""
 
     def __init__(self, part, view: View, budget: int = MESH_BUDGET):
-        from ..raycast import RayCaster
+        from cadgrasp.geometry.raycast import RayCaster
 
         mesh = part.mesh
         self.view = view

@@ -1,9 +1,9 @@
 """Two-finger parallel grippers: antipodal contact pairs the fingers reach and hold by friction."""
 from __future__ import annotations
 
-from .. import drawing
-from ..base import FOOTPRINT, Family, mm_text
-from .spec import ParallelGripper
+from cadgrasp.families import drawing
+from cadgrasp.families.base import FOOTPRINT, Family, mm_text
+from cadgrasp.families.gripper.spec import ParallelGripper
 
 
 class GripperFamily(Family):
@@ -22,7 +22,7 @@ class GripperFamily(Family):
                                    tool.pad_mm)
 
     def simulation(self, tool):
-        from .simulation import GripperSimulation, GripperTool
+        from cadgrasp.families.gripper.simulation import GripperSimulation, GripperTool
 
         return GripperSimulation(GripperTool.of(tool))
 

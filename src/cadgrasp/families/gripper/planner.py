@@ -44,12 +44,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
-from ...grasps import GraspSet
-from ...physics import friction_grip_n
-from ...planners import loads
-from ...planners.base import PlanContext
-from .spec import PRE_GRASP_CLEARANCE_MM, ParallelGripper
+from cadgrasp.core.frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.core.physics import friction_grip_n
+from cadgrasp.families import loads
+from cadgrasp.families.planning import PlanContext
+from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM, ParallelGripper
 
 APPROACH_STEP_DEG = 30.0
 #: Finger columns start this far (mm) outside the contact plane: more than the mesh's chord height,

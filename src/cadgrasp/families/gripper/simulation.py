@@ -30,13 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...frames import orthogonal_unit
-from ...physics import G, friction_grip_n
-from ...sim import baseline
-from ...sim.trial import Simulation, Trial
-from ...sim.world import ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld, \
+from cadgrasp.core.frames import orthogonal_unit
+from cadgrasp.core.physics import G, friction_grip_n
+from cadgrasp.sim import baseline
+from cadgrasp.sim.trial import Simulation, Trial
+from cadgrasp.sim.world import (
+    ANCHOR_HEIGHT_M, COLLISION_MARGIN_M, M_PER_MM, WORLD_SOLVER_ITERATIONS, PartWorld,
     lift_profile
-from .spec import PRE_GRASP_CLEARANCE_MM
+)
+from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM
 
 _PALM_MM = 10.0
 _PAD_CELLS = 3           # pad collision cells along each side (see gripper_urdf)

@@ -30,9 +30,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ...physics import NM_TO_GMM
-from ...tools.base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
-from ...tools.template import need
+from cadgrasp.core.physics import NM_TO_GMM
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.template import need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in the README.
 DEFAULT_FRICTION = 0.5

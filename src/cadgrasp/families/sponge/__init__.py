@@ -1,9 +1,9 @@
 """Foam (sponge) pads: a rectangular pad that holds where enough of it touches within d_p."""
 from __future__ import annotations
 
-from .. import drawing
-from ..base import DBSCAN, Family, mm_text
-from .spec import FoamPad
+from cadgrasp.families import drawing
+from cadgrasp.families.base import DBSCAN, Family, mm_text
+from cadgrasp.families.sponge.spec import FoamPad
 
 
 class SpongeFamily(Family):
@@ -30,7 +30,7 @@ class SpongeFamily(Family):
         return drawing.rectangle(tool.width_mm, tool.height_mm)
 
     def simulation(self, tool):
-        from ...sim.vacuum import VacuumSimulation, VacuumTool
+        from cadgrasp.sim.vacuum import VacuumSimulation, VacuumTool
 
         return VacuumSimulation(VacuumTool(name=tool.name, shape="rect", width_mm=tool.width_mm,
                                            height_mm=tool.height_mm, penetration_mm=tool.penetration_mm,

@@ -38,14 +38,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about, \
+from cadgrasp.core.frames import (
+    matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, rotate_about,
     tangent_frames
-from ...grasps import GraspSet
-from ...heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from ...physics import required_force_n, vacuum_force_n
-from ...planners import loads
-from ...planners.base import PlanContext
-from .spec import FoamPad
+)
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from cadgrasp.core.physics import required_force_n, vacuum_force_n
+from cadgrasp.families import loads
+from cadgrasp.families.planning import PlanContext
+from cadgrasp.families.sponge.spec import FoamPad
 
 _TOL_MM = 1e-3            # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells

@@ -7,9 +7,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ...physics import NM_TO_GMM
-from ...tools import template
-from ...tools.base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.core.physics import NM_TO_GMM
+from cadgrasp.families import template
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
 
 
 class FoamPad(ToolSpec):

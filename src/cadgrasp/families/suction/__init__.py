@@ -1,9 +1,9 @@
 """Suction cups: a round cup that seals where its whole disk lies within d_p of a plane."""
 from __future__ import annotations
 
-from .. import drawing
-from ..base import DBSCAN, Family, mm_text
-from .spec import SuctionCup
+from cadgrasp.families import drawing
+from cadgrasp.families.base import DBSCAN, Family, mm_text
+from cadgrasp.families.suction.spec import SuctionCup
 
 
 class SuctionFamily(Family):
@@ -23,7 +23,7 @@ class SuctionFamily(Family):
         return drawing.disk(tool.radius_mm)
 
     def simulation(self, tool):
-        from ...sim.vacuum import VacuumSimulation, VacuumTool
+        from cadgrasp.sim.vacuum import VacuumSimulation, VacuumTool
 
         return VacuumSimulation(VacuumTool(name=tool.name, shape="disk", radius_mm=tool.radius_mm,
                                            penetration_mm=tool.penetration_mm, rated_force_n=tool.rated_force_n,

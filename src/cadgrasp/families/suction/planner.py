@@ -25,13 +25,13 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ...frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
-from ...grasps import GraspSet
-from ...heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from ...physics import vacuum_force_n
-from ...planners import loads
-from ...planners.base import PlanContext
-from .spec import SuctionCup
+from cadgrasp.core.frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from cadgrasp.core.physics import vacuum_force_n
+from cadgrasp.families import loads
+from cadgrasp.families.planning import PlanContext
+from cadgrasp.families.suction.spec import SuctionCup
 
 _CHUNK = 1500
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
@@ -50,8 +50,8 @@ def _outline_room(ctx: PlanContext, members: np.ndarray, pmap, ab: np.ndarray, p
     the face has no outline to measure."""
     import shapely
 
-    from ...part import DEFAULT_LINEAR_DEFLECTION
-    from ...sampling import face_polygon
+    from cadgrasp.part.model import DEFAULT_LINEAR_DEFLECTION
+    from cadgrasp.part.sampling import face_polygon
 
     slack = _edge_slack(pmap.h)
     out = {dp: np.full(len(members), -np.inf) for dp in penetrations}

@@ -6,9 +6,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from ...physics import NM_TO_GMM
-from ...tools.base import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
-from ...tools.template import body_length, need
+from cadgrasp.core.physics import NM_TO_GMM
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.template import body_length, need
 
 #: Sides of the polygon drawn around the cup's circle for its swept volume (it circumscribes the
 #: circle, so the volume is never underestimated; 16 sides overshoot the radius by 2 %).

@@ -1,0 +1,49 @@
+"""Force, torque and payload checks every family's planner applies to its candidate grasps."""
+from __future__ import annotations
+
+import numpy as np
+
+from cadgrasp.core import physics, scoring
+from cadgrasp.families.planning import PlanContext
+
+
+def load_checks(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, holding_force_n,
+                rated_torque_nm: float | None, max_payload_kg: float | None):
+    """Per-grasp arrays: torque (N*m), torque ratio, force safety factor, and pass masks.
+
+    ``holding_force_n`` is a scalar or per-grasp array, or None when the tool has no force rating
+    (then the force check passes and the safety factor is NaN: "not rated").
+    """
+    part, opts = ctx.part, ctx.options
+    lever = physics.lever_mm(points, axes, part.centre_of_mass)
+    # The lift's acceleration loads the seal's peel moment as much as its pull, so both checks use g + a.
+    torque = physics.peel_torque_nm(part.mass, lever, opts.acceleration)
+    if rated_torque_nm is None:
+        torque_ratio = lever / max(ctx.caster.bounding_radius, 1e-9)
+        torque_ok = np.ones(len(points), dtype=bool)
+    else:
+        torque_ratio = torque / rated_torque_nm
+        torque_ok = torque <= rated_torque_nm
+    load = physics.lift_load_n(part.mass, opts.acceleration)
+    if holding_force_n is None:
+        force_sf = np.full(len(points), np.nan)
+        force_ok = np.ones(len(points), dtype=bool)
+    else:
+        force_sf = np.broadcast_to(np.asarray(holding_force_n, dtype=float) / load, (len(points),)).copy()
+        force_ok = force_sf >= opts.safety_factor
+    payload_ok = max_payload_kg is None or part.mass_kg <= max_payload_kg
+    return {"torque_nm": torque, "torque_ratio": torque_ratio, "force_safety_factor": force_sf,
+            "torque_ok": torque_ok, "force_ok": force_ok, "payload_ok": payload_ok}
+
+
+def rejection_counts(counts: dict, payload_ok: bool, n_samples: int) -> dict:
+    """Samples removed per filter, each sample counted once: a part over the tool's payload removes
+    every sample, whatever the geometry filters found."""
+    if payload_ok:
+        return {**counts, "payload": 0}
+    return {**dict.fromkeys(counts, 0), "payload": int(n_samples)}
+
+
+def score(ctx: PlanContext, checks: dict, margin_mm: np.ndarray) -> np.ndarray:
+    return scoring.combine(checks["torque_ratio"], margin_mm, checks["force_safety_factor"],
+                           ctx.options.margin_cap_mm, ctx.options.safety_factor)

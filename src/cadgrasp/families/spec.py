@@ -1,0 +1,73 @@
+"""What every tool spec has. A family adds its own fields in its own module."""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from cadgrasp.core.frames import matrices_from_quaternions
+
+#: Length of a vacuum tool's body behind its contact (cup or pad, fitting, tube), mm, when not given.
+DEFAULT_BODY_LENGTH_MM = 100.0
+
+
+class ToolSpec(BaseModel):
+    """A tool in cadgrasp's native format. Field names carry their unit (``_mm``, ``_n``, ``_nm``, ``_kg``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    family: ClassVar[str] = ""
+    name: str = Field(min_length=1)
+    type: str
+    tcp_offset_mm: float | None = Field(default=None, ge=0, le=5000,
+                                        description="flange to TCP along the tool axis, mm; given, the "
+                                                    "grasp file also carries flange poses")
+
+    def thesis_specifications(self) -> dict:
+        """The ``specifications`` block of the thesis's export, in the export's units."""
+        raise NotImplementedError
+
+    def footprint_radius_mm(self) -> float:
+        """Radius of the circle that holds the tool's contact footprint (for reports and views)."""
+        raise NotImplementedError
+
+    def tcp_press_mm(self) -> float:
+        """How far the TCP target lies below the contact point, mm: a tool that must be pressed onto
+        the part to hold (a foam pad, a cup lip) goes that far in; a rigid tool stops at the surface."""
+        return 0.0
+
+    def openings_mm(self, jaw_width_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(pre_grasp, grasp)`` openings, mm, (n,) each, for (n,) jaw widths; None for a tool
+        without jaws."""
+        return None
+
+    def max_contact_force_n(self) -> float:
+        """The force the tool presses on the part while grasping, N; 0 = not limited by cadgrasp
+        (MoveIt's ``max_contact_force`` reads <= 0 as disabled)."""
+        return 0.0
+
+    def swept_points(self, grasps) -> np.ndarray:
+        """(K, m, 3) float, mm, part frame: for each grasp of ``grasps`` (a GraspSet of this tool),
+        points whose convex hull holds everything of the tool that moves onto the part along the
+        approach (the lowest of them is the tool's lowest point in any orientation)."""
+        raise NotImplementedError
+
+    def contact_points(self, grasps) -> np.ndarray:
+        """(K, c, 3) float, mm, part frame: where the tool touches the part (default: the position)."""
+        return np.asarray(grasps.positions, dtype=float)[:, None, :]
+
+
+def in_part_frame(grasps, local: np.ndarray) -> np.ndarray:
+    """Tool-frame points ``local`` ((m, 3) shared or (K, m, 3) per grasp, mm) -> (K, m, 3) part frame."""
+    rotations = matrices_from_quaternions(grasps.quaternions)                 # (K, 3, 3)
+    local = np.broadcast_to(local, (len(rotations),) + np.shape(local)[-2:])
+    return np.einsum("kij,kmj->kmi", rotations, local) + np.asarray(grasps.positions)[:, None, :]
+
+
+def prism_corners(outline_xy: np.ndarray, z_low: float, z_high: float) -> np.ndarray:
+    """(2 n, 3) corners of a prism along tool +Z over the outline (n, 2), mm."""
+    outline_xy = np.asarray(outline_xy, dtype=float)
+    n = len(outline_xy)
+    return np.vstack([np.column_stack([outline_xy, np.full(n, z_low)]),
+                      np.column_stack([outline_xy, np.full(n, z_high)])])

@@ -1,0 +1,1 @@
+"""Geometry on meshes: ray casting (Embree), height maps, resting poses."""

@@ -1,0 +1,126 @@
+"""Height maps: how far the part's topmost surface stands above (or below) a sample's tangent plane.
+
+Two kinds, both made of first-hit rays cast down the sample normal from outside the part, so that
+anything standing above the footprint is what the rays see first:
+
+* plane maps: every sample of one plane (all coplanar faces together) shares a frame, so one lattice
+  of rays over the plane's samples serves all of them, whatever the tool;
+* local maps: one small lattice per sample, for samples on curved faces.
+
+Heights are mm along the normal, 0 on the sample's plane, -inf where a ray misses the part.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cadgrasp.core.frames import tangent_frames
+from cadgrasp.geometry.raycast import RayCaster
+
+
+@dataclass
+class PlaneMap:
+    """Heights on a lattice of step ``h`` over one plane, in the plane's (e1, e2) coordinates."""
+
+    normal: np.ndarray   # (3,) unit
+    e1: np.ndarray       # (3,) unit, first lattice axis
+    e2: np.ndarray       # (3,) unit, second lattice axis
+    offset: float        # n . p of the plane, mm
+    a0: float            # e1 coordinate of cell [0, :], mm
+    b0: float            # e2 coordinate of cell [:, 0], mm
+    h: float             # cell size, mm
+    heights: np.ndarray  # (na, nb) mm relative to the plane, -inf on a miss
+
+    def coords(self, points: np.ndarray) -> np.ndarray:
+        """(K, 2) in-plane coordinates (mm) of points."""
+        return np.column_stack([points @ self.e1, points @ self.e2])
+
+    def cell_centres(self, cells: np.ndarray) -> np.ndarray:
+        """(K, 2) in-plane coordinates of cells given as (K, 2) integer indices."""
+        return np.column_stack([self.a0 + cells[:, 0] * self.h, self.b0 + cells[:, 1] * self.h])
+
+    def cell_of(self, ab: np.ndarray) -> np.ndarray:
+        """(K, 2) index of the cell nearest to each in-plane point (clipped into the lattice)."""
+        i = np.rint((ab[:, 0] - self.a0) / self.h).astype(np.int64)
+        j = np.rint((ab[:, 1] - self.b0) / self.h).astype(np.int64)
+        return np.column_stack([np.clip(i, 0, self.heights.shape[0] - 1),
+                                np.clip(j, 0, self.heights.shape[1] - 1)])
+
+
+def plane_groups(points: np.ndarray, normals: np.ndarray, index: np.ndarray):
+    """Split sample indices into groups that lie on one plane: [(indices, normal, offset), ...].
+
+    Keys are rounded to 1e-6 in the normal and 1e-3 mm in the offset; the order is deterministic.
+    """
+    if len(index) == 0:
+        return []
+    n = normals[index]
+    offset = np.einsum("ij,ij->i", points[index], n)
+    key = np.column_stack([np.round(n, 6), np.round(offset, 3)])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    groups = []
+    for g in np.argsort(first):  # order of first appearance in the sample list
+        members = index[inverse == g]
+        normal = normals[members[0]]
+        groups.append((members, normal, float(np.mean(points[members] @ normal))))
+    return groups
+
+
+def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, offset: float,
+              reach: float, h: float) -> PlaneMap:
+    """Cast one lattice of rays covering every point of a plane group to ``reach`` mm around it."""
+    e1, e2 = tangent_frames(normal[None])
+    e1, e2 = e1[0], e2[0]
+    ab = np.column_stack([plane_points @ e1, plane_points @ e2])
+    # The lattice is anchored at multiples of h so that the same plane always gets the same rays.
+    lo = np.floor((ab.min(axis=0) - reach) / h) * h
+    hi = np.ceil((ab.max(axis=0) + reach) / h) * h
+    na, nb = (np.rint((hi - lo) / h).astype(int) + 1)
+    a = lo[0] + np.arange(na) * h
+    b = lo[1] + np.arange(nb) * h
+    top = float((caster.mesh.vertices @ normal).max()) + 1.0
+    origins = a[:, None, None] * e1 + b[None, :, None] * e2   # (na, nb, 3)
+    origins += top * normal
+    distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal)
+    heights = (top - distance) - offset
+    return PlaneMap(normal=normal, e1=e1, e2=e2, offset=offset, a0=float(lo[0]), b0=float(lo[1]), h=h,
+                    heights=heights.reshape(na, nb))
+
+
+def disk_offsets(radius: float, h: float) -> np.ndarray:
+    """(C, 2) lattice offsets (mm) of step h within ``radius`` of the origin, nearest first."""
+    n = int(np.floor(radius / h))
+    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
+    xy = np.column_stack([i.ravel(), j.ravel()]) * h
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    keep = r <= radius + 1e-9
+    xy, r = xy[keep], r[keep]
+    order = np.lexsort((xy[:, 1], xy[:, 0], r))
+    return xy[order]
+
+
+def local_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                  x_axes: np.ndarray | None = None, below_mm: float | None = None) -> np.ndarray:
+    """(K, C) heights above each sample's tangent plane at in-plane ``offsets`` (C, 2), in mm.
+
+    The tangent axes default to ``tangent_frames``; pass ``x_axes`` for a rotated footprint.
+    ``below_mm``: the rays end that far under the tangent plane, so lower surfaces read -inf (a
+    little deeper, as ray ends are rounded to float32), and rays running past the part cost less.
+    """
+    k, c = len(points), len(offsets)
+    if k == 0:
+        return np.zeros((0, c))
+    if x_axes is None:
+        x_axes, y_axes = tangent_frames(normals)
+    else:
+        y_axes = np.cross(normals, x_axes)
+    start = caster.clearance_above(points)
+    origins = points[:, None, :] + offsets[None, :, 0, None] * x_axes[:, None, :]
+    origins += offsets[None, :, 1, None] * y_axes[:, None, :]
+    origins += (start[:, None] * 1.0)[:, :, None] * normals[:, None, :]
+    directions = np.repeat((-normals).astype(np.float32), c, axis=0)
+    reach = None if below_mm is None else np.repeat(start + below_mm, c)
+    distance, _ = caster.first_hit(origins.reshape(-1, 3), directions, max_distance=reach)
+    return (start[:, None] - distance.reshape(k, c))

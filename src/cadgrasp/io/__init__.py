@@ -1,0 +1,1 @@
+"""Files: atomic writes, output file names, and reading a grasp file back."""

@@ -1,0 +1,1 @@
+"""The pipeline: load part -> sample -> evaluate per tool -> cluster -> rank -> poses -> export (``pipeline``), and tool selection and reachability."""

@@ -1,0 +1,251 @@
+"""The pipeline: load part -> sample surface -> evaluate per tool -> cluster -> rank -> grasp document.
+
+Shared by the Python API, the CLI and batch runs. ``plan`` / ``plan_solids`` give the planned
+grasps; ``plan_document`` / ``solid_documents`` add the tool selection and the grasp document, the
+one definition of what ``cadgrasp plan`` writes. Writing the file is left to the caller.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cadgrasp.planning import cluster, rank, reach
+from cadgrasp.runtime import forked, isolate, read_ahead
+from cadgrasp.geometry import raycast
+from cadgrasp.io.file_names import solid_file_names
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.families import FOOTPRINT, family
+from cadgrasp.part.model import Part, load_part, load_solids
+from cadgrasp.families.planning import PlanContext, PlanOptions
+from cadgrasp.geometry.raycast import RayCaster
+from cadgrasp.part.sampling import SurfaceSamples, sample_surface
+from cadgrasp.tools import ToolSpec, load_tools
+
+
+@dataclass
+class PlanResult:
+    part: Part
+    samples: SurfaceSamples
+    grasp_sets: list[GraspSet]   # one per tool, in the order the tools were given
+    options: PlanOptions
+    timings: dict = field(default_factory=dict)  # seconds per stage
+    poses: list[reach.PoseReach] | None = None   # resting poses with their reachable grasps; None: not asked
+
+
+def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
+              options: PlanOptions | None = None) -> PlanResult:
+    options = (options or PlanOptions()).validate()
+    isolate.note_native_work()
+    timings = {}
+    t0 = time.perf_counter()
+    # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
+    # while a reader still samples the part (read_ahead) rather than after, and before a second
+    # planner is forked (``_evaluate``), which then has them too.
+    _ = part.mesh.bounding_sphere, part.mesh.triangles
+    if options.poses != "none":
+        _ = part.mesh.convex_hull
+    isolate.mark("sampling the surface", part.path)
+    samples = sample_surface(part, spacing)
+    timings["sample"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    isolate.mark("planning grasps", part.path)
+    ctx, candidates = _evaluate(part, samples, options, tools)
+    timings["evaluate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    eps = options.position_eps_mm or 1.5 * samples.spacing
+    final = []
+    for tool, grasp_set in zip(tools, candidates):
+        fam = family(tool.family)
+        if fam.verifies:
+            grasp_set = _verified(ctx, grasp_set, fam.verify, options, eps)
+        elif options.cluster:
+            if fam.thinning == FOOTPRINT:
+                # Grasps closer than one footprint width overlap on the part: keep the better one.
+                grasp_set = cluster.thin_by_distance(grasp_set, max(eps, 2.0 * tool.footprint_radius_mm()))
+            else:
+                grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
+        final.append(rank.rank(grasp_set))
+    timings["cluster_rank"] = time.perf_counter() - t0
+
+    poses = None
+    if options.poses != "none":
+        t0 = time.perf_counter()
+        poses = reach.reach(part, final, options)
+        timings["poses"] = time.perf_counter() - t0
+    return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings,
+                      poses=poses)
+
+
+#: Set by ``share_cores``: plans in this process may put some tool families in a second process.
+_share_cores = False
+
+
+def share_cores() -> None:
+    """Let plans in this process hand some tool families to a second, forked process (the ``plan``
+    command's child calls this: the reader has read the part, and the machine's other core is free)."""
+    global _share_cores
+    _share_cores = True
+
+
+def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec]):
+    """Stage 3, evaluate per tool: the plan context and every tool's candidate grasps (in tool order).
+
+    Families are planned independently, so with ``share_cores`` and two usable cores the families
+    are split into two shares of about equal ``Family.planning_weight`` and the lighter share goes
+    to a forked process, which returns its GraspSets. The fork happens before this process starts
+    any native thread pool (OpenCASCADE, when the reader read the part; Embree): nothing is forked
+    mid-work. A second process that crashes leaves its families to this one, which meets the
+    same crash (and reports it) or plans them."""
+    by_family: dict[str, list[int]] = {}
+    for i, tool in enumerate(tools):
+        by_family.setdefault(tool.family, []).append(i)
+    names = list(by_family)
+    beside, second = [], None
+    if (_share_cores and len(names) >= 2 and sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
+            and "OCP" not in sys.modules and not raycast.embree_started):
+        here, beside = split_by_weight([family(n).planning_weight * len(by_family[n]) for n in names])
+        beside = [names[i] for i in beside]
+        names = [names[i] for i in here]
+        second = forked.fork(lambda: _plan_families(None, part, samples, options, tools, by_family, beside))
+    ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
+    candidates = _plan_families(ctx, part, samples, options, tools, by_family, names)
+    if second is not None:
+        try:
+            candidates.update(second.outcome())
+        except forked.Crashed:
+            candidates.update(_plan_families(ctx, part, samples, options, tools, by_family, beside))
+    return ctx, [candidates[i] for i in range(len(tools))]
+
+
+def _plan_families(ctx, part, samples, options, tools, by_family: dict, names: list) -> dict[int, GraspSet]:
+    """{tool index: candidate GraspSet} of the families ``names`` (a context is made when None)."""
+    if ctx is None and names:
+        ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
+    out = {}
+    for name in names:
+        members = by_family[name]
+        out.update(zip(members, family(name).plan(ctx, [tools[i] for i in members])))
+    return out
+
+
+def split_by_weight(weights: list[float]) -> tuple[list[int], list[int]]:
+    """Indices of ``weights`` in two shares of about equal sum (heaviest first, each to the lighter
+    share; ties keep the given order): (the share with the heaviest item, the other), each sorted."""
+    shares, sums = ([], []), [0.0, 0.0]
+    for i in sorted(range(len(weights)), key=lambda i: -weights[i]):
+        side = 0 if sums[0] <= sums[1] else 1
+        shares[side].append(i)
+        sums[side] += weights[i]
+    return sorted(shares[0]), sorted(shares[1])
+
+
+def _verified(ctx, grasps: GraspSet, verify, options: PlanOptions, eps: float) -> GraspSet:
+    """Cluster, re-test the representatives exactly, and let a failed one's cluster fall back to its
+    next-best member (re-clustering without the failures), until every representative passes."""
+    if not options.cluster:
+        return grasps.take(np.flatnonzero(verify(ctx, grasps)))
+    alive = np.arange(len(grasps))
+    while True:
+        subset = grasps.take(alive)
+        chosen = cluster.dbscan_representatives(subset, options.normal_angle_deg, eps)
+        representatives = subset.take(chosen)
+        passed = verify(ctx, representatives)
+        if passed.all():
+            return representatives
+        alive = np.delete(alive, chosen[~passed])
+
+
+def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,
+         **load_options) -> PlanResult:
+    """Plan grasps for a STEP file. ``tools``: a list of ToolSpec, a tool file/folder path, or None
+    for the built-in catalogue. ``load_options`` go to ``load_part`` (density, material, unit...)."""
+    tools = _tool_list(tools)
+    t0 = time.perf_counter()
+    if read_ahead.reading(path):
+        prepare(tools)  # while the reader reads: this work no longer waits for it
+        isolate.leave_warm_planner()  # the planners are imported and no native work has started
+    part = load_part(path, **load_options)
+    load_time = time.perf_counter() - t0
+    result = plan_part(part, tools, spacing=spacing, options=options)
+    result.timings = {"load": load_time, **result.timings}
+    return result
+
+
+def prepare(tools: list[ToolSpec]) -> None:
+    """Import and warm up what the stages after loading need for ``tools``: the mesh library and
+    the parts of it that loading and resting poses use (by running them on a tetrahedron), the
+    ray caster, the tools' planners, tool selection and the grasp document. A plan does this
+    anyway; ``plan`` does it first while ``read_ahead`` reads the part on the other core."""
+    import trimesh
+
+    from cadgrasp.export import thesis_json  # noqa: F401 - the grasp document, built after planning
+    from cadgrasp.planning import selection  # noqa: F401
+
+    tetrahedron = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                  [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], process=True, validate=False)
+    # No ray is cast here: Embree's threads would then keep ``_evaluate`` from forking.
+    _ = tetrahedron.volume, tetrahedron.bounding_sphere, tetrahedron.convex_hull.volume
+    try:
+        import embreex.rtcore_scene  # noqa: F401
+    except ImportError:  # pragma: no cover - the ray caster falls back to trimesh's own
+        pass
+    for name in sorted({tool.family for tool in tools}):
+        family(name).prepare()
+
+
+def plan_solids(path, tools=None, spacing: float | None = None, options: PlanOptions | None = None,
+                **load_options) -> list[PlanResult]:
+    """``plan`` for each solid of a STEP file as its own part (``load_solids``), in file order; each
+    result's load time is its share of reading the file."""
+    tools = _tool_list(tools)
+    t0 = time.perf_counter()
+    parts = load_solids(path, **load_options)
+    load_time = (time.perf_counter() - t0) / len(parts)
+    results = []
+    for part in parts:
+        result = plan_part(part, tools, spacing=spacing, options=options)
+        result.timings = {"load": load_time, **result.timings}
+        results.append(result)
+    return results
+
+
+def _tool_list(tools) -> list[ToolSpec]:
+    if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
+        tools = load_tools(tools)
+    return list(tools)
+
+
+def plan_document(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
+                  **part_kwargs) -> tuple:
+    """Plan one part and build its grasp file: ``(result, selection, document)``.
+
+    The one definition of "what ``plan`` writes", shared by ``cadgrasp plan`` and the batch
+    workers, so a batch file is byte-for-byte what ``plan`` would write (up to the export time).
+    """
+    return _documented(plan(part_path, tools, spacing=spacing, options=options, **part_kwargs))
+
+
+def solid_documents(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
+                    **part_kwargs) -> list:
+    """``plan_document`` for each solid of a multi-solid file as its own part (``--per-solid``):
+    ``[(name, result, selection, document)]`` in file order, ``name`` from ``file_names.solid_file_names``."""
+    part_kwargs.pop("allow_assembly", None)  # each solid is a part of its own, never an assembly
+    results = plan_solids(part_path, tools, spacing=spacing, options=options, **part_kwargs)
+    names = solid_file_names([result.part.solid for result in results])
+    return [(name, *_documented(result)) for name, result in zip(names, results)]
+
+
+def _documented(result: PlanResult) -> tuple:
+    """``(result, selection, document)``: the tool selection (overall and per resting pose) and the grasp file."""
+    from cadgrasp.export import to_document
+    from cadgrasp.planning.selection import select_tools
+
+    selection = select_tools(result)
+    pose_selections = [reach.select_in_pose(result, selection, entry) for entry in result.poses or []]
+    return result, selection, to_document(result, selection=selection, pose_selections=pose_selections)

@@ -1,0 +1,1 @@
+"""Simulated trials of planned grasps, part by part, through each family's simulation adapter."""
