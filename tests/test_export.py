@@ -16,7 +16,7 @@ from cadgrasp.export.ros2 import OWN_TYPES, plain, typestore
 from conftest import run_cli as run
 
 CUP = {"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 0.5, "rated_torque_nm": 0.5,
-       "tcp_offset_mm": 120}
+       "tcp_offset_mm": 120, "source": "https://example.com/cup-20", "part_number": "C20-NBR"}
 FOAM = {"name": "foam 30 x 20", "type": "sponge", "width_mm": 30, "height_mm": 20, "penetration_mm": 10,
         "min_coverage": 0.5, "vacuum_kpa": 60}
 GRIPPER = {"name": "gripper 85", "type": "gripper", "max_opening_mm": 85, "finger_width_mm": 20,
@@ -77,6 +77,13 @@ def test_top_face_cup_tcp_points_down_with_pre_grasp_and_retreat_50_mm_above(pla
     for name, base in (("grasp", "tcp"), ("pre_grasp", "pre_grasp"), ("retreat", "retreat")):
         assert np.allclose(_v(top["flange"][name]["position"]), _v(top[base]["position"]) + [0, 0, 120], atol=1e-6)
     assert document["meta"]["run"]["pre_grasp_distance"] == 50 and document["meta"]["run"]["retreat_distance"] == 50
+
+
+def test_the_native_tool_block_keeps_the_tools_free_text(planned):
+    folder, grasps, document = planned
+    blocks = {s["tool_name"]: s["tool"] for s in document["point_sets"].values()}
+    assert (blocks["cup 20"]["source"], blocks["cup 20"]["part_number"]) == ("https://example.com/cup-20", "C20-NBR")
+    assert "source" not in blocks["gripper 85"] and "notes" not in blocks["cup 20"]
 
 
 def test_side_grasp_retreats_back_along_its_approach_without_a_pose(planned):

@@ -189,3 +189,33 @@ def test_every_key_of_the_thesis_template_is_accepted_by_every_family(tmp_path, 
     data["specification"]["end_effector"]["type"] = "circular" if kind == "suction" else "rectangular"
     (tool,) = load_tools(write(tmp_path, data))
     assert tool.type == kind
+
+
+def test_thesis_tool_files_carry_source_and_keep_it():
+    """Every tool file of the thesis carries a top-level ``source`` (the vendor's page)."""
+    tools = load_tools(THESIS_FOLDER, warn=lambda message: None)
+    for tool in tools:
+        entry = json.loads(next(p for p in THESIS_FOLDER.glob("*.json")
+                                if json.loads(p.read_text())["name"] == tool.name).read_text())
+        assert tool.source == entry["source"] and tool.source.startswith("https://")
+        assert tool.model_dump(mode="json")["source"] == entry["source"]
+
+
+@pytest.mark.parametrize("native", [True, False], ids=["native", "template"])
+def test_free_text_keys_are_kept_and_absent_ones_left_out(tmp_path, native):
+    text = {"source": "https://example.com/cup", "description": "bellows cup, NBR", "notes": "figures at 60 kPa",
+            "part_number": "0101234"}
+    base = ({"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 1.0} if native
+            else json.loads(json.dumps(THESIS_CUP)))
+    (tool,) = load_tools(write(tmp_path, {**base, **text}))
+    block = tool.model_dump(mode="json")
+    assert {key: block[key] for key in text} == text
+    assert type(tool).model_validate(block) == tool  # the grasp file's block reads back
+    (bare,) = load_tools(write(tmp_path, base, "bare.json"))
+    assert not set(text) & set(bare.model_dump(mode="json"))
+
+
+def test_free_text_must_be_text(tmp_path):
+    entry = {**THESIS_CUP, "part_number": {"vendor": 1}}
+    with pytest.raises(InputError, match=r"\$\.part_number: Input should be a valid string"):
+        load_tools(write(tmp_path, entry))

@@ -4,9 +4,14 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer
 
 from cadgrasp.core.frames import matrices_from_quaternions
+
+#: Free text a tool may carry that cadgrasp does not plan with: where its figures come from (the
+#: thesis's tool files give ``source``, a link to the vendor's page), the vendor's part number, notes.
+#: Kept in the grasp file's native ``tool`` block; left out there when not given.
+FREE_TEXT_KEYS = ("source", "description", "notes", "part_number")
 
 #: Length of a vacuum tool's body behind its contact (cup or pad, fitting, tube), mm, when not given.
 DEFAULT_BODY_LENGTH_MM = 100.0
@@ -23,6 +28,17 @@ class ToolSpec(BaseModel):
     tcp_offset_mm: float | None = Field(default=None, ge=0, le=5000,
                                         description="flange to TCP along the tool axis, mm; given, the "
                                                     "grasp file also carries flange poses")
+    source: str | None = Field(default=None, description="where the figures come from (a link to the "
+                                                         "vendor's page, as the thesis's files give); kept")
+    description: str | None = Field(default=None, description="free text, kept, not planned with")
+    notes: str | None = Field(default=None, description="free text, kept, not planned with")
+    part_number: str | None = Field(default=None, description="the vendor's part number; kept")
+
+    @model_serializer(mode="wrap")
+    def _without_absent_text(self, handler: SerializerFunctionWrapHandler) -> dict:
+        """The native block names free text only when the tool gives it, so a tool without any
+        writes the same block as before these keys existed."""
+        return {k: v for k, v in handler(self).items() if v is not None or k not in FREE_TEXT_KEYS}
 
     def thesis_specifications(self) -> dict:
         """The ``specifications`` block of the thesis's export, in the export's units."""

@@ -60,6 +60,11 @@ class TemplateTool(_Strict):
     min_coverage: float | None = Field(default=None, ge=0, le=1)
     #: cadgrasp's extension for grippers (the thesis has no friction value).
     friction_coefficient: float | None = None
+    #: Free text (``families.spec.FREE_TEXT_KEYS``): the thesis's files carry ``source``.
+    source: str | None = None
+    description: str | None = None
+    notes: str | None = None
+    part_number: str | None = None
 
 
 class MissingField(ValueError):

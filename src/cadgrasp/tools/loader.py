@@ -14,7 +14,7 @@ from importlib import resources
 from pydantic import BaseModel, ValidationError
 
 from cadgrasp.core.errors import InputError
-from cadgrasp.families.spec import ToolSpec
+from cadgrasp.families.spec import FREE_TEXT_KEYS, ToolSpec
 from cadgrasp.tools.registry import FAMILIES
 from cadgrasp.families.template import MissingField, TemplateTool
 
@@ -72,7 +72,8 @@ def parse_tool(entry, prefix: str = "$") -> ToolSpec:
     if "specification" in entry:
         try:
             TemplateTool.model_validate(entry)
-            fields = family.from_template(entry)
+            fields = {**family.from_template(entry),
+                      **{key: entry[key] for key in FREE_TEXT_KEYS if entry.get(key) is not None}}
         except ValidationError as error:
             raise ValueError("; ".join(_problems(error, prefix, TemplateTool))) from None
         except MissingField as error:
