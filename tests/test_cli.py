@@ -88,3 +88,36 @@ def test_tools_command_lists_catalogue():
     assert result.returncode == 0
     names = [t["name"] for t in json.loads(result.stdout)]
     assert "Piab piGRIP S-15" in names
+
+
+@pytest.mark.parametrize("argv, prog, hint", [
+    (["plan", "part.step", "--materail", "aluminium"], "cadgrasp plan", "did you mean --material?"),
+    (["plan", "part.step", "--poses", "stabel"], "cadgrasp plan", "did you mean stable?"),
+    (["tools", "--jsno"], "cadgrasp tools", "did you mean --json?"),
+    (["simulate", "g.json", "--lift-nm=30"], "cadgrasp simulate", "did you mean --lift-mm?"),
+    (["plna", "part.step"], "cadgrasp", "did you mean plan?"),
+])
+def test_a_misspelt_word_is_reported_by_its_sub_command_with_the_closest_word(capsys, argv, prog, hint):
+    from cadgrasp.cli.main import build_parser
+
+    with pytest.raises(SystemExit) as exit_:
+        build_parser().parse_args(argv)
+    assert exit_.value.code == 2
+    usage, error = capsys.readouterr().err.splitlines()
+    assert usage.startswith(f"usage: {prog} [options]") and error.startswith(f"{prog}: error: ")
+    assert error.endswith(hint)
+
+
+def test_an_option_far_from_every_known_one_gets_no_hint(capsys):
+    from cadgrasp.cli.main import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["plan", "part.step", "--zzzzzz"])
+    assert capsys.readouterr().err.splitlines()[-1] == "cadgrasp plan: error: unrecognized arguments: --zzzzzz"
+
+
+def test_misspelt_option_from_the_command_line(tmp_path):
+    result = run("plan", tmp_path / "part.step", "--materail", "aluminium")
+    assert result.returncode == 2 and not list(tmp_path.iterdir())
+    assert result.stderr.splitlines()[-1].endswith("did you mean --material?")
+    assert result.stderr.startswith("usage: cadgrasp plan ")

@@ -19,7 +19,9 @@ SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export"]
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    parser = argparse.ArgumentParser(prog="cadgrasp", description=__doc__)
+    from cadgrasp.cli.parsing import Parser
+
+    parser = Parser(prog="cadgrasp", description=__doc__)
     parser.add_argument("--version", action="version", version=f"cadgrasp {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     subparsers = parser.add_subparsers(dest="command", required=True)
