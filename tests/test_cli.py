@@ -121,3 +121,28 @@ def test_misspelt_option_from_the_command_line(tmp_path):
     assert result.returncode == 2 and not list(tmp_path.iterdir())
     assert result.stderr.splitlines()[-1].endswith("did you mean --material?")
     assert result.stderr.startswith("usage: cadgrasp plan ")
+
+
+def test_every_option_of_every_command_is_in_docs_cli():
+    """docs/cli.md is the reference: each sub-command has a section naming every one of its options."""
+    import argparse
+    import re
+    from pathlib import Path
+
+    from cadgrasp.cli.main import build_parser
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
+    sections = dict(re.findall(r"^## ([^\n]+)\n(.*?)(?=^## |\Z)", text, flags=re.M | re.S))
+    subparsers = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, parser in subparsers.choices.items():
+        shown = "".join(body for title, body in sections.items() if re.search(rf"\b{name}\b", title))
+        if not shown:
+            missing.append(f"{name}: no '## {name}' section")
+            continue
+        shown += sections["plan"] if name == "batch" else ""  # batch names plan's options
+        for action in parser._actions:
+            names = [o for o in action.option_strings if o not in ("-h", "--help")]
+            if names and not any(f"`{o}" in shown for o in names):
+                missing.append(f"{name} {names[-1]}")
+    assert not missing, f"docs/cli.md lacks: {', '.join(missing)}"

@@ -98,7 +98,7 @@ def test_box_three_pose_pairs_with_the_closed_form_probabilities(box_part):
     expected = [box_face_probability(100, 60, 20), box_face_probability(60, 40, 50), box_face_probability(100, 40, 30)]
     assert [poses[0].probability, poses[2].probability, poses[4].probability] == \
         pytest.approx(sorted(expected, reverse=True), abs=1e-9)
-    assert [round(poses[k].probability, 3) for k in (0, 2, 4)] == [0.281, 0.158, 0.061]  # the README's
+    assert [round(poses[k].probability, 3) for k in (0, 2, 4)] == [0.281, 0.158, 0.061]  # docs/poses.md
     for pose in poses:
         world = pose.to_world(box_part.mesh.vertices)
         assert world[:, 2].min() == pytest.approx(0.0, abs=1e-9)
