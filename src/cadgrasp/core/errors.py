@@ -1,7 +1,7 @@
 """Errors a user can act on. The CLI prints them as one line and exits with their code."""
 from __future__ import annotations
 
-#: Exit codes, documented in the README.
+#: Exit codes, documented in the README and docs/cli.md.
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2

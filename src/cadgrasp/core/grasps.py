@@ -16,8 +16,8 @@ class GraspSet:
 
     positions mm; approach axes are unit vectors along the tool's +Z, pointing from the part toward
     the tool; quaternions (x, y, z, w) rotate the tool frame into the part frame; torque N*m.
-    ``score_parts`` and ``extras`` hold further per-grasp arrays (their names and units are in the
-    README); ``rejected`` counts samples each filter removed, for the tool-selection verdict.
+    ``score_parts`` and ``extras`` hold further per-grasp arrays (their names and units are in
+    docs/output.md); ``rejected`` counts samples each filter removed, for the tool-selection verdict.
     """
 
     tool: ToolSpec

@@ -1,4 +1,4 @@
-"""One CSV row per grasp, for cell software and robot programs (the README documents every column).
+"""One CSV row per grasp, for cell software and robot programs (docs/robot-formats.md documents every column).
 
 Lengths stay in mm (what teach pendants show); the orientation is given twice, as a quaternion and
 as a rotation vector in rad (axis times angle, what UR controllers take as ``p[x, y, z, rx, ry, rz]``).

@@ -97,7 +97,7 @@ def _pose(position, quaternion) -> dict:
 
 
 def point_fields(targets: RobotTargets, k: int) -> dict:
-    """The grasp file's robot fields of grasp k (see the README and the schema)."""
+    """The grasp file's robot fields of grasp k (see docs/robot-formats.md and the schema)."""
     q = targets.quaternions[k]
     fields = {"tcp": _pose(targets.tcp[k], q), "pre_grasp": _pose(targets.pre_grasp[k], q),
               "retreat": _pose(targets.retreat[k], q)}

@@ -34,7 +34,7 @@ from cadgrasp.core.physics import NM_TO_GMM
 from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
 from cadgrasp.families.template import need
 
-#: Rubber-like pads on machined metal; the thesis does not give a value. Documented in the README.
+#: Rubber-like pads on machined metal; the thesis does not give a value. Documented in docs/tools.md.
 DEFAULT_FRICTION = 0.5
 #: Each finger stands this far off its contact before the jaws close, so it clears the surface.
 PRE_GRASP_CLEARANCE_MM = 5.0
