@@ -37,7 +37,7 @@ _CHUNK = 1500
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 
 
-def _edge_slack(h: float) -> float:
+def edge_slack(h: float) -> float:
     """A bad cell centre can lie up to h beyond a straight edge and h/2 along it, so the edge itself may
     be sqrt(h^2 + (h/2)^2) nearer than the nearest bad cell."""
     return h * np.sqrt(1.25)
@@ -53,7 +53,7 @@ def _outline_room(ctx: PlanContext, members: np.ndarray, pmap, ab: np.ndarray, p
     from cadgrasp.part.model import DEFAULT_LINEAR_DEFLECTION
     from cadgrasp.part.sampling import face_polygon
 
-    slack = _edge_slack(pmap.h)
+    slack = edge_slack(pmap.h)
     out = {dp: np.full(len(members), -np.inf) for dp in penetrations}
     faces = ctx.samples.face[members]
     for face in np.unique(faces):
@@ -87,28 +87,46 @@ def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
         ab = pmap.coords(pts[members])
         for dp, exact in _outline_room(ctx, members, pmap, ab, penetrations).items():
             room[dp][members] = exact
-        own = pmap.cell_of(ab)
         for dp in penetrations:
-            bad = ~(np.abs(pmap.heights) <= dp)
-            if not bad.any():
-                continue
-            boundary = bad & ndimage.binary_dilation(~bad, structure=_EIGHT_NEIGHBOURS)
-            cells = np.argwhere(boundary)
-            if len(cells) == 0:  # the whole lattice is bad
-                out[dp][members] = 0.0
-                continue
-            d, _ = cKDTree(pmap.cell_centres(cells)).query(ab, distance_upper_bound=reach)
-            d[bad[own[:, 0], own[:, 1]]] = 0.0
-            out[dp][members] = d
+            out[dp][members] = plane_bad_distance(pmap, ab, dp, reach)
     return out, room
+
+
+def plane_bad_distance(pmap, ab: np.ndarray, dp: float, reach: float) -> np.ndarray:
+    """The cup test on one plane map: (K,) mm from each in-plane point ``ab`` (K, 2) (inside the
+    lattice) to the nearest bad cell (|height| > ``dp``: a hole, an edge or anything standing above),
+    inf where none lies within ``reach``, 0 where the point's own cell is bad."""
+    bad = ~(np.abs(pmap.heights) <= dp)
+    if not bad.any():
+        return np.full(len(ab), np.inf)
+    boundary = bad & ndimage.binary_dilation(~bad, structure=_EIGHT_NEIGHBOURS)
+    cells = np.argwhere(boundary)
+    if len(cells) == 0:  # the whole lattice is bad
+        return np.zeros(len(ab))
+    d, _ = cKDTree(pmap.cell_centres(cells)).query(ab, distance_upper_bound=reach)
+    own = pmap.cell_of(ab)
+    d[bad[own[:, 0], own[:, 1]]] = 0.0
+    return d
 
 
 def _curved_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, penetrations, r_min: float):
     """For samples on curved faces: one local map per sample (after a cheap coarse rejection)."""
-    h = ctx.options.resolution_mm
     pts, nrm = ctx.samples.points, ctx.samples.normals
     out = {dp: np.full(len(pts), np.inf) for dp in penetrations}
-    if len(index) == 0:
+    for dp, distance in local_bad_distance(ctx, pts[index], nrm[index], reach, penetrations, r_min).items():
+        out[dp][index] = distance
+    return out
+
+
+def local_bad_distance(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, reach: float, penetrations,
+                       r_min: float) -> dict:
+    """The cup test on local maps: {d_p: (K,) mm} from each of ``points`` (K, 3) to the nearest cell
+    of its own map (cast down its unit ``axes`` (K, 3), heights from the plane normal to the axis
+    through the point) lying more than d_p from that plane, inf where none lies within ``reach``;
+    0 where the coarse test already fails (a cup of radius ``r_min`` or more cannot fit)."""
+    h = ctx.options.resolution_mm
+    out = {dp: np.full(len(points), np.inf) for dp in penetrations}
+    if len(points) == 0:
         return out
     offsets = disk_offsets(reach, h)
     radii = np.hypot(offsets[:, 0], offsets[:, 1])
@@ -117,9 +135,9 @@ def _curved_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
     inner = max(r_min - h, 0.0)
     coarse = disk_offsets(inner, max(h, inner / 4.0)) if inner > 0 else np.zeros((1, 2))
     loosest = max(penetrations)
-    for start in range(0, len(index), _CHUNK):
-        chunk = index[start:start + _CHUNK]
-        rough = local_heights(ctx.caster, pts[chunk], nrm[chunk], coarse)
+    for start in range(0, len(points), _CHUNK):
+        chunk = np.arange(start, min(start + _CHUNK, len(points)))
+        rough = local_heights(ctx.caster, points[chunk], axes[chunk], coarse)
         alive = np.all(np.abs(rough) <= loosest, axis=1)
         for dp in penetrations:
             out[dp][chunk[~alive]] = 0.0
@@ -129,13 +147,13 @@ def _curved_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
         # Near cells first: a bad cell within the smallest cup's reach gives the exact distance,
         # and most curved samples have one, so only the rest need the far ring of the map.
         near = radii <= r_min + ctx.options.margin_cap_mm + 2 * h
-        heights = local_heights(ctx.caster, pts[chunk], nrm[chunk], offsets[near])
+        heights = local_heights(ctx.caster, points[chunk], axes[chunk], offsets[near])
         distance = {dp: np.where(~(np.abs(heights) <= dp), radii[near][None, :], np.inf).min(axis=1)
                     for dp in penetrations}
         # The loosest d_p has the fewest bad cells: where it found one, every stricter d_p did too.
         far = np.flatnonzero(np.isinf(distance[loosest]))
         if len(far) and (~near).any():
-            outer = local_heights(ctx.caster, pts[chunk[far]], nrm[chunk[far]], offsets[~near])
+            outer = local_heights(ctx.caster, points[chunk[far]], axes[chunk[far]], offsets[~near])
             for dp in penetrations:
                 ring = np.where(~(np.abs(outer) <= dp), radii[~near][None, :], np.inf).min(axis=1)
                 distance[dp][far] = np.minimum(distance[dp][far], ring)
@@ -157,7 +175,7 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
     all_index = np.arange(len(samples))
     planar, room = _planar_bad_distance(ctx, all_index[samples.planar], reach, penetrations)
     curved = _curved_bad_distance(ctx, all_index[~samples.planar], reach, penetrations, r_min)
-    edge_slack = _edge_slack(h)  # subtracted from lattice distances to stay on the safe side
+    slack = edge_slack(h)  # subtracted from lattice distances to stay on the safe side
 
     x_axes, _ = tangent_frames(samples.normals)
     quaternions = quaternions_from_matrices(matrices_from_axes(x_axes, samples.normals))
@@ -165,7 +183,7 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
     for tool in tools:
         dp = tool.penetration_mm
         distance = np.where(samples.planar, planar[dp], curved[dp])
-        margin = distance - edge_slack - tool.radius_mm
+        margin = distance - slack - tool.radius_mm
         margin = np.where(samples.planar, np.maximum(margin, np.minimum(room[dp], distance) - tool.radius_mm), margin)
         # On curved faces the margin is measured in the sample's fixed tangent plane, where the
         # surface's own curvature reads as a failing height although a slid cup would follow it;
