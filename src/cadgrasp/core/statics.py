@@ -164,7 +164,8 @@ def vacuum_holds(loads: GraspLoads, hold_n, friction: float, safety_factor: floa
         if rated_torque_nm is None:
             peel_have = np.maximum(pressing, 0.0) * _column(edge_mm, shape) / 1000.0
         else:
-            peel_have = rated_torque_nm * np.clip(pressing / force, 0.0, 1.0)
+            share = np.where(np.isinf(force), 1.0, np.clip(pressing / force, 0.0, 1.0))  # inf: not rated
+            peel_have = rated_torque_nm * share
     # The friction check is worded after its larger part: shear across the lip, or twist.
     friction_code = np.where(twist > shear, TWIST, SHEAR)
     friction_need = np.where(twist > shear, s * loads.twist_nm, s * loads.lateral_n)

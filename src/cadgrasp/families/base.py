@@ -49,6 +49,17 @@ class Family:
         """(n,) bool: which grasps pass the exact re-test (only called when ``verifies``)."""
         return importlib.import_module(self.planner).verify(ctx, grasps)
 
+    def holding(self, part, grasps, downs: np.ndarray, options):
+        """Whether each of the K grasps of ``grasps`` (one tool's GraspSet) holds ``part`` lifted
+        with gravity along each of ``downs`` (P, 3) unit vectors, part frame, under the plan's
+        ``options`` (safety factor, acceleration): a ``core.statics.Holding`` of (K, P) arrays, or
+        None for a family without a load model (its grasps then count as holding)."""
+        return None
+
+    def load_words(self) -> dict:
+        """How this family words each ``core.statics`` check in a reason (``statics.describe``)."""
+        return {}
+
     def no_geometry_reason(self, tool, part) -> str:
         """Plain words for a part where no sample passed the family's geometric filters."""
         return "no valid grasp geometry"

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cadgrasp.core import physics, scoring
+from cadgrasp.core import physics, scoring, statics
+from cadgrasp.core.frames import matrices_from_quaternions
 from cadgrasp.families.planning import PlanContext
 
 
@@ -47,3 +48,37 @@ def rejection_counts(counts: dict, payload_ok: bool, n_samples: int) -> dict:
 def score(ctx: PlanContext, checks: dict, margin_mm: np.ndarray) -> np.ndarray:
     return scoring.combine(checks["torque_ratio"], margin_mm, checks["force_safety_factor"],
                            ctx.options.margin_cap_mm, ctx.options.safety_factor)
+
+
+def lip_holding(part, grasps, downs: np.ndarray, options, hold_n, edge_mm: float, twist_mm: float):
+    """``Family.holding`` of a vacuum lip (cup or pad) of ``grasps.tool``: the tool's axis is the
+    approach; ``hold_n`` its holding force (scalar or (K,) N; None: not rated), ``edge_mm`` the
+    distance from the contact to the lip's nearest edge, ``twist_mm`` its friction radius for twist."""
+    tool = grasps.tool
+    loads = statics.grasp_loads(part.mass, part.centre_of_mass, grasps.positions, grasps.approach, downs,
+                                options.acceleration)
+    hold = np.inf if hold_n is None else hold_n
+    return statics.vacuum_holds(loads, hold, tool.friction_coefficient, options.safety_factor, edge_mm, twist_mm,
+                                tool.rated_torque_nm)
+
+
+def vacuum_hold_n(rated_force_n: float | None, vacuum_kpa: float | None, area_mm2):
+    """A lip's holding force, N: the smaller of its rating and vacuum x the area that seals (the
+    simulation's rule), whichever is known; None when neither is."""
+    hold = rated_force_n
+    if vacuum_kpa is not None:
+        suction = physics.vacuum_force_n(vacuum_kpa, area_mm2)
+        hold = suction if hold is None else np.minimum(hold, suction)
+    return hold
+
+
+def grip_holding(part, grasps, downs: np.ndarray, options, twist_mm):
+    """``Family.holding`` of a parallel gripper (``grasps.tool``): loads about the closing axis (the
+    grasp frame's +X) through the midpoint of the contacts; ``twist_mm`` (K,) the pads' friction
+    radius for twist about that line."""
+    tool = grasps.tool
+    closing = matrices_from_quaternions(grasps.quaternions)[:, :, 0]
+    loads = statics.grasp_loads(part.mass, part.centre_of_mass, grasps.positions, closing, downs,
+                                options.acceleration)
+    return statics.grip_holds(loads, tool.grip_force_n, tool.friction_coefficient, options.safety_factor,
+                              twist_mm, tool.rated_torque_nm)

@@ -15,6 +15,9 @@ FREE_TEXT_KEYS = ("source", "description", "notes", "part_number")
 
 #: Length of a vacuum tool's body behind its contact (cup or pad, fitting, tube), mm, when not given.
 DEFAULT_BODY_LENGTH_MM = 100.0
+#: Friction coefficient of a vacuum lip (cup or foam) on the part when a tool file gives none: the
+#: 0.5 the suction-cup makers' catalogues calculate shear with (dry, clean surfaces; oily ones less).
+DEFAULT_LIP_FRICTION = 0.5
 
 
 class ToolSpec(BaseModel):

@@ -58,7 +58,7 @@ class TemplateTool(_Strict):
     type: str
     specification: Specification
     min_coverage: float | None = Field(default=None, ge=0, le=1)
-    #: cadgrasp's extension for grippers (the thesis has no friction value).
+    #: cadgrasp's extension (the thesis has no friction value): a gripper's pads, a cup's or pad's lip.
     friction_coefficient: float | None = None
     #: Free text (``families.spec.FREE_TEXT_KEYS``): the thesis's files carry ``source``.
     source: str | None = None
@@ -102,3 +102,9 @@ def body_length(spec: dict) -> dict:
     """``{"body_length_mm": end_effector.dimensions.z}`` for a vacuum tool when the template gives it."""
     z = spec["end_effector"]["dimensions"].get("z")
     return {"body_length_mm": z} if z else {}
+
+
+def lip_friction(entry: dict) -> dict:
+    """``{"friction_coefficient": ...}`` when a template entry gives one (top level, beside ``name``)."""
+    value = entry.get("friction_coefficient")
+    return {} if value is None else {"friction_coefficient": value}

@@ -1,6 +1,8 @@
 """Two-finger parallel grippers: antipodal contact pairs the fingers reach and hold by friction."""
 from __future__ import annotations
 
+import numpy as np
+
 from cadgrasp.families import drawing
 from cadgrasp.families.base import FOOTPRINT, Family, mm_text
 from cadgrasp.families.gripper.spec import ParallelGripper
@@ -12,6 +14,20 @@ class GripperFamily(Family):
     spec = ParallelGripper
     thinning = FOOTPRINT
     planning_weight = 4.0  # jaw poses per sample, each with its column and pad ray casts
+
+    def holding(self, part, grasps, downs, options):
+        """Friction of both pads (``families.loads.grip_holding``); twist about the contact line
+        on the pads' mean radius times the share that touches (the planner's twist limit)."""
+        from cadgrasp.families import loads
+
+        tool = grasps.tool
+        overlap = np.asarray(grasps.extras.get("pad_overlap", np.ones(len(grasps))), dtype=float)
+        return loads.grip_holding(part, grasps, downs, options, tool.pad_mean_radius_mm() * np.maximum(overlap, 1e-9))
+
+    def load_words(self) -> dict:
+        from cadgrasp.core import statics
+
+        return {statics.SHEAR: ("along the pads", "N"), statics.TWIST: ("of twist about the contact line", "N*m")}
 
     def caption(self, tool) -> str:
         return (f"gripper, stroke {mm_text(tool.min_opening_mm)}\u2013{mm_text(tool.max_opening_mm)} mm, "

@@ -236,11 +236,7 @@ def _part_check(ctx: PlanContext, tool: ParallelGripper) -> dict | None:
 def _twist_capacity_nm(tool: ParallelGripper) -> float:
     """Moment (N*m) that pad friction can resist about the closing axis: each pad, pressed with
     F_grip spread evenly, resists mu F_grip times the mean distance of its area from its centre."""
-    n = 64
-    x = ((np.arange(n) + 0.5) / n - 0.5) * tool.finger_width_mm
-    y = ((np.arange(n) + 0.5) / n - 0.5) * tool.pad_mm
-    mean_radius_mm = float(np.hypot(x[:, None], y[None, :]).mean())
-    return friction_grip_n(tool.friction_coefficient, tool.grip_force_n) * mean_radius_mm / 1000.0
+    return friction_grip_n(tool.friction_coefficient, tool.grip_force_n) * tool.pad_mean_radius_mm() / 1000.0
 
 
 def _torque_limit_nm(ctx: PlanContext, tool: ParallelGripper) -> float:

@@ -21,7 +21,7 @@ Thesis template mapping (``type: "gripper"``): ``max_distances.min_stroke`` / ``
 min / max opening, ``end_effector.dimensions.y`` -> finger width, ``.z`` -> finger depth (the
 Robotiq 2F-140 example's 65.5 mm is its finger length), ``.x`` (optional) -> finger thickness,
 ``max_load.max_force`` -> grip force, ``max_payload`` / ``max_torque`` as for suction cups, and an
-optional ``specification.friction_coefficient``.
+optional top-level ``friction_coefficient``.
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from pydantic import Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
 from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
-from cadgrasp.families.template import need
+from cadgrasp.families.template import lip_friction, need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in docs/tools.md.
 DEFAULT_FRICTION = 0.5
@@ -104,6 +104,14 @@ class ParallelGripper(ToolSpec):
 
     def max_contact_force_n(self) -> float:
         return self.grip_force_n
+
+    def pad_mean_radius_mm(self) -> float:
+        """Mean distance (mm) of a pad's area (finger width x pad length) from its centre: the lever
+        of its twisting friction under evenly spread pressure."""
+        n = 64
+        x = ((np.arange(n) + 0.5) / n - 0.5) * self.finger_width_mm
+        y = ((np.arange(n) + 0.5) / n - 0.5) * self.pad_mm
+        return float(np.hypot(x[:, None], y[None, :]).mean())
     def swept_points(self, grasps) -> np.ndarray:
         """Corners of both fingers at the pre-grasp opening (fingertip to palm) and of the palm and
         body behind them (module docstring geometry)."""
@@ -151,6 +159,4 @@ class ParallelGripper(ToolSpec):
         }
         if dims.get("x"):
             fields["finger_thickness_mm"] = dims["x"]
-        if spec.get("friction_coefficient") is not None:
-            fields["friction_coefficient"] = spec["friction_coefficient"]
-        return fields
+        return {**fields, **lip_friction(entry)}

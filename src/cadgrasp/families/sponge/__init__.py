@@ -1,6 +1,8 @@
 """Foam (sponge) pads: a rectangular pad that holds where enough of it touches within d_p."""
 from __future__ import annotations
 
+import numpy as np
+
 from cadgrasp.families import drawing
 from cadgrasp.families.base import DBSCAN, Family, mm_text
 from cadgrasp.families.sponge.spec import FoamPad
@@ -22,6 +24,17 @@ class SpongeFamily(Family):
             return (f"part too small for the {pad}: its largest side ({dims[1]:.0f} x {dims[0]:.0f} mm) "
                     f"is under {tool.min_coverage:.0%} of the pad")
         return f"no area gives the {pad} {tool.min_coverage:.0%} coverage within {mm_text(tool.penetration_mm)} mm"
+
+    def holding(self, part, grasps, downs, options):
+        """The pad's lip (``families.loads.lip_holding``): vacuum over the area it covers, its
+        nearest edge half its shorter side away, twisting on 2 / 3 of that (as the simulation)."""
+        from cadgrasp.families import loads
+
+        tool = grasps.tool
+        covered = np.asarray(grasps.extras.get("coverage", np.ones(len(grasps))), dtype=float) * tool.area_mm2
+        hold = loads.vacuum_hold_n(tool.rated_force_n, tool.vacuum_kpa, covered)
+        inner = 0.5 * min(tool.width_mm, tool.height_mm)
+        return loads.lip_holding(part, grasps, downs, options, hold, inner, 2.0 * inner / 3.0)
 
     def caption(self, tool) -> str:
         return f"foam pad {mm_text(tool.width_mm)} x {mm_text(tool.height_mm)} mm"

@@ -9,7 +9,7 @@ from pydantic import Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
 from cadgrasp.families import template
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
 
 
 class FoamPad(ToolSpec):
@@ -34,6 +34,8 @@ class FoamPad(ToolSpec):
                                      description="vacuum below ambient, kPa; with the covered area it "
                                                  "gives the force when none is rated")
     max_payload_kg: float | None = Field(default=None, gt=0)
+    friction_coefficient: float = Field(default=DEFAULT_LIP_FRICTION, gt=0, le=5,
+                                        description="foam on the part: the shear it carries per N pressing")
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
     rotation_step_deg: float = Field(default=15.0, gt=0, le=90)
     body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
@@ -93,4 +95,4 @@ class FoamPad(ToolSpec):
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,
                 "reach_mm": dist.get("max_reach") or None,
-                **template.body_length(spec)}
+                **template.lip_friction(entry), **template.body_length(spec)}

@@ -16,6 +16,15 @@ class SuctionFamily(Family):
         return (f"no flat area for a {mm_text(tool.diameter_mm)} mm cup "
                 f"(within {mm_text(tool.penetration_mm)} mm over its whole disk)")
 
+    def holding(self, part, grasps, downs, options):
+        """The cup's lip (``families.loads.lip_holding``): its whole disk seals, its nearest edge is
+        the rim, and it twists on the friction radius of a disk, 2 r / 3."""
+        from cadgrasp.families import loads
+
+        tool = grasps.tool
+        hold = loads.vacuum_hold_n(tool.rated_force_n, tool.vacuum_kpa, tool.area_mm2)
+        return loads.lip_holding(part, grasps, downs, options, hold, tool.radius_mm, 2.0 * tool.radius_mm / 3.0)
+
     def caption(self, tool) -> str:
         return f"suction cup \u00d8{mm_text(tool.diameter_mm)} mm"
 

@@ -7,8 +7,8 @@ import numpy as np
 from pydantic import Field
 
 from cadgrasp.core.physics import NM_TO_GMM
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
-from cadgrasp.families.template import body_length, need
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.template import body_length, lip_friction, need
 
 #: Sides of the polygon drawn around the cup's circle for its swept volume (it circumscribes the
 #: circle, so the volume is never underestimated; 16 sides overshoot the radius by 2 %).
@@ -27,6 +27,8 @@ class SuctionCup(ToolSpec):
     vacuum_kpa: float | None = Field(default=None, gt=0, le=101.325,
                                      description="vacuum below ambient, kPa; gives force when not rated")
     max_payload_kg: float | None = Field(default=None, gt=0)
+    friction_coefficient: float = Field(default=DEFAULT_LIP_FRICTION, gt=0, le=5,
+                                        description="lip on the part: the shear it carries per N pressing")
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
     body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
                                   description="cup and body behind the lip along the approach, mm")
@@ -34,6 +36,10 @@ class SuctionCup(ToolSpec):
     @property
     def radius_mm(self) -> float:
         return self.diameter_mm / 2.0
+
+    @property
+    def area_mm2(self) -> float:
+        return float(np.pi * self.radius_mm ** 2)
 
     def footprint_radius_mm(self) -> float:
         return self.radius_mm
@@ -66,5 +72,5 @@ class SuctionCup(ToolSpec):
                 "rated_torque_nm": load.get("max_torque") or None,
                 "max_payload_kg": load.get("max_payload") or None,
                 "reach_mm": dist.get("max_reach") or None,
-                **body_length(spec)}
+                **lip_friction(entry), **body_length(spec)}
 
