@@ -6,7 +6,7 @@
 
 The part and options are the README's first command: ``cadgrasp plan examples/mounting_plate.step
 --material aluminium`` with the built-in catalogue. The cells are the ones ``plan`` puts into its
-tool-selection table (``commands.plan.selection_cells``), laid out as plain text; the block in the
+tool-selection table (``cli.summary.selection_cells``), laid out as plain text; the block in the
 README is the fenced one after the ``MARKER`` comment. ``tests/test_readme.py`` runs ``--check``.
 """
 from __future__ import annotations
@@ -25,7 +25,7 @@ _NUMERIC = {"grasps", "best safety factor", "best margin mm"}
 
 def example_table() -> str:
     """The plain-text selection table and its summary line for the example part."""
-    from cadgrasp.cli.plan import SELECTION_COLUMNS, selection_cells
+    from cadgrasp.cli.summary import SELECTION_COLUMNS, selection_cells
     from cadgrasp.planning.pipeline import plan
     from cadgrasp.planning.selection import select_tools
 

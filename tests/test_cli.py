@@ -146,3 +146,55 @@ def test_every_option_of_every_command_is_in_docs_cli():
             if names and not any(f"`{o}" in shown for o in names):
                 missing.append(f"{name} {names[-1]}")
     assert not missing, f"docs/cli.md lacks: {', '.join(missing)}"
+
+
+LONG_NAMES = [{"name": "Vendor X bellows cup 15 mm", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5,
+               "rated_force_n": 0.5},
+              {"name": "Vendor X bellows cup 45 mm", "type": "suction", "diameter_mm": 45, "penetration_mm": 0.5},
+              {"name": "Vendor Y parallel gripper 100", "type": "gripper", "max_opening_mm": 100,
+               "finger_width_mm": 20, "finger_depth_mm": 40, "grip_force_n": 100}]
+
+
+@pytest.fixture(scope="module")
+def planned_box(tmp_path_factory):
+    from cadgrasp.planning.pipeline import plan_document
+    from cadgrasp.tools.loader import parse_tools
+
+    path = shapes.write_step(shapes.centred_box(80, 60, 40), str(tmp_path_factory.mktemp("box") / "box.step"), "MM")
+    return plan_document(path, parse_tools(LONG_NAMES, "tools"), spacing=4.0, density=1.0)
+
+
+def _printed(planned_box, width, wide=None):
+    import io
+
+    from rich.console import Console
+
+    from cadgrasp.cli.summary import print_summary
+
+    result, selection, document = planned_box
+    buffer = io.StringIO()
+    print_summary(result, "box_grasps.json", selection, document, Console(file=buffer, width=width), wide=wide)
+    return buffer.getvalue().splitlines()
+
+
+def test_plan_summary_fits_80_columns_with_whole_tool_names_and_reasons_below(planned_box):
+    lines = _printed(planned_box, 80)
+    assert max(map(len, lines)) <= 80
+    for tool in LONG_NAMES:  # each table row holds the whole name on one line
+        assert sum(f"│ {tool['name']} " in line for line in lines) == 2
+    rejected = [line for line in lines if line.startswith("  Vendor X bellows cup 15 mm: rejected, force: ")]
+    assert len(rejected) == 1  # the verdict's reason, below the table
+    assert len(lines) < 45
+
+
+def test_plan_summary_wide_layout_has_every_column(planned_box):
+    lines = _printed(planned_box, 160)
+    assert any("rejected (samples)" in line for line in lines)
+    assert any("rejected: " in line and "│" in line for line in lines)
+    assert _printed(planned_box, 80, wide=True) != _printed(planned_box, 80)
+
+
+def test_printed_numbers_have_no_round_off(planned_box):
+    """A zero peel torque (a cup centred over the centre of mass) prints as 0, not 2e-17."""
+    text = "\n".join(_printed(planned_box, 80))
+    assert "e-1" not in text and "-0 " not in text and "-0.0" not in text

@@ -121,7 +121,8 @@ def select_tools(result, angle_deg: float | None = None) -> dict:
     if qualifying:
         top = qualifying[0]
         summary = (f"{top['tool']} is the best of {len(rows)} tools for this part "
-                   f"({len(qualifying)} qualify)")
+                   f"({len(qualifying)} {'qualifies' if len(qualifying) == 1 else 'qualify'})"
+                   if len(rows) > 1 else f"{top['tool']} qualifies for this part")
     else:
         summary = f"No tool in the set can hold this part ({part.mass_kg:.2f} kg): " + "; ".join(
             f"{r['tool']}: {r['reason']}" for r in rows)
