@@ -3,8 +3,6 @@ repeated instances, mirrored instances), faces where solids touch left out of th
 ``--per-solid`` (one grasp file per solid, its placement recorded)."""
 import json
 import os
-import subprocess
-import sys
 
 import jsonschema
 import numpy as np
@@ -296,12 +294,11 @@ def test_real_assembly_samples_lie_on_its_mesh_and_it_weighs_as_fused(name):
     assert part.mesh.volume == pytest.approx(part.volume, rel=5e-3)
 
 
-def test_per_solid_box_sides_gives_each_plate_flat_cup_grasps(tmp_path):
+def test_per_solid_box_sides_gives_each_plate_flat_cup_grasps(tmp_path, cli):
     path = shared("trimesh_box_sides_inch.step")
     tools = tmp_path / "cups.json"
     tools.write_text(json.dumps(CUPS))
-    result = subprocess.run([sys.executable, "-m", "cadgrasp", "plan", path, "--per-solid", "-o", str(tmp_path),
-                             "--tools", str(tools), "--quiet"], capture_output=True, text=True, timeout=600)
+    result = cli("plan", path, "--per-solid", "-o", tmp_path, "--tools", tools, "--quiet")
     assert result.returncode == 0, result.stderr
     files = sorted(tmp_path.glob("trimesh_box_sides_inch_*_grasps.json"))
     documents = [json.loads(f.read_text()) for f in files]

@@ -16,7 +16,6 @@ from cadgrasp.cad import shapes
 from cadgrasp.core.errors import InputError
 from cadgrasp.export import load_schema
 from cadgrasp.families.planning import PlanOptions
-from conftest import run_cli
 
 CUP = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}]
 
@@ -48,9 +47,9 @@ def comparable(path):
     return document
 
 
-def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path):
+def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path, cli):
     out = tmp_path / "out"
-    result = run_cli("batch", catalogue, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "2")
+    result = cli("batch", catalogue, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "2")
     assert result.returncode == EXIT_SOME_FAILED == 3, result.stderr
     schema = load_schema()
     for name in ("a_grasps.json", os.path.join("sub", "b_grasps.json")):
@@ -72,20 +71,20 @@ def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path):
     assert "1 failed" in result.stdout
 
 
-def test_all_good_exits_0_and_a_list_file_works(catalogue, tools_file, tmp_path):
+def test_all_good_exits_0_and_a_list_file_works(catalogue, tools_file, tmp_path, cli):
     listing = tmp_path / "parts.txt"
     listing.write_text("# the good ones\nparts/a.step\n\nparts/sub/b.STP  # a cylinder\n")
     out = tmp_path / "out"
-    result = run_cli("batch", listing, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "1",
+    result = cli("batch", listing, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "1",
                      "--quiet")
     assert result.returncode == 0, result.stderr
     assert result.stdout == ""
     assert (out / "a_grasps.json").exists() and (out / "sub" / "b_grasps.json").exists()
 
 
-def test_batch_that_cannot_start_exits_2(tmp_path, tools_file):
+def test_batch_that_cannot_start_exits_2(tmp_path, tools_file, cli):
     (tmp_path / "empty").mkdir()
-    result = run_cli("batch", tmp_path / "empty", "-o", tmp_path / "out", "--tools", tools_file)
+    result = cli("batch", tmp_path / "empty", "-o", tmp_path / "out", "--tools", tools_file)
     assert result.returncode == 2 and "no .step" in result.stderr
 
 
@@ -124,11 +123,11 @@ def test_resume_skips_current_outputs_and_redoes_stale_ones(catalogue, tools_fil
     assert not any(r.resumed for r in fourth.rows)
 
 
-def test_manifest_material_changes_the_mass(catalogue, tools_file, tmp_path):
+def test_manifest_material_changes_the_mass(catalogue, tools_file, tmp_path, cli):
     manifest = tmp_path / "parts.csv"
     manifest.write_text("path,material,density,unit\nparts/a.step,aluminium,,\nparts/sub/b.STP,,1.25,\n")
     out = tmp_path / "out"
-    result = run_cli("batch", catalogue, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "2",
+    result = cli("batch", catalogue, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "2",
                      "--manifest", manifest, "--density", "7.0")
     assert result.returncode == 3, result.stderr
     a = json.loads((out / "a_grasps.json").read_text())["meta"]

@@ -7,7 +7,6 @@ import pytest
 
 from cadgrasp.cad import shapes
 from cadgrasp.export import load_schema
-from conftest import run_cli as run
 
 CUPS = [{"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5},
         {"name": "cup 45", "type": "suction", "diameter_mm": 45, "penetration_mm": 0.5}]
@@ -20,10 +19,10 @@ def tools_file(tmp_path):
     return path
 
 
-def test_plan_writes_a_valid_thesis_compatible_document(write_part, tools_file, tmp_path):
+def test_plan_writes_a_valid_thesis_compatible_document(write_part, tools_file, tmp_path, cli):
     part = write_part(shapes.centred_box(80, 60, 40))
     out = tmp_path / "grasps.json"
-    result = run("plan", part, "--tools", tools_file, "-o", out, "--density", "1.0", "--spacing", "2")
+    result = cli("plan", part, "--tools", tools_file, "-o", out, "--density", "1.0", "--spacing", "2")
     assert result.returncode == 0, result.stderr
     doc = json.loads(out.read_text())
     jsonschema.validate(doc, load_schema())
@@ -47,9 +46,9 @@ def test_plan_writes_a_valid_thesis_compatible_document(write_part, tools_file, 
             np.testing.assert_allclose(q, [1, 0, 0, 0], atol=1e-12)
 
 
-def test_default_output_path_and_catalogue(write_part):
+def test_default_output_path_and_catalogue(write_part, cli):
     part = write_part(shapes.centred_box(120, 100, 30), "plate")
-    result = run("plan", part, "--material", "aluminium", "--quiet")
+    result = cli("plan", part, "--material", "aluminium", "--quiet")
     assert result.returncode == 0, result.stderr
     doc = json.loads(open(part[:-5] + "_grasps.json").read())
     jsonschema.validate(doc, load_schema())
@@ -65,26 +64,26 @@ def _assert_clean_error(result, out, *words):
     assert not out.exists()
 
 
-def test_bad_inputs_exit_2_with_one_line(tmp_path, write_part, tools_file):
+def test_bad_inputs_exit_2_with_one_line(tmp_path, write_part, tools_file, cli):
     out = tmp_path / "out.json"
-    _assert_clean_error(run("plan", tmp_path / "missing.step", "-o", out), out, "missing.step", "not found")
+    _assert_clean_error(cli("plan", tmp_path / "missing.step", "-o", out), out, "missing.step", "not found")
     (tmp_path / "empty.step").write_bytes(b"")
-    _assert_clean_error(run("plan", tmp_path / "empty.step", "-o", out), out, "empty")
+    _assert_clean_error(cli("plan", tmp_path / "empty.step", "-o", out), out, "empty")
     (tmp_path / "c.stp").write_text("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n#1=JUNK(;\nENDSEC;\n")
-    _assert_clean_error(run("plan", tmp_path / "c.stp", "-o", out), out, "c.stp")
+    _assert_clean_error(cli("plan", tmp_path / "c.stp", "-o", out), out, "c.stp")
     surface = write_part(shapes.planar_face([(0, 0), (10, 0), (0, 10)]), "surface")
-    _assert_clean_error(run("plan", surface, "-o", out), out, "no solid")
+    _assert_clean_error(cli("plan", surface, "-o", out), out, "no solid")
     box = write_part(shapes.box(10, 10, 10), "box")
     bad_tools = tmp_path / "bad.json"
     bad_tools.write_text('[{"name": "c", "type": "suction", "diameter_mm": "big", "penetration_mm": 1}]')
-    _assert_clean_error(run("plan", box, "--tools", bad_tools, "-o", out), out, "bad.json", "$[0].diameter_mm")
-    _assert_clean_error(run("plan", box, "--tools", tmp_path / "none.json", "-o", out), out, "not found")
-    _assert_clean_error(run("plan", box, "--spacing", "-1", "-o", out), out, "spacing")
-    _assert_clean_error(run("plan", box, "-o", tmp_path / "no" / "dir" / "x.json"), tmp_path / "no", "folder")
+    _assert_clean_error(cli("plan", box, "--tools", bad_tools, "-o", out), out, "bad.json", "$[0].diameter_mm")
+    _assert_clean_error(cli("plan", box, "--tools", tmp_path / "none.json", "-o", out), out, "not found")
+    _assert_clean_error(cli("plan", box, "--spacing", "-1", "-o", out), out, "spacing")
+    _assert_clean_error(cli("plan", box, "-o", tmp_path / "no" / "dir" / "x.json"), tmp_path / "no", "folder")
 
 
-def test_tools_command_lists_catalogue():
-    result = run("tools", "--json")
+def test_tools_command_lists_catalogue(cli):
+    result = cli("tools", "--json")
     assert result.returncode == 0
     names = [t["name"] for t in json.loads(result.stdout)]
     assert "Piab piGRIP S-15" in names
@@ -116,8 +115,8 @@ def test_an_option_far_from_every_known_one_gets_no_hint(capsys):
     assert capsys.readouterr().err.splitlines()[-1] == "cadgrasp plan: error: unrecognized arguments: --zzzzzz"
 
 
-def test_misspelt_option_from_the_command_line(tmp_path):
-    result = run("plan", tmp_path / "part.step", "--materail", "aluminium")
+def test_misspelt_option_from_the_command_line(tmp_path, cli):
+    result = cli("plan", tmp_path / "part.step", "--materail", "aluminium")
     assert result.returncode == 2 and not list(tmp_path.iterdir())
     assert result.stderr.splitlines()[-1].endswith("did you mean --material?")
     assert result.stderr.startswith("usage: cadgrasp plan ")

@@ -13,7 +13,6 @@ from scipy.spatial.transform import Rotation
 from cadgrasp.cad import shapes
 from cadgrasp.export.picks import topic_names
 from cadgrasp.export.ros2 import OWN_TYPES, plain, typestore
-from conftest import run_cli as run
 
 CUP = {"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 0.5, "rated_torque_nm": 0.5,
        "tcp_offset_mm": 120, "source": "https://example.com/cup-20", "part_number": "C20-NBR"}
@@ -25,7 +24,7 @@ TOP_Z = 20.0  # the 100 x 60 x 40 box is centred on the origin
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned(tmp_path_factory, cli):
     """The box planned once for a cup, a foam pad and a gripper, with every robot format exported."""
     folder = tmp_path_factory.mktemp("export")
     part = shapes.write_step(shapes.centred_box(100, 60, 40), str(folder / "box.step"), "MM")
@@ -33,7 +32,7 @@ def planned(tmp_path_factory):
     tools.write_text(json.dumps([CUP, FOAM, GRIPPER]))
     grasps = folder / "box_grasps.json"
     # Resting poses are written by hand below (_box_poses), so the planned file has none of its own.
-    result = run("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "5", "--quiet",
+    result = cli("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "5", "--quiet",
                  "--poses", "none", "--export", "csv,ros2-yaml,ros2-bag")
     assert result.returncode == 0, result.stderr
     document = json.loads(grasps.read_text())
@@ -143,10 +142,10 @@ def test_csv_rotation_vector_and_quaternion_are_the_same_rotation(planned):
             assert row["jaw_width_mm"] == ""
 
 
-def test_export_command_writes_what_plan_export_wrote(planned, tmp_path):
+def test_export_command_writes_what_plan_export_wrote(planned, tmp_path, cli):
     folder, grasps, _ = planned
     out = tmp_path / "again.csv"
-    result = run("export", grasps, "-f", "csv", "-o", out)
+    result = cli("export", grasps, "-f", "csv", "-o", out)
     assert result.returncode == 0, result.stderr
     assert out.read_text() == (folder / "box_grasps.csv").read_text()
 
@@ -295,10 +294,10 @@ def with_poses(planned, tmp_path):
     return path, document
 
 
-def test_pose_retreat_goes_along_world_up_and_marks_reachable(with_poses, tmp_path):
+def test_pose_retreat_goes_along_world_up_and_marks_reachable(with_poses, tmp_path, cli):
     path, document = with_poses
     out = tmp_path / "side.csv"
-    result = run("export", path, "-f", "csv", "--pose", "1", "-o", out, "--tool", CUP["name"])
+    result = cli.inline("export", path, "-f", "csv", "--pose", "1", "-o", out, "--tool", CUP["name"])
     assert result.returncode == 0, result.stderr
     rows = _csv_rows(out)
     assert {r["tool"] for r in rows} == {CUP["name"]}
@@ -310,10 +309,10 @@ def test_pose_retreat_goes_along_world_up_and_marks_reachable(with_poses, tmp_pa
         assert row["pose"] == "1" and row["reachable"] == ("yes" if point["normal"]["x"] > 0.999 else "no")
 
 
-def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_poses, tmp_path):
+def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_poses, tmp_path, cli):
     path, document = with_poses
     out = tmp_path / "world.yaml"
-    result = run("export", path, "-f", "ros2-yaml", "--pose", "1", "--world", "-o", out)
+    result = cli.inline("export", path, "-f", "ros2-yaml", "--pose", "1", "--world", "-o", out)
     assert result.returncode == 0, result.stderr
     grasps = yaml.safe_load(out.read_text())
     # only the grasps reachable in pose 1, in the pose's order: those on the +X face, now on top at world z = 100 mm
@@ -337,11 +336,11 @@ def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_pos
 
 
 @pytest.fixture(scope="module")
-def planned_with_poses(planned):
+def planned_with_poses(planned, cli):
     """The same box and tools planned with its stable resting poses (plan's default)."""
     folder, _, _ = planned
     grasps = folder / "box_posed_grasps.json"
-    result = run("plan", folder / "box.step", "--tools", folder / "tools.json", "-o", grasps, "--density", "1.0",
+    result = cli("plan", folder / "box.step", "--tools", folder / "tools.json", "-o", grasps, "--density", "1.0",
                  "--spacing", "5", "--quiet")
     assert result.returncode == 0, result.stderr
     return grasps, json.loads(grasps.read_text())
@@ -369,12 +368,12 @@ def check_world_rows(rows, document, pose, max_tilt_deg=60.0):
             assert tool_z[2] <= -np.cos(np.radians(max_tilt_deg)) + 1e-6, row
 
 
-def test_stable_poses_export_in_world_frame(planned_with_poses, tmp_path):
+def test_stable_poses_export_in_world_frame(planned_with_poses, tmp_path, cli):
     grasps, document = planned_with_poses
     assert len(document["poses"]) >= 2
     for pose in document["poses"][:2]:
         out = tmp_path / f"pose_{pose['id']}.csv"
-        result = run("export", grasps, "-f", "csv", "--pose", pose["id"], "--world", "-o", out)
+        result = cli.inline("export", grasps, "-f", "csv", "--pose", pose["id"], "--world", "-o", out)
         assert result.returncode == 0, result.stderr
         rows = _csv_rows(out)
         assert len(rows) == sum(len(s["points"]) for s in document["point_sets"].values())
@@ -382,13 +381,13 @@ def test_stable_poses_export_in_world_frame(planned_with_poses, tmp_path):
         check_world_rows(rows, document, pose)
 
 
-def test_bag_with_a_pose_holds_only_its_reachable_grasps(planned_with_poses, tmp_path):
+def test_bag_with_a_pose_holds_only_its_reachable_grasps(planned_with_poses, tmp_path, cli):
     from rosbags.highlevel import AnyReader
 
     grasps, document = planned_with_poses
     pose = document["poses"][0]
     out = tmp_path / "pose_bag"
-    result = run("export", grasps, "-f", "ros2-bag", "--pose", pose["id"], "-o", out)
+    result = cli.inline("export", grasps, "-f", "ros2-bag", "--pose", pose["id"], "-o", out)
     assert result.returncode == 0, result.stderr
     names = dict(zip(document["point_sets"], topic_names([s["tool_name"] for s in document["point_sets"].values()])))
     with AnyReader([out], default_typestore=typestore()) as reader:
@@ -412,7 +411,7 @@ def _listing(folder):
 
 @pytest.mark.parametrize("case", ["not_ours", "breaks_schema", "unknown_format", "no_poses", "unknown_pose",
                                   "world_without_pose", "folder_in_the_way", "unknown_tool"])
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, planned, with_poses, tmp_path):
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, planned, with_poses, tmp_path, cli):
     _, grasps, document = planned
     posed, _ = with_poses
     source, extra, out = grasps, [], tmp_path / "out.csv"
@@ -440,27 +439,27 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, planned, with_pos
     elif case == "unknown_tool":
         extra = ["--tool", "no such tool"]
     before = _listing(tmp_path)
-    result = run("export", source, "-f", fmt, "-o", out, *extra)
+    result = cli.inline("export", source, "-f", fmt, "-o", out, *extra)
     assert result.returncode == 2, (result.stdout, result.stderr)
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "Traceback" not in result.stderr
     assert _listing(tmp_path) == before
 
 
-def test_plan_with_an_unknown_export_format_writes_nothing(tmp_path):
+def test_plan_with_an_unknown_export_format_writes_nothing(tmp_path, cli):
     part = shapes.write_step(shapes.centred_box(30, 20, 10), str(tmp_path / "small.step"), "MM")
     before = _listing(tmp_path)
-    result = run("plan", part, "--export", "csv,pdf", "--quiet")
+    result = cli("plan", part, "--export", "csv,pdf", "--quiet")
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "pdf" in result.stderr
     assert _listing(tmp_path) == before
 
 
-def test_a_bag_replaces_an_older_bag(planned, tmp_path):
+def test_a_bag_replaces_an_older_bag(planned, tmp_path, cli):
     _, grasps, _ = planned
     out = tmp_path / "cell_bag"
     for tools in ([], ["--tool", CUP["name"]]):
-        result = run("export", grasps, "-f", "ros2-bag", "-o", out, *tools)
+        result = cli.inline("export", grasps, "-f", "ros2-bag", "-o", out, *tools)
         assert result.returncode == 0, result.stderr
     from rosbags.highlevel import AnyReader
 

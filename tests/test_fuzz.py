@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import jsonschema
@@ -25,11 +23,6 @@ SEED = 11
 TIME_LIMIT_S = 60
 #: One small cup keeps each part that does load quick to plan (the catalogue is tested elsewhere).
 CUP = [{"name": "cup 20", "type": "suction", "diameter_mm": 20, "penetration_mm": 0.5, "rated_force_n": 40}]
-
-
-def cadgrasp(*args):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=1200)
 
 
 @pytest.fixture(scope="module")
@@ -55,13 +48,13 @@ def test_mutations_are_deterministic_and_really_differ():
     assert len({mutate(data, "flip", s) for s in range(10)}) == 10
 
 
-def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path):
+def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path, cli):
     folder, paths, tools = mutated
     assert len(paths) >= 40
     out = tmp_path / "out"
     # numbers_00 hangs OpenCASCADE's reader (found by this test): the time limit makes it a row.
-    result = cadgrasp("batch", folder, "-o", out, "--tools", tools, "--spacing", "5", "--jobs", "2",
-                      "--time-limit", str(TIME_LIMIT_S), "--quiet")
+    result = cli("batch", folder, "-o", out, "--tools", tools, "--spacing", "5", "--jobs", "2",
+                      "--time-limit", str(TIME_LIMIT_S), "--quiet", timeout=1200)
     assert result.returncode in (0, 3), result.stderr
     assert "Traceback" not in result.stderr and result.stderr.strip() == "", result.stderr
     rows = json.loads((out / "summary.json").read_text())["parts"]
@@ -83,12 +76,12 @@ def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_plan_on_a_mutated_part_exits_0_with_a_valid_file_or_2_with_one_line(mutated, tmp_path, kind):
+def test_plan_on_a_mutated_part_exits_0_with_a_valid_file_or_2_with_one_line(mutated, tmp_path, kind, cli):
     folder, _, tools = mutated
     path = folder / f"{kind}_01.step"
     out = tmp_path / "grasps.json"
-    result = cadgrasp("plan", path, "-o", out, "--tools", tools, "--spacing", "5", "--quiet",
-                      "--time-limit", str(TIME_LIMIT_S))
+    result = cli("plan", path, "-o", out, "--tools", tools, "--spacing", "5", "--quiet",
+                      "--time-limit", str(TIME_LIMIT_S), timeout=1200)
     assert "Traceback" not in result.stderr
     if result.returncode == 0:
         jsonschema.validate(json.loads(out.read_text()), load_schema())

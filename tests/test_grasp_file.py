@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -29,15 +27,14 @@ THESIS_DOCUMENT = {
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned(tmp_path_factory, cli):
     """A real grasp file of a box, written by the CLI."""
     folder = tmp_path_factory.mktemp("planned")
     part = shapes.write_step(shapes.centred_box(60, 40, 20), str(folder / "box.step"))
     tools = folder / "cup.json"
     tools.write_text(json.dumps(CUP))
     out = folder / "box_grasps.json"
-    result = subprocess.run([sys.executable, "-m", "cadgrasp", "plan", part, "--tools", str(tools), "-o", str(out),
-                             "--density", "1", "--quiet"], capture_output=True, text=True, timeout=300)
+    result = cli("plan", part, "--tools", tools, "-o", out, "--density", "1", "--quiet")
     assert result.returncode == 0, result.stderr
     return part, out
 
@@ -98,14 +95,14 @@ def test_a_point_set_without_its_tool_block_cannot_be_simulated(planned, tmp_pat
 
 
 @pytest.mark.parametrize("command", ["simulate", "render", "view", "export"])
-def test_every_command_refuses_a_thesis_layout_file_with_one_line(planned, tmp_path, command):
+def test_every_command_refuses_a_thesis_layout_file_with_one_line(planned, tmp_path, command, cli):
     part, _ = planned
     path = write(tmp_path, THESIS_DOCUMENT, "thesis.json")
     args = {"simulate": ["simulate", part, path, "--random", "0"],
             "render": ["render", part, path, "-o", str(tmp_path / "x.png")],
             "view": ["view", part, path, "-o", str(tmp_path / "x.html")],
             "export": ["export", path, "-f", "csv", "-o", str(tmp_path / "x.csv")]}[command]
-    result = subprocess.run([sys.executable, "-m", "cadgrasp", *args], capture_output=True, text=True, timeout=300)
+    result = cli(*args)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "thesis's own layout" in lines[0], result.stderr

@@ -5,8 +5,6 @@ import json
 import os
 import re
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,11 +15,6 @@ from cadgrasp.core.errors import InputError
 
 CORPUS = sorted((Path(__file__).resolve().parent / "data" / "crash_corpus").glob("*.step"))
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "mounting_plate.step"
-
-
-def run(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=600, **kwargs)
 
 
 def one_line_error(result) -> str:
@@ -86,18 +79,18 @@ def test_corpus_is_there():
 
 
 @pytest.mark.parametrize("path", CORPUS[:1], ids=lambda p: p.name)
-def test_plan_on_a_file_that_crashes_the_reader_exits_2_with_one_line(path, tmp_path):
+def test_plan_on_a_file_that_crashes_the_reader_exits_2_with_one_line(path, tmp_path, cli):
     out = tmp_path / "grasps.json"
-    result = run("plan", path, "-o", out)
+    result = cli("plan", path, "-o", out)
     assert result.returncode == 2, (result.returncode, result.stderr)
     assert one_line_error(result) == f"cadgrasp: error: {path}: is a corrupt STEP file (the reader crashed on it)"
     assert os.listdir(tmp_path) == []
 
 
-def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path):
+def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path, cli):
     """One process for the whole corpus: each file crashes its own child, never the batch."""
     out = tmp_path / "out"
-    result = run("batch", CORPUS[0].parent, "-o", out, "--jobs", "2", "--quiet")
+    result = cli("batch", CORPUS[0].parent, "-o", out, "--jobs", "2", "--quiet")
     assert result.returncode == 3, result.stderr
     rows = json.loads((out / "summary.json").read_text())["parts"]
     assert len(rows) == len(CORPUS)
@@ -113,11 +106,11 @@ def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path):
 HANGS = Path(__file__).resolve().parent / "data" / "reader_hang" / "mounting_plate_numbers_11000.step"
 
 
-def test_a_file_that_hangs_the_reader_is_stopped_by_the_time_limit(tmp_path):
+def test_a_file_that_hangs_the_reader_is_stopped_by_the_time_limit(tmp_path, cli):
     """A mutated example part (tests/mutations.py, numbers, seed 11000) on which OpenCASCADE's reader
     runs for more than 15 minutes: --time-limit ends it, names the stage, and nothing is written."""
     out = tmp_path / "grasps.json"
-    result = run("plan", HANGS, "-o", out, "--time-limit", "10")
+    result = cli("plan", HANGS, "-o", out, "--time-limit", "10")
     assert result.returncode == 2
     # The stage is named once the child got that far (imports can take seconds on a loaded machine).
     assert re.fullmatch(rf"cadgrasp: error: {re.escape(str(HANGS))}: took longer than --time-limit 10 s"
@@ -125,10 +118,10 @@ def test_a_file_that_hangs_the_reader_is_stopped_by_the_time_limit(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
-def test_plan_time_limit_exits_2_and_writes_nothing(tmp_path):
+def test_plan_time_limit_exits_2_and_writes_nothing(tmp_path, cli):
     out = tmp_path / "grasps.json"
     t0 = time.perf_counter()
-    result = run("plan", EXAMPLE, "-o", out, "--time-limit", "0.05")
+    result = cli("plan", EXAMPLE, "-o", out, "--time-limit", "0.05")
     assert time.perf_counter() - t0 < 60
     assert result.returncode == 2
     assert "took longer than --time-limit 0.05 s" in one_line_error(result)
@@ -136,8 +129,8 @@ def test_plan_time_limit_exits_2_and_writes_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("value", ["0", "-3", "nan", "inf", "soon"])
-def test_time_limit_must_be_a_positive_number(value, tmp_path):
-    result = run("plan", EXAMPLE, "-o", tmp_path / "g.json", "--time-limit", value)
+def test_time_limit_must_be_a_positive_number(value, tmp_path, cli):
+    result = cli("plan", EXAMPLE, "-o", tmp_path / "g.json", "--time-limit", value)
     assert result.returncode == 2
     assert "--time-limit" in result.stderr and "Traceback" not in result.stderr
     assert os.listdir(tmp_path) == []

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
+import signal
 
 import numpy as np
 import pytest
@@ -21,20 +20,15 @@ TOOLS = [{"name": "cup 30", "type": "suction", "diameter_mm": 30, "penetration_m
 FAST = ["--max-grasps", "2", "--random", "3", "--lift-mm", "20"]
 
 
-def run(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "cadgrasp", *map(str, args)], capture_output=True, text=True,
-                          timeout=600, env={**os.environ, **(env or {})})
-
-
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned(tmp_path_factory, cli):
     """A 60 x 40 x 20 mm box (48 g at 1 g/cm^3) and its grasp file for a cup, a cup rated for 1 g and jaws."""
     folder = tmp_path_factory.mktemp("sim")
     part = shapes.write_step(shapes.centred_box(60, 40, 20), os.fspath(folder / "box.step"), "MM")
     tools = folder / "tools.json"
     tools.write_text(json.dumps(TOOLS))
     grasps = folder / "box_grasps.json"
-    result = run("plan", part, "--tools", tools, "--density", "1.0", "-o", grasps, "--quiet")
+    result = cli("plan", part, "--tools", tools, "--density", "1.0", "-o", grasps, "--quiet")
     assert result.returncode == 0, result.stderr
     return part, grasps, folder
 
@@ -79,10 +73,10 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(planned):
     assert in_sequence[1].code == alone.code and in_sequence[1].detail == alone.detail
 
 
-def test_simulate_one_tool_compact_table_and_no_pybullet_banner(planned, tmp_path):
+def test_simulate_one_tool_compact_table_and_no_pybullet_banner(planned, tmp_path, cli):
     part, grasps, _ = planned
     out = tmp_path / "sim"
-    result = run("simulate", part, grasps, "-o", out, "--tool", "cup 30", "--tool", "tiny cup", *FAST,
+    result = cli("simulate", part, grasps, "-o", out, "--tool", "cup 30", "--tool", "tiny cup", *FAST,
                  env={"COLUMNS": "80"})
     assert result.returncode == 0, result.stderr
     text = result.stdout + result.stderr
@@ -101,64 +95,59 @@ def test_simulate_one_tool_compact_table_and_no_pybullet_banner(planned, tmp_pat
     assert any("tiny cup: no grasps" in line and "payload" in line for line in result.stdout.splitlines())
 
 
-def test_simulate_wide_table_from_120_columns(planned, tmp_path):
+def test_simulate_wide_table_from_120_columns(planned, tmp_path, cli):
     part, grasps, _ = planned
-    result = run("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "cup 30", *FAST, env={"COLUMNS": "120"})
+    result = cli("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "cup 30", *FAST, env={"COLUMNS": "120"})
     assert result.returncode == 0, result.stderr
     header = [line for line in result.stdout.splitlines() if line[:1] == "┃"]
     assert len(header) == 1 and "+push %" in header[0] and "failures of ours" in header[0]
 
 
-def test_unknown_tool_name_is_a_one_line_error(planned, tmp_path):
+def test_unknown_tool_name_is_a_one_line_error(planned, tmp_path, cli):
     part, grasps, _ = planned
-    result = run("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "no such tool")
+    result = cli("simulate", part, grasps, "-o", tmp_path / "sim", "--tool", "no such tool")
     assert result.returncode == 2
     assert "no such tool" in result.stderr and "cup 30" in result.stderr and len(result.stderr.splitlines()) == 1
     assert not (tmp_path / "sim.json").exists()
 
 
-def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path):
-    import signal
-    import time
+#: A progress bar of the cup's trials with at least one chunk of them done ("box.step cup 30 ━━╸━ 16/5004").
+CUP_TRIALS_RUNNING = r"cup 30\b.*\b[1-9]\d*/\d+"
 
+
+def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path, cli):
     part, grasps, _ = planned
     out = tmp_path / "sim"
-    # Ctrl-C on a terminal interrupts the whole process group: the command and its part's child.
-    process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "simulate", part, grasps, "-o", out, "--jobs", "1",
-                                "--tool", "cup 30", "--random", "5000", "--lift-mm", "20"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    first = process.stdout.readline()  # "PART: 48.0 g, 3 tools": the trials are starting
-    assert "48.0 g" in first
-    time.sleep(3.0)
-    os.killpg(process.pid, signal.SIGINT)
-    stdout, stderr = process.communicate(timeout=300)
-    assert process.returncode == 130, stderr
-    assert "interrupted" in stdout + stderr
+    # On a terminal, as a user runs it: Ctrl-C interrupts the whole process group, the command and its
+    # part's child, once the progress bar shows trials done.
+    running = cli.start("simulate", part, grasps, "-o", out, "--jobs", "1", "--tool", "cup 30", "--random", "5000",
+                        "--lift-mm", "20", terminal=True)
+    running.wait_for(CUP_TRIALS_RUNNING, stream="stderr")
+    running.signal(signal.SIGINT)
+    result = running.finish()
+    assert result.returncode == 130, result.stderr
+    assert "interrupted" in result.stdout + result.stderr
     document = json.loads((tmp_path / "sim.json").read_text())
     assert document["complete"] is False
     row = document["summary"][0]
     assert row["incomplete"] is True
     trials = (tmp_path / "sim_trials.csv").read_text().splitlines()
-    assert len(trials) - 1 == row["n_ours"] + row["n_random"] + row["n_noisy"] < 5000 + 2 * row["n_ours"]
+    assert 0 < len(trials) - 1 == row["n_ours"] + row["n_random"] + row["n_noisy"] < 5000 + 2 * row["n_ours"]
 
 
-def test_ctrl_c_on_a_pool_of_workers_leaves_no_process_behind(planned, tmp_path):
+def test_ctrl_c_on_a_pool_of_workers_leaves_no_process_behind(planned, tmp_path, cli):
     """With --jobs 2 the trials run on worker processes: after Ctrl-C none of them (nor anything else
     the command started) is left running."""
-    import signal
     import time
     import uuid
 
     part, grasps, _ = planned
     tag = uuid.uuid4().hex
-    process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "simulate", part, grasps, "-o", tmp_path / "sim",
-                                "--jobs", "2", "--random", "400"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True, env={**os.environ, "CADGRASP_TEST_TAG": tag})
-    assert process.stdout.readline()  # the part's line: its trials are starting
-    time.sleep(6.0)
-    os.killpg(process.pid, signal.SIGINT)
-    process.communicate(timeout=300)
-    assert process.returncode == 130
+    running = cli.start("simulate", part, grasps, "-o", tmp_path / "sim", "--jobs", "2", "--random", "400",
+                        env={"CADGRASP_TEST_TAG": tag}, terminal=True)
+    running.wait_for(CUP_TRIALS_RUNNING, stream="stderr")  # the workers are running trials
+    running.signal(signal.SIGINT)
+    assert running.finish().returncode == 130
 
     def tagged() -> list[str]:
         found = []

@@ -162,12 +162,8 @@ def test_a_template_with_one_number_is_a_tool_file_and_its_errors_are_reported(t
         load_tools(write(tmp_path, data))
 
 
-def test_cli_thesis_folder_warns_once_and_lists_three_tools():
-    import subprocess
-    import sys
-
-    run = subprocess.run([sys.executable, "-m", "cadgrasp", "tools", "--file", str(THESIS_FOLDER), "--json"],
-                         capture_output=True, text=True, timeout=120)
+def test_cli_thesis_folder_warns_once_and_lists_three_tools(cli):
+    run = cli("tools", "--file", THESIS_FOLDER, "--json")
     assert run.returncode == 0, run.stderr
     assert len(json.loads(run.stdout)) == 3
     assert run.stderr.count("\n") == 1 and run.stderr.startswith("cadgrasp: warning: ")

@@ -15,20 +15,19 @@ from cadgrasp.io.grasp_file import read_grasp_file
 from cadgrasp.export.views import tool_grasps
 from cadgrasp.viewer.data import decimate
 from cadgrasp.viewer.html import decode_mesh, read_page_data
-from conftest import run_cli as run
 
 CUP = {"name": "cup 15", "type": "suction", "diameter_mm": 15, "penetration_mm": 0.5, "rated_torque_nm": 0.5}
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned(tmp_path_factory, cli):
     """A 80 x 60 x 40 box centred on the origin and its grasps: one cup at the middle of each face."""
     folder = tmp_path_factory.mktemp("viewer")
     part = shapes.write_step(shapes.centred_box(80, 60, 40), str(folder / "box.step"), "MM")
     tools = folder / "cup.json"
     tools.write_text(json.dumps([CUP]))
     grasps = folder / "box_grasps.json"
-    result = run("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "2", "--quiet")
+    result = cli("plan", part, "--tools", tools, "-o", grasps, "--density", "1.0", "--spacing", "2", "--quiet")
     assert result.returncode == 0, result.stderr
     return folder, part, grasps
 
@@ -78,23 +77,23 @@ def test_render_draws_each_grasp_where_it_projects(planned, tmp_path):
     assert top[2] > top[0] + 10  # bluish grey, not white background or the marker
 
 
-def test_render_command_views_and_tool_choice(planned, tmp_path):
+def test_render_command_views_and_tool_choice(planned, tmp_path, cli):
     _, part_path, grasps = planned
     out = tmp_path / "top.png"
-    result = run("render", part_path, grasps, "-o", out, "--view", "top", "--tool", "cup 15", "--top", "3")
+    result = cli("render", part_path, grasps, "-o", out, "--view", "top", "--tool", "cup 15", "--top", "3")
     assert result.returncode == 0, result.stderr
     width, height = Image.open(out).size
     assert (width, height) == (render_module.PANEL_PX[0], render_module.HEADER_PX + render_module.PANEL_PX[1]
                                + render_module.FOOTER_PX)
     assert "cup 15 3" in result.stdout  # three grasps drawn
-    bad = run("render", part_path, grasps, "-o", tmp_path / "x.png", "--tool", "no such tool")
+    bad = cli("render", part_path, grasps, "-o", tmp_path / "x.png", "--tool", "no such tool")
     assert bad.returncode == 2 and "no such tool" in bad.stderr and not (tmp_path / "x.png").exists()
 
 
-def test_view_embeds_mesh_and_grasps(planned, tmp_path):
+def test_view_embeds_mesh_and_grasps(planned, tmp_path, cli):
     _, part_path, grasps = planned
     out = tmp_path / "box.html"
-    result = run("view", part_path, grasps, "-o", out)
+    result = cli("view", part_path, grasps, "-o", out)
     assert result.returncode == 0, result.stderr
     html = out.read_text(encoding="utf-8")
     assert "http://" not in html and "https://" not in html and "<script src" not in html  # offline
@@ -148,24 +147,24 @@ class _InProcess:
         return subprocess.CompletedProcess(args, code, captured.out, captured.err)
 
 
-def test_bad_grasp_files_exit_2_and_a_renamed_part_only_warns(planned, tmp_path, capsys):
+def test_bad_grasp_files_exit_2_and_a_renamed_part_only_warns(planned, tmp_path, capsys, cli):
     run = _InProcess(capsys)
     folder, part_path, grasps = planned
     out = tmp_path / "out.png"
     broken = tmp_path / "broken.json"
     broken.write_text('{"schema_version": "1.0", ')
-    _one_line_exit_2(run("render", part_path, broken, "-o", out), "broken.json", "not valid JSON")
+    _one_line_exit_2(cli("render", part_path, broken, "-o", out), "broken.json", "not valid JSON")
     document = json.loads(grasps.read_text())
     del document["point_sets"]["tool_0"]["points"]["point_0"]["rank"]
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps(document))
-    _one_line_exit_2(run("view", part_path, wrong, "-o", tmp_path / "out.html"), "wrong.json",
+    _one_line_exit_2(cli("view", part_path, wrong, "-o", tmp_path / "out.html"), "wrong.json",
                      "$.point_sets.tool_0.points.point_0", "rank")
-    _one_line_exit_2(run("render", part_path, tmp_path / "missing.json", "-o", out), "missing.json")
+    _one_line_exit_2(cli("render", part_path, tmp_path / "missing.json", "-o", out), "missing.json")
     assert not out.exists() and not (tmp_path / "out.html").exists()
 
     renamed = tmp_path / "other_name.step"
     renamed.write_bytes(open(part_path, "rb").read())
-    result = run("render", renamed, grasps, "-o", out, "--quiet")
+    result = cli("render", renamed, grasps, "-o", out, "--quiet")
     assert result.returncode == 0, result.stderr
     assert "warning:" in result.stderr and "box.step" in result.stderr and out.exists()
