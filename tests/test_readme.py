@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import re
 from pathlib import Path
 
@@ -58,3 +59,29 @@ def test_readme_is_a_front_door():
     linked = set(re.findall(r"\]\(docs/([\w\-]+\.md)", text))
     unlinked = {page.name for page in (ROOT / "docs").glob("*.md")} - linked
     assert not unlinked, f"README.md links no docs/{sorted(unlinked)}: add a line to its Documentation table"
+
+
+def _family_lift_pct(report: Path) -> dict[str, float]:
+    """Per family, the share of our grasps' trials that lifted the part (%), and ``random`` for the baseline."""
+    rows = json.loads(report.read_text(encoding="utf-8"))["summary"]
+    lifted, trials = {}, {}
+    for row in rows:
+        for name, kind in ((row["family"], "ours"), ("random", "random")):
+            if row[f"n_{kind}"]:
+                trials[name] = trials.get(name, 0) + row[f"n_{kind}"]
+                lifted[name] = lifted.get(name, 0) + row[f"n_{kind}"] * row[f"{kind}_lift_pct"] / 100
+    return {name: round(100 * lifted[name] / trials[name], 1) for name in trials}
+
+
+def test_simulation_page_shows_the_reports_lift_rates():
+    """docs/simulation.md quotes the lift rates of docs/simulation_report.json (steel) and _abs.json (ABS)."""
+    text = " ".join((ROOT / "docs" / "simulation.md").read_text(encoding="utf-8").split())
+    number = r"([\d.]+) %"
+    match = re.search(rf"lift in {number} / {number} \(suction, steel / ABS\), {number} / {number} \(foam\) and "
+                      rf"{number} / {number} \(grippers;.*? against {number} / {number} for random grasps", text)
+    assert match, "docs/simulation.md no longer has the sentence with the report's lift rates"
+    shown = [float(x) for x in match.groups()]
+    steel, abs_ = (_family_lift_pct(ROOT / "docs" / name) for name in ("simulation_report.json",
+                                                                         "simulation_report_abs.json"))
+    assert shown == [steel["suction"], abs_["suction"], steel["sponge"], abs_["sponge"],
+                     steel["gripper"], abs_["gripper"], steel["random"], abs_["random"]]
