@@ -197,3 +197,17 @@ def test_printed_numbers_have_no_round_off(planned_box):
     """A zero peel torque (a cup centred over the centre of mass) prints as 0, not 2e-17."""
     text = "\n".join(_printed(planned_box, 80))
     assert "e-1" not in text and "-0 " not in text and "-0.0" not in text
+
+
+@pytest.mark.parametrize("command, default", [("plan", "default: 7.85, steel"),
+                                              ("simulate", "default: the density the grasp file was planned with"),
+                                              ("render", "default: the density the grasp file was planned with"),
+                                              ("view", "default: the density the grasp file was planned with")])
+def test_density_help_says_what_the_default_really_is(command, default):
+    import argparse
+
+    from cadgrasp.cli.main import build_parser
+
+    subparsers = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    (density,) = [a for a in subparsers.choices[command]._actions if "--density" in a.option_strings]
+    assert density.help.startswith(f"material density in g/cm^3 ({default}")

@@ -324,7 +324,7 @@ def test_cli_pose_options(write_part, tmp_path, capsys):
     out = tmp_path / "plate.json"
     assert main(["plan", path, "--tools", str(tools), "-o", str(out), "--material", "aluminium"]) == 0
     text = capsys.readouterr().out
-    assert "as it lies" in text and "gripper 85 qualifies only" in text
+    assert "as it lies" in text and "gripper 85 qualifies in none of the" in text
     assert len(json.loads(out.read_text())["poses"]) >= 2
     assert main(["plan", path, "--tools", str(tools), "-o", str(out), "--up", "0,1,0", "--quiet"]) == 0
     (pose,) = json.loads(out.read_text())["poses"]

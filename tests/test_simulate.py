@@ -163,3 +163,52 @@ def test_ctrl_c_on_a_pool_of_workers_leaves_no_process_behind(planned, tmp_path,
     while tagged() and time.monotonic() < deadline:
         time.sleep(0.5)
     assert tagged() == []
+
+
+def _pose_document():
+    point = {"position": {"x": 0, "y": 0, "z": 0}, "quaternion": {"x": 0, "y": 0, "z": 0, "w": 1}}
+    sets = {"tool_0": {"tool_name": "jaws", "tool": {"name": "jaws"}, "points": {f"point_{j}": point for j in range(3)}},
+            "tool_1": {"tool_name": "cup", "tool": {"name": "cup"}, "points": {"point_0": point}}}
+    pose = {"id": 0, "up": [0, 0, 1], "reachable": {"tool_0": [], "tool_1": ["point_0"]},
+            "tool_selection": {"tools": [{"tool": "jaws", "reason": "too heavy"}]}}
+    return {"point_sets": sets, "poses": [pose]}
+
+
+def test_as_it_lies_says_none_of_a_tools_grasps_is_reachable():
+    from cadgrasp.cli.simulate import as_it_lies
+
+    document, up, reasons = as_it_lies(_pose_document(), "0", "g.json")
+    assert up == (0.0, 0.0, 1.0) and document["point_sets"]["tool_0"]["points"] == {}
+    assert reasons == {"jaws": "none of its 3 grasps is reachable from above in pose 0"}
+    said = _pose_document()
+    said["poses"][0]["tool_selection"]["tools"][0]["reason"] = "none of its 3 holding grasps is reachable (3 tilted)"
+    assert as_it_lies(said, "0", "g.json")[2] == {"jaws": "pose 0: none of its 3 holding grasps is reachable "
+                                                          "(3 tilted)"}
+
+
+def _row(tool, **values):
+    row = {"part": "box.step", "tool": tool, "family": "suction", "n_ours": 2, "ours_lift_pct": 100.0,
+           "ours_perturb_pct": 50.0, "n_random": 0, "random_lift_pct": None, "random_perturb_pct": None,
+           "n_noisy": 0, "noisy_lift_pct": None, "noisy_perturb_pct": None, "ours_failures": {},
+           "trials_per_s": 9.5}
+    return {**row, **values}
+
+
+def test_what_was_not_run_is_left_out_of_lines_and_tables():
+    import io
+
+    from rich.console import Console
+
+    from cadgrasp.cli.simulate import tool_line
+    from cadgrasp.sim import report
+
+    assert tool_line(_row("cup")) == "cup: ours 2 lift 100.0% +perturb 50.0% (9.5 trials/s)"
+    assert tool_line(_row("jaws", n_ours=0, no_grasps="none reachable")) == "jaws: no grasps (none reachable)"
+    with_random = tool_line(_row("cup", n_random=4, random_lift_pct=25.0))
+    assert with_random == "cup: ours 2 lift 100.0% +perturb 50.0%, random 4 lift 25.0% (9.5 trials/s)"
+    for wide in (False, True):
+        buffer = io.StringIO()
+        report.print_table([_row("cup")], Console(file=buffer, width=160), wide=wide)
+        text = buffer.getvalue()
+        assert "random" not in text and "noisy" not in text and "ours lift" in text or wide
+        assert "N rand" not in text and "100.0" in text

@@ -5,10 +5,17 @@ import argparse
 
 from cadgrasp.core.physics import DEFAULT_ACCELERATION, DEFAULT_SAFETY_FACTOR
 
+#: Terminal width from which ``plan`` and ``simulate`` print their wide layout (below it, 80 columns).
+WIDE_COLUMNS = 120
 
-def add_part_options(parser: argparse.ArgumentParser) -> None:
+
+def add_part_options(parser: argparse.ArgumentParser, planned: bool = False) -> None:
+    """The options that say how to read a part; ``planned``: the command reads a grasp file too,
+    whose density is the default (the part the grasps were planned for)."""
+    default = ("the density the grasp file was planned with; 7.85, steel, for a file without one"
+               if planned else "7.85, steel")
     group = parser.add_argument_group("part")
-    group.add_argument("--density", type=float, help="material density in g/cm^3 (default 7.85, steel)")
+    group.add_argument("--density", type=float, help=f"material density in g/cm^3 (default: {default})")
     group.add_argument("--material", help="material name instead of --density (steel, aluminium, abs, ...)")
     group.add_argument("--unit", help="the unit the file's numbers are really in, when its header is wrong "
                                       "(mm, cm, m, inch, foot)")

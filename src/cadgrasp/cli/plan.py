@@ -5,7 +5,7 @@ import os
 import sys
 
 from cadgrasp.cli import export
-from cadgrasp.cli.common import add_plan_options, add_time_limit, part_kwargs, plan_options
+from cadgrasp.cli.common import WIDE_COLUMNS, add_plan_options, add_time_limit, part_kwargs, plan_options
 
 
 def register(subparsers) -> None:
@@ -14,8 +14,9 @@ def register(subparsers) -> None:
     parser.add_argument("-o", "--output", help="output JSON (default: PART_grasps.json beside the part); "
                                                "with --per-solid, the folder of the grasp files")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    parser.add_argument("--wide", action="store_true", help="print every column of the tables (the default "
-                                                            "from 120 terminal columns; below it they fit 80)")
+    parser.add_argument("--wide", action="store_true", help=f"print every column of the tables (the default "
+                                                            f"from {WIDE_COLUMNS} terminal columns; below it "
+                                                            f"they fit 80)")
     parser.add_argument("--export", help="also write these robot formats beside the JSON, comma-separated: "
                                          "csv, ros2-yaml, ros2-bag (see cadgrasp export)")
     add_time_limit(parser)

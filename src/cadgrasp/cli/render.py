@@ -13,7 +13,7 @@ def register(subparsers) -> None:
                         help="fixed orthographic view (default iso: from front-right-top)")
     parser.add_argument("--size", type=parse_size, help="image size in pixels, WxH (default 640 x 560 per panel)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
-    add_part_options(parser)
+    add_part_options(parser, planned=True)
     parser.set_defaults(run=run)
 
 

@@ -12,15 +12,14 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 
 from cadgrasp.io.file_names import STEP_SUFFIXES, grasps_path
-from cadgrasp.cli.common import add_part_options, add_time_limit
+from cadgrasp.cli.common import WIDE_COLUMNS, add_part_options, add_time_limit
 
 #: Our grasps simulated per tool by default (the best ranked), and random baseline grasps per part.
 DEFAULT_MAX_GRASPS = 10
 DEFAULT_RANDOM = 32
-#: Terminal width from which the summary shows every column (below it: tool, lift %, N).
-WIDE_COLUMNS = 120
 
 
 def register(subparsers) -> None:
@@ -65,7 +64,7 @@ def register(subparsers) -> None:
     phys.add_argument("--vhacd-concavity", type=float,
                       help="V-HACD concavity (default 0.0005; PyBullet's own default is 0.0025)")
     add_time_limit(parser)
-    add_part_options(parser)
+    add_part_options(parser, planned=True)
     parser.set_defaults(run=run)
 
 
@@ -89,72 +88,107 @@ def _pairs(args) -> list[tuple[str, str]]:
     return [(args.part, grasps)]
 
 
-def run(args) -> int:
-    from cadgrasp.io.atomic import write_text_atomic
-    from cadgrasp.core.errors import InputError
-    from cadgrasp.runtime.isolate import run_isolated
-    from cadgrasp.sim import report
+@dataclass
+class _Outcome:
+    """What the parts' trials gave: one row per trial, one summary row per part and tool, notes,
+    and whether every trial ran (False after Ctrl-C)."""
 
-    if args.random < 0 or (args.max_grasps is not None and args.max_grasps < 0):
-        raise InputError("--random and --max-grasps must be >= 0")
-    if args.jobs is not None and args.jobs < 1:
-        raise InputError("--jobs must be >= 1")
+    rows: list = field(default_factory=list)
+    summary: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    complete: bool = True
+
+
+def run(args) -> int:
+    _check_counts(args)
     pairs = _pairs(args)
     folder_mode = len(pairs) > 1 or os.path.isdir(args.part)
     prefix = args.output or (os.path.join(args.part, "simulation") if folder_mode
                              else os.path.splitext(pairs[0][1])[0] + "_sim")
     started = time.perf_counter()
-    all_rows, summary, notes = [], [], []
-    complete = True
+    outcome = _simulate_pairs(args, pairs, folder_mode, started)
+    seconds = time.perf_counter() - started
+    if args.tool and folder_mode and not any(r["tool"] in args.tool for r in outcome.summary):
+        outcome.notes.append(f"no grasp file has a tool named {', '.join(map(repr, args.tool))}")
+    _write_outputs(args, prefix, outcome, seconds)
+    if not args.quiet:
+        _print_outcome(args, prefix, outcome, seconds)
+    return 0 if outcome.complete else 130
+
+
+def _check_counts(args) -> None:
+    from cadgrasp.core.errors import InputError
+
+    if args.random < 0 or (args.max_grasps is not None and args.max_grasps < 0):
+        raise InputError("--random and --max-grasps must be >= 0")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError("--jobs must be >= 1")
+
+
+def _simulate_pairs(args, pairs: list, folder_mode: bool, started: float) -> _Outcome:
+    """Each part's trials in a child of its own (a crash or --time-limit ends that part); in a folder
+    run a part that cannot run is a note, not the end of the run."""
+    from cadgrasp.core.errors import InputError
+    from cadgrasp.runtime.isolate import run_isolated
+
+    outcome = _Outcome()
     with _FirstInterruptWaits():
         try:
             for part_path, grasp_path in pairs:
-                if not complete:
+                if not outcome.complete:
                     break
                 if args.total_time_limit is not None and time.perf_counter() - started > args.total_time_limit:
-                    notes.append(f"{part_path}: not simulated, --total-time-limit {args.total_time_limit:g} s reached")
+                    outcome.notes.append(f"{part_path}: not simulated, --total-time-limit "
+                                         f"{args.total_time_limit:g} s reached")
                     continue
                 if not os.path.exists(grasp_path):
                     if not folder_mode:
                         raise InputError("grasp file not found (run `cadgrasp plan` first)", subject=grasp_path)
-                    notes.append(f"{part_path}: skipped, no grasp file {os.path.basename(grasp_path)}")
+                    outcome.notes.append(f"{part_path}: skipped, no grasp file {os.path.basename(grasp_path)}")
                     continue
                 try:
-                    # One child per part: a crash or --time-limit ends that part, and the files are written here.
-                    rows, part_summary, part_notes, complete = run_isolated(
+                    rows, part_summary, part_notes, outcome.complete = run_isolated(
                         simulate_part, args, part_path, grasp_path, time_limit_s=args.time_limit, subject=part_path)
                 except InputError as error:
                     if not folder_mode:
                         raise
-                    notes.append(f"skipped: {error}")
+                    outcome.notes.append(f"skipped: {error}")
                     continue
-                all_rows.extend(rows)
-                summary.extend(part_summary)
-                notes.extend(part_notes)
+                outcome.rows.extend(rows)
+                outcome.summary.extend(part_summary)
+                outcome.notes.extend(part_notes)
         except KeyboardInterrupt:  # a second Ctrl-C: the parts done before are still written
-            complete = False
+            outcome.complete = False
+    return outcome
 
-    seconds = time.perf_counter() - started
-    if args.tool and folder_mode and not any(r["tool"] in args.tool for r in summary):
-        notes.append(f"no grasp file has a tool named {', '.join(map(repr, args.tool))}")
-    document = {"command": "cadgrasp " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("cadgrasp")
-                else None, "seed": args.seed, "pose": args.pose, "complete": complete, "summary": summary,
-                "totals": report.totals(summary), "notes": notes, "seconds": round(seconds, 2),
-                "trials_per_s": round(len(all_rows) / seconds, 1) if seconds > 0 else None}
+
+def _write_outputs(args, prefix: str, outcome: _Outcome, seconds: float) -> None:
+    """PREFIX.json, PREFIX.csv (the summary) and PREFIX_trials.csv, each written atomically."""
+    from cadgrasp.io.atomic import write_text_atomic
+    from cadgrasp.sim import report
+
+    command = "cadgrasp " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("cadgrasp") else None
+    document = {"command": command, "seed": args.seed, "pose": args.pose, "complete": outcome.complete,
+                "summary": outcome.summary, "totals": report.totals(outcome.summary), "notes": outcome.notes,
+                "seconds": round(seconds, 2),
+                "trials_per_s": round(len(outcome.rows) / seconds, 1) if seconds > 0 else None}
     write_text_atomic(prefix + ".json", json.dumps(document, indent=1, allow_nan=False) + "\n")
-    write_text_atomic(prefix + ".csv", report.summary_csv(summary))
-    write_text_atomic(prefix + "_trials.csv", _trials_csv(all_rows))
-    if not args.quiet:
-        from rich.console import Console
+    write_text_atomic(prefix + ".csv", report.summary_csv(outcome.summary))
+    write_text_atomic(prefix + "_trials.csv", _trials_csv(outcome.rows))
 
-        console = Console(highlight=False)
-        report.print_table(summary, console, wide=args.wide or console.width >= WIDE_COLUMNS)
-        for note in notes:
-            print(f"note: {note}")
-        state = "" if complete else "interrupted: the trials done so far are "
-        print(f"{state}wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv "
-              f"({len(all_rows)} trials in {seconds:.1f} s)")
-    return 0 if complete else 130
+
+def _print_outcome(args, prefix: str, outcome: _Outcome, seconds: float) -> None:
+    from rich.console import Console
+
+    from cadgrasp.sim import report
+
+    console = Console(highlight=False)
+    report.print_table(outcome.summary, console, wide=args.wide or console.width >= WIDE_COLUMNS)
+    for note in outcome.notes:
+        print(f"note: {note}")
+    state = "" if outcome.complete else "interrupted: the trials done so far are "
+    print(f"{state}wrote {prefix}.csv, {prefix}.json, {prefix}_trials.csv "
+          f"({len(outcome.rows)} trials in {seconds:.1f} s)")
 
 
 def _count_or_all(text: str) -> int | None:
@@ -195,47 +229,63 @@ class _FirstInterruptWaits:
 def simulate_part(args, part_path: str, grasp_path: str):
     """One part's trials: ``(rows, summary rows, notes, complete)``; a progress bar per tool on a
     terminal, one line per tool otherwise. ``complete`` is False when Ctrl-C stopped the trials."""
-    from cadgrasp.core.errors import InputError
     from cadgrasp.io.grasp_file import read_grasp_file
-    from cadgrasp.part.model import load_part
-    from cadgrasp.trials import part_trials
     from cadgrasp.sim import runner
+    from cadgrasp.trials import part_trials
+
+    document = read_grasp_file(grasp_path, need_tools=True)
+    if args.tool and not os.path.isdir(args.part):
+        _check_tool_names(args.tool, document, grasp_path)
+    up, reasons = None, None
+    if args.pose is not None:
+        document, up, reasons = as_it_lies(document, args.pose, grasp_path)
+    part = _planned_part(args, part_path, document.get("meta") or {})
+    options = _run_options(args, document.get("meta") or {}, up)
+    with _Display(args.quiet) as show, runner.Runner(args.jobs or runner.default_jobs()) as trial_runner:
+        show.say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
+        return part_trials.simulate_document(part, document, options, source=part_path, trial_runner=trial_runner,
+                                             progress=show.progress(os.path.basename(part_path)),
+                                             tools=args.tool, log=show.tool_line, no_grasp_reasons=reasons)
+
+
+def _planned_part(args, part_path: str, meta: dict):
+    """The part as its grasps were planned: the grasp file's density and unit unless the options
+    say otherwise; a mass that differs from the planned one by over 1 % is refused."""
+    from cadgrasp.core.errors import InputError
+    from cadgrasp.part.model import load_part
+
+    density = args.density
+    if density is None and args.material is None and meta.get("density"):
+        density = float(meta["density"])  # simulate the part the grasps were planned for
+    part = load_part(part_path, density=density, material=args.material, unit=args.unit or _planned_unit(meta),
+                     allow_assembly=args.allow_assembly)
+    planned = meta.get("mass")
+    if planned and abs(part.mass - planned) > 0.01 * planned:
+        given = args.density is not None or args.material is not None
+        why = (f"; it was planned at {float(meta['density']):g} g/cm^3: leave out --density and --material "
+               "to use that" if given and meta.get("density") else " (another part, unit or density?)")
+        raise InputError(f"weighs {part.mass:.1f} g but its grasp file was planned for {planned:.1f} g{why}",
+                         subject=part_path)
+    return part
+
+
+def _run_options(args, meta: dict, up):
+    """The trials' options: the physics from the command line, the lift acceleration from the grasp
+    file's planning unless given; no random baseline for a part as it lies (``up``)."""
     from cadgrasp.sim.world import SimOptions
+    from cadgrasp.trials import part_trials
 
     # Unset V-HACD options keep SimOptions' defaults (the one place they are stated).
     vhacd = {k: v for k, v in (("vhacd_resolution", args.vhacd_resolution),
                                ("vhacd_concavity", args.vhacd_concavity)) if v is not None}
-    document = read_grasp_file(grasp_path, need_tools=True)
-    if args.tool and not os.path.isdir(args.part):
-        _check_tool_names(args.tool, document, grasp_path)
-    up = None
-    if args.pose is not None:
-        document, up = as_it_lies(document, args.pose, grasp_path)
-    meta = document.get("meta") or {}
-    density = args.density
-    if density is None and args.material is None and meta.get("density"):
-        density = float(meta["density"])  # simulate the part the grasps were planned for
-    unit = args.unit or _planned_unit(meta)
-    part = load_part(part_path, density=density, material=args.material, unit=unit,
-                     allow_assembly=args.allow_assembly)
-    planned = meta.get("mass")
-    if planned and abs(part.mass - planned) > 0.01 * planned:
-        raise InputError(f"weighs {part.mass:.1f} g but its grasp file was planned for {planned:.1f} g "
-                         "(another part, unit or density?)", subject=part_path)
     run_meta = meta.get("run") or {}
     accel = args.accel if args.accel is not None else float(run_meta.get("acceleration", 5.0))
     sim = SimOptions(lift_mm=args.lift_mm, acceleration=accel, perturb_factor=args.perturb,
                      lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
                      decomposition=args.decomposition, up=up, **vhacd).validate()
-    options = part_trials.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
-                                     noise_deg=args.noise_deg,
-                                     noisy=not args.no_noise, max_grasps=args.max_grasps, seed=args.seed,
-                                     sim=sim)
-    with _Display(args.quiet) as show, runner.Runner(args.jobs or runner.default_jobs()) as trial_runner:
-        show.say(f"{part_path}: {part.mass:.1f} g, {len(document['point_sets'])} tools")
-        return part_trials.simulate_document(part, document, options, source=part_path, trial_runner=trial_runner,
-                                             progress=show.progress(os.path.basename(part_path)),
-                                             tools=args.tool, log=show.tool_line)
+    return part_trials.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
+                                  noise_deg=args.noise_deg, noisy=not args.no_noise, max_grasps=args.max_grasps,
+                                  seed=args.seed, sim=sim)
 
 
 def _check_tool_names(names: list[str], document: dict, path: str) -> None:
@@ -305,15 +355,24 @@ class _Display:
     def tool_line(self, row: dict) -> None:
         if self.quiet or self.bars is not None:
             return
-        from cadgrasp.sim.report import cell
+        print(f"  {tool_line(row)}", flush=True)
 
-        if row.get("no_grasps"):
-            print(f"  {row['tool']}: no grasps ({row['no_grasps']}), random {row['n_random']} "
-                  f"lift {cell(row['random_lift_pct'])}%", flush=True)
-            return
-        print(f"  {row['tool']}: ours {row['n_ours']} lift {cell(row['ours_lift_pct'])}% "
-              f"+perturb {cell(row['ours_perturb_pct'])}%, random {row['n_random']} "
-              f"lift {cell(row['random_lift_pct'])}% ({row['trials_per_s']} trials/s)", flush=True)
+
+def tool_line(row: dict) -> str:
+    """One tool's summary row in words; the kinds of trial that did not run are left out."""
+    from cadgrasp.sim.report import cell
+
+    ran = []
+    if row.get("no_grasps"):
+        ran.append(f"no grasps ({row['no_grasps']})")
+    else:
+        ran.append(f"ours {row['n_ours']} lift {cell(row['ours_lift_pct'])}% "
+                   f"+perturb {cell(row['ours_perturb_pct'])}%")
+    for kind in ("random", "noisy"):
+        if row.get(f"n_{kind}"):
+            ran.append(f"{kind} {row[f'n_{kind}']} lift {cell(row[f'{kind}_lift_pct'])}%")
+    rate = f" ({row['trials_per_s']} trials/s)" if row.get("trials_per_s") and not row.get("no_grasps") else ""
+    return f"{row['tool']}: " + ", ".join(ran) + rate
 
 
 def _planned_unit(meta: dict) -> str | None:
@@ -339,15 +398,23 @@ def _trials_csv(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def as_it_lies(document: dict, pose_id: str, source: str) -> tuple[dict, tuple]:
+def as_it_lies(document: dict, pose_id: str, source: str) -> tuple[dict, tuple, dict]:
     """The grasp file cut to the grasps reachable in resting pose ``pose_id`` (each tool's points in
-    the pose's order) and the pose's world up in the part frame."""
+    the pose's order), the pose's world up in the part frame, and per tool name left with no grasp
+    why: none of its grasps is reachable there (the pose's reason when it says why)."""
     from cadgrasp.export.picks import find_pose
 
     pose = find_pose(document, pose_id, source)
-    point_sets = {}
+    in_pose = {row.get("tool"): row.get("reason") for row in (pose.get("tool_selection") or {}).get("tools", [])}
+    point_sets, reasons = {}, {}
     for key, entry in document["point_sets"].items():
         points = entry.get("points") or {}
         reachable = [name for name in pose["reachable"].get(key, []) if name in points]
         point_sets[key] = {**entry, "points": {name: points[name] for name in reachable}}
-    return {**document, "point_sets": point_sets}, tuple(float(c) for c in pose["up"])
+        if points and not reachable:
+            name = (entry.get("tool") or {}).get("name") or entry.get("tool_name")
+            why = in_pose.get(name) or ""
+            # The pose's own reason when it speaks of reach (it counts the causes), else the fact.
+            reasons[name] = (f"pose {pose['id']}: {why}" if "reachable" in why else
+                             f"none of its {len(points)} grasps is reachable from above in pose {pose['id']}")
+    return {**document, "point_sets": point_sets}, tuple(float(c) for c in pose["up"]), reasons

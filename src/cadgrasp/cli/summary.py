@@ -12,10 +12,9 @@ import sys
 
 import numpy as np
 
+from cadgrasp.cli.common import WIDE_COLUMNS
 from cadgrasp.core.numbers import clean
 
-#: Terminal width from which ``plan`` and ``simulate`` print their wide layout.
-WIDE_COLUMNS = 120
 #: Indent of a wrapped line's continuation.
 INDENT = "    "
 #: Poses the summary describes (the file lists them all).
@@ -32,7 +31,7 @@ def wrap(pieces: list[str], width: int, first: str = "", indent: str = INDENT) -
     for piece in pieces:
         if line.strip() and len(line + piece.rstrip()) > width:
             lines.append(line.rstrip())
-            line = indent
+            line, piece = indent, piece.lstrip()
         line += piece
     lines.append(line.rstrip())
     return lines
@@ -70,9 +69,9 @@ def print_summary(result, output: str, selection: dict | None = None, document: 
     if document is not None and document.get("poses") is not None:
         print_poses(console, document)
     timing = [f"{k} {v:.2f} s" for k, v in result.timings.items()]
-    wrote = f"wrote {output}" + (" (" if timing else "")
-    _print_lines(console, wrap(_joined(timing[:-1] + [timing[-1] + ")"]) if timing else [], console.width,
-                               first=wrote))
+    pieces = _joined([" (" + timing[0]] + timing[1:-1] + [timing[-1] + ")"]) if len(timing) > 1 else \
+        [f" ({timing[0]})"] if timing else []
+    _print_lines(console, wrap(pieces, console.width, first=f"wrote {output}"))
 
 
 def _part_clauses(result) -> list[str]:

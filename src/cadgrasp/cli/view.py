@@ -15,7 +15,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("view", help="write a self-contained interactive HTML view of the grasps")
     add_view_options(parser, "output HTML (default: beside the grasp file, <stem>.html)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
-    add_part_options(parser)
+    add_part_options(parser, planned=True)
     parser.set_defaults(run=run)
 
 

@@ -162,7 +162,7 @@ def select_in_pose(result, selection: dict, entry: PoseReach) -> dict:
     qualifying = [row for row in chosen["tools"] if row["rank"] is not None]
     if qualifying:
         chosen["summary"] = (f"{qualifying[0]['tool']} is the best of {len(chosen['tools'])} tools for the part "
-                             f"as it lies ({len(qualifying)} qualify)")
+                             f"as it lies ({len(qualifying)} {'qualifies' if len(qualifying) == 1 else 'qualify'})")
     else:
         chosen["summary"] = "No tool in the set can pick the part as it lies: " + "; ".join(
             f"{row['tool']}: {row['reason']}" for row in chosen["tools"])

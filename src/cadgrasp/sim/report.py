@@ -84,38 +84,46 @@ def _pct(value) -> str:
 
 def print_table(summary: list[dict], console=None, wide: bool = True) -> None:
     """The per-part, per-tool table. ``wide``: every column; else tool, lift % of ours / random /
-    noisy and N ours (fits 80 columns). A tool with no grasp shows "-" and the planner's reason."""
+    noisy and N ours (fits 80 columns). A kind of trial that ran nowhere (no random baseline for a
+    part as it lies, ``--no-noise``) has no columns. A tool with no grasp shows "-" and the
+    planner's reason below the table."""
     from rich.console import Console
     from rich.table import Table
 
     console = console or Console(highlight=False)
     t = totals(summary)
     several = len({r["part"] for r in summary}) > 1
-    reasons = [f"{r['part'] + ': ' if several else ''}{r['tool']}: no grasps ({r['no_grasps']})"
-               for r in summary if r.get("no_grasps")]
+    ran = [kind for kind in ("random", "noisy") if t[f"n_{kind}"]]
     if wide:
         table = Table("part", "tool", title="success % (lift, then lift and lateral push)")
-        for header in ("N", "lift %", "+push %", "N rand", "random %", "+push %", "noisy %", "+push %"):
+        headers = ["N", "lift %", "+push %"] + [h for kind in ran for h in _WIDE_HEADERS[kind]]
+        for header in headers:
             table.add_column(header, no_wrap=True)
         table.add_column("failures of ours")
-        for r in summary:
+        for r in summary + [{**t, "part": "all", "tool": "", "ours_failures": {}}]:
             failures = cell(r["ours_failures"]) or ("no grasps" if r.get("no_grasps") else "")
-            table.add_row(r["part"], r["tool"], str(r["n_ours"]), _pct(r["ours_lift_pct"]),
-                          _pct(r["ours_perturb_pct"]), str(r["n_random"]), _pct(r["random_lift_pct"]),
-                          _pct(r["random_perturb_pct"]), _pct(r["noisy_lift_pct"]), _pct(r["noisy_perturb_pct"]),
-                          failures)
-        table.add_row("all", "", str(t["n_ours"]), _pct(t["ours_lift_pct"]), _pct(t["ours_perturb_pct"]),
-                      str(t["n_random"]), _pct(t["random_lift_pct"]), _pct(t["random_perturb_pct"]),
-                      _pct(t["noisy_lift_pct"]), _pct(t["noisy_perturb_pct"]), "")
+            table.add_row(r["part"], r["tool"], *_wide_cells(r, ran), failures)
     else:
         table = Table("tool", title="success % at lift")
-        for header in ("ours lift %", "random lift %", "noisy lift %", "N"):
+        for header in ["ours lift %"] + [f"{kind} lift %" for kind in ran] + ["N"]:
             table.add_column(header, no_wrap=True)
-        for r in summary:
-            table.add_row(f"{r['part']}: {r['tool']}" if several else r["tool"], _pct(r["ours_lift_pct"]),
-                          _pct(r["random_lift_pct"]), _pct(r["noisy_lift_pct"]), str(r["n_ours"]))
-        table.add_row("all", _pct(t["ours_lift_pct"]), _pct(t["random_lift_pct"]), _pct(t["noisy_lift_pct"]),
-                      str(t["n_ours"]))
+        for r in summary + [{**t, "part": "all", "tool": "all"}]:
+            name = r["tool"] if not several or r["tool"] == "all" else f"{r['part']}: {r['tool']}"
+            table.add_row(name, _pct(r["ours_lift_pct"]), *(_pct(r[f"{kind}_lift_pct"]) for kind in ran),
+                          str(r["n_ours"]))
     console.print(table)
-    for reason in reasons:
-        console.print(f"- {reason}")
+    for r in summary:
+        if r.get("no_grasps"):
+            console.print(f"- {r['part'] + ': ' if several else ''}{r['tool']}: no grasps ({r['no_grasps']})")
+
+
+_WIDE_HEADERS = {"random": ("N rand", "random %", "+push %"), "noisy": ("noisy %", "+push %")}
+
+
+def _wide_cells(r: dict, ran: list[str]) -> list[str]:
+    cells = [str(r["n_ours"]), _pct(r["ours_lift_pct"]), _pct(r["ours_perturb_pct"])]
+    if "random" in ran:
+        cells += [str(r["n_random"]), _pct(r["random_lift_pct"]), _pct(r["random_perturb_pct"])]
+    if "noisy" in ran:
+        cells += [_pct(r["noisy_lift_pct"]), _pct(r["noisy_perturb_pct"])]
+    return cells

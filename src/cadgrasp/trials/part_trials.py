@@ -190,9 +190,12 @@ def _collect(part_name: str, planned: list, reasons: dict, log=None) -> tuple[li
 
 
 def simulate_document(part, document: dict, options: RunOptions, source: str = "", log=None,
-                      trial_runner: "runner.Runner | None" = None, progress=None, tools=None):
+                      trial_runner: "runner.Runner | None" = None, progress=None, tools=None,
+                      no_grasp_reasons: dict | None = None):
     """All trials of one part. Returns (rows: one dict per trial, summary: one dict per tool, notes,
-    complete). ``tools``: names to simulate (None = all). ``log`` gets each tool's summary row when
+    complete). ``tools``: names to simulate (None = all). ``no_grasp_reasons``: tool name -> why it
+    has no grasp, over the document's tool selection (a part as it lies: none reachable). ``log``
+    gets each tool's summary row when
     every trial ran. On Ctrl-C the trials done so far are kept, their tools' summary rows say
     ``"incomplete": true`` and ``complete`` is False."""
     source = source or part.path
@@ -206,7 +209,8 @@ def simulate_document(part, document: dict, options: RunOptions, source: str = "
     planned, chunks, plan_notes = _plan(part, usable, options, source, rng, progress)
     notes.extend(plan_notes)
     complete = _run(trial_runner or runner.Runner(1), chunks, planned, progress)
-    rows, summary = _collect(os.path.basename(part.path), planned, _no_grasp_reasons(document),
+    reasons = {**_no_grasp_reasons(document), **(no_grasp_reasons or {})}
+    rows, summary = _collect(os.path.basename(part.path), planned, reasons,
                              log if complete else None)
     return rows, summary, notes, complete
 
