@@ -62,12 +62,14 @@ def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path, cl
                                                                      os.path.join("sub", "b.STP")]
     assert [r["status"] for r in rows] == ["ok", "error", "ok"]
     assert "broken.stp" in rows[1]["error"] and "\n" not in rows[1]["error"]
+    assert rows[1]["output"] == "" and all(os.path.exists(r["output"]) for r in (rows[0], rows[2]))
     assert float(rows[0]["mass_g"]) == pytest.approx(40 * 30 * 20 * 7.85e-3)
     assert rows[0]["best_tool"] == "cup 15" and rows[0]["qualifying_tools"] == "1"
     assert int(rows[0]["grasps: cup 15"]) == 6  # one cup centre per box face
     summary = json.loads((out / "summary.json").read_text())
     assert summary["counts"] == {"parts": 3, "ok": 2, "error": 1, "resumed": 0}
     assert summary["parts"][0]["grasps"] == {"cup 15": 6}
+    assert summary["parts"][1]["output"] is None  # the failed part's grasp file was never written
     assert "1 failed" in result.stdout
 
 

@@ -86,7 +86,7 @@ class _Rows:
     def __init__(self, parts: list[str], outputs: list[str], progress):
         self.outputs = outputs
         self.progress = progress
-        self.groups = [[PartRow(path=p, output=o)] for p, o in zip(parts, outputs)]
+        self.groups = [[PartRow(path=p)] for p in parts]
         self.written: dict[str, str] = {}  # path_key(grasp file) -> its part, against clashes between parts
 
     def in_input_order(self) -> list[PartRow]:
@@ -120,7 +120,7 @@ class _Rows:
         if files is None or clash is not None:
             error = outcome["error"] if clash is None else \
                 f"its grasp file would overwrite the one of {clash}; rename one of the parts"
-            group, keep = [PartRow(path=part, output=output, seconds=seconds, error=error)], set()
+            group, keep = [PartRow(path=part, seconds=seconds, error=error)], set()  # no file: no output
         else:
             group = [self._write(part, name, path, document, seconds) for name, path, document in files]
             keep = {path_key(path) for _, path, _ in files}

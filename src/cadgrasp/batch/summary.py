@@ -19,7 +19,7 @@ SUMMARY_COLUMNS = ("path", "solid", "output", "status", "error", "mass_g", "samp
 @dataclass
 class PartRow:
     path: str
-    output: str
+    output: str | None = None        # the grasp file written (or kept); None while none is: an error row
     solid: str | None = None         # --per-solid: the solid's name in its file name (one row each)
     status: str = "error"            # "ok" or "error"
     error: str | None = None         # one line
