@@ -286,3 +286,16 @@ def test_a_part_where_every_pose_fails_the_torque_limit_gets_none_without_a_cras
     assert len(grasps) == 0
     assert grasps.rejected["torque"] > 0
     assert grasps.rejected["torque"] + grasps.rejected["no_pair"] == len(result.samples)
+
+
+def test_jaw_width_and_contacts_are_exact_far_from_the_origin(write_part):
+    """Embree casts in float32 (a width of 8 mm came out as 7.9999997); widths and contacts are
+    recomputed in float64 from the rays to the planes they hit."""
+    shape = shapes.translated(shapes.centred_box(8, 60, 40), 123.456, -77.7, 31.3)
+    _, grasps, _ = plan(write_part, shape, gripper(max_opening_mm=30))
+    width = grasps.extras["jaw_width"]
+    across = np.isclose(width, 8.0, atol=1e-3)
+    assert across.sum() >= 3
+    assert np.abs(width[across] - 8.0).max() < 1e-9
+    contact_x = np.concatenate([grasps.extras["contact_a"][across, 0], grasps.extras["contact_b"][across, 0]])
+    assert np.abs(np.abs(contact_x - 123.456) - 4.0).max() < 1e-9

@@ -24,6 +24,7 @@ class RayCaster:
         global embree_started
         self.mesh = mesh
         self._scene = None
+        self._corner = self._normal = None  # (T, 3) float64 each, made on the first exact query
         try:
             from embreex import mesh_construction, rtcore_scene
             from trimesh.ray.ray_pyembree import RayMeshIntersector
@@ -45,13 +46,19 @@ class RayCaster:
         self.bounding_radius = float(np.linalg.norm(mesh.vertices - self.bounding_centre, axis=1).max())
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray,
-                  max_distance: float | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  max_distance: float | np.ndarray | None = None,
+                  exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Distance along each unit direction to the first triangle hit, and that triangle (-1 on miss).
 
         ``directions``: (n, 3), or one (3,) for every ray. ``max_distance`` (mm; a number or (n,)):
         a ray ends there, so farther hits count as misses; Embree stops searching beyond it, which
         makes rays that would run on far past the part cheap. The bound is rounded to float32 like
-        the rays themselves: callers leave some slack beyond the distances they need."""
+        the rays themselves: callers leave some slack beyond the distances they need.
+
+        Embree casts in float32: its distances carry ~1e-7 of the coordinates' size (1e-5 mm at
+        100 mm). ``exact``: each hit's distance is recomputed in float64 from the ray as given to
+        the plane of the triangle it hit, for distances that become output (a jaw width, a contact
+        point); height maps compare with tolerances above that noise and skip the extra work."""
         # Embree takes float32; rays given in float32 already are not converted twice.
         origins = _floats(origins).reshape(-1, 3)
         directions = _floats(directions)
@@ -73,6 +80,10 @@ class RayCaster:
                 ok = tri >= 0
                 distance[start:start + len(o)][ok] = np.asarray(hit["tfar"], dtype=np.float64)[ok]
                 triangle[start:start + len(o)][ok] = tri[ok]
+                if exact:
+                    rows = start + np.flatnonzero(ok)
+                    distance[rows] = self._plane_distance(origins[rows], directions.reshape(1, 3) if shared else
+                                                          directions[rows], tri[ok], distance[rows])
                 continue
             o, d = o.astype(np.float64), np.broadcast_to(d, o.shape).astype(np.float64)
             locations, index_ray, index_tri = self._intersector.intersects_location(o, d, multiple_hits=False)
@@ -83,6 +94,25 @@ class RayCaster:
             beyond = distance > limit
             distance[beyond], triangle[beyond] = np.inf, -1
         return distance, triangle
+
+    def _plane_distance(self, origins: np.ndarray, directions: np.ndarray, triangles: np.ndarray,
+                        approximate: np.ndarray) -> np.ndarray:
+        """(m,) float64 distances, mm, from ``origins`` (m, 3) along ``directions`` ((m, 3) or (1, 3))
+        to the planes of the hit ``triangles`` (m,). A ray nearly in its triangle's plane (or a
+        degenerate triangle) keeps the ``approximate`` distance, as does one whose exact distance
+        is not within float32 noise of it (a hit at an edge shared with a steeper triangle)."""
+        if self._corner is None:
+            self._corner = np.asarray(self.mesh.triangles[:, 0], dtype=np.float64)
+            self._normal = np.asarray(self.mesh.face_normals, dtype=np.float64)
+        origins = np.asarray(origins, dtype=np.float64)
+        directions = np.asarray(directions, dtype=np.float64)
+        normal = self._normal[triangles]
+        across = np.einsum("ij,ij->i", np.broadcast_to(directions, normal.shape), normal)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exact = np.einsum("ij,ij->i", self._corner[triangles] - origins, normal) / across
+        noise = 1e-3 + 1e-6 * (np.abs(origins).max(axis=1) + np.abs(approximate))
+        good = (np.abs(across) > 1e-3) & (np.abs(exact - approximate) <= noise)
+        return np.where(good, exact, approximate)
 
     def all_hits(self, origins: np.ndarray, directions: np.ndarray):
         """Every hit of every ray: (ray index, distance, triangle), sorted by ray then distance."""
@@ -116,7 +146,8 @@ class RayCaster:
         for _ in range(max_hits):
             if len(alive) == 0:
                 break
-            d, tri = self.first_hit(origins[alive] + directions[alive] * travelled[alive, None], directions[alive])
+            d, tri = self.first_hit(origins[alive] + directions[alive] * travelled[alive, None], directions[alive],
+                                    exact=True)
             total = travelled[alive] + d
             ok = (tri >= 0) & (total < max_distance)
             alive, total, tri = alive[ok], total[ok], tri[ok]
