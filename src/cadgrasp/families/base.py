@@ -60,6 +60,27 @@ class Family:
         """How this family words each ``core.statics`` check in a reason (``statics.describe``)."""
         return {}
 
+    def most_force_n(self, tool) -> float | None:
+        """The most force any grasp of ``tool`` can hold, N, whatever the grasp (a fixed rating, or
+        a vacuum over the tool's whole contact); None when the family has no such bound."""
+        return None
+
+    def outgrows(self, tool, part, options) -> str | None:
+        """The geometric filter (one of the planner's rejection names) that removes every sample
+        because the tool's contact cannot fit on a part of this size at all, judged from the
+        part's box alone; None when it may fit somewhere (the planner then decides)."""
+        return None
+
+    def rejects_outright(self, tool, part, options) -> str | None:
+        """The filter that removes every sample of ``part`` for ``tool`` before any sample is
+        tested: the part is over the tool's payload or beyond ``most_force_n`` (``loads.unliftable``),
+        or the tool ``outgrows`` it; None when the planner must look. Microseconds: the part's mass
+        and box and the tool's ratings only."""
+        from cadgrasp.families import loads
+
+        verdict = loads.unliftable(part, options, getattr(tool, "max_payload_kg", None), self.most_force_n(tool))
+        return verdict or self.outgrows(tool, part, options)
+
     def no_geometry_reason(self, tool, part) -> str:
         """Plain words for a part where no sample passed the family's geometric filters."""
         return "no valid grasp geometry"

@@ -37,6 +37,19 @@ def load_checks(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, holding_
             "torque_ok": torque_ok, "force_ok": force_ok, "payload_ok": payload_ok}
 
 
+def unliftable(part, options, max_payload_kg: float | None, most_force_n: float | None) -> str | None:
+    """The load filter that rejects every grasp of a tool on ``part`` whatever the grasp: "payload"
+    when the part weighs more than ``max_payload_kg``, "force" when ``most_force_n`` (the most any
+    grasp of the tool can hold, N) falls short of the safety factor S times m (g + a); None when
+    neither does (or the tool is not rated). The same comparisons as ``load_checks``."""
+    if max_payload_kg is not None and part.mass_kg > max_payload_kg:
+        return "payload"
+    load = physics.lift_load_n(part.mass, options.acceleration)
+    if most_force_n is not None and load > 0 and not most_force_n / load >= options.safety_factor:
+        return "force"
+    return None
+
+
 def rejection_counts(counts: dict, payload_ok: bool, n_samples: int) -> dict:
     """Samples removed per filter, each sample counted once: a part over the tool's payload removes
     every sample, whatever the geometry filters found."""

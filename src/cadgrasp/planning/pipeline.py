@@ -102,9 +102,11 @@ def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: 
     any native thread pool (OpenCASCADE, when the reader read the part; Embree): nothing is forked
     mid-work. A second process that crashes leaves its families to this one, which meets the
     same crash (and reports it) or plans them."""
+    decided = _decided_outright(part, samples, options, tools)
     by_family: dict[str, list[int]] = {}
     for i, tool in enumerate(tools):
-        by_family.setdefault(tool.family, []).append(i)
+        if i not in decided:
+            by_family.setdefault(tool.family, []).append(i)
     names = list(by_family)
     beside, second = [], None
     if (_share_cores and len(names) >= 2 and sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
@@ -115,12 +117,27 @@ def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: 
         second = forked.fork(lambda: _plan_families(None, part, samples, options, tools, by_family, beside))
     ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
     candidates = _plan_families(ctx, part, samples, options, tools, by_family, names)
+    candidates.update(decided)
     if second is not None:
         try:
             candidates.update(second.outcome())
         except forked.Crashed:
             candidates.update(_plan_families(ctx, part, samples, options, tools, by_family, beside))
     return ctx, [candidates[i] for i in range(len(tools))]
+
+
+def _decided_outright(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec]) -> dict:
+    """{tool index: empty GraspSet} of the tools whose family rejects the part before testing any
+    sample (``Family.rejects_outright``: payload, a force rating, a part too small for the tool):
+    every sample is that filter's, as the planner would count it, and no ray is cast for them."""
+    if len(samples) == 0:
+        return {}
+    decided = {}
+    for i, tool in enumerate(tools):
+        verdict = family(tool.family).rejects_outright(tool, part, options)
+        if verdict is not None:
+            decided[i] = GraspSet.empty(tool, {verdict: len(samples)}, len(samples))
+    return decided
 
 
 def _plan_families(ctx, part, samples, options, tools, by_family: dict, names: list) -> dict[int, GraspSet]:

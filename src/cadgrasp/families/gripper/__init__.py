@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cadgrasp.core.physics import friction_grip_n
 from cadgrasp.families import drawing
 from cadgrasp.families.base import FOOTPRINT, Family, mm_text
 from cadgrasp.families.gripper.spec import ParallelGripper
@@ -28,6 +29,10 @@ class GripperFamily(Family):
         from cadgrasp.core import statics
 
         return {statics.SHEAR: ("along the pads", "N"), statics.TWIST: ("of twist about the contact line", "N*m")}
+
+    def most_force_n(self, tool) -> float | None:
+        # Friction holds the part along the pads: 2 mu F_grip, wherever the fingers close.
+        return friction_grip_n(tool.friction_coefficient, tool.grip_force_n)
 
     def caption(self, tool) -> str:
         return (f"gripper, stroke {mm_text(tool.min_opening_mm)}\u2013{mm_text(tool.max_opening_mm)} mm, "

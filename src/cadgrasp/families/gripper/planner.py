@@ -223,14 +223,8 @@ def _pose_groups(mid, z_axis, cell_mm: float) -> np.ndarray:
 def _part_check(ctx: PlanContext, tool: ParallelGripper) -> dict | None:
     """The checks that do not depend on the grasp (payload, friction capacity): the rejection
     counts when the part fails them, else None."""
-    n = len(ctx.samples)
-    probe = loads.load_checks(ctx, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), _capacity_n(tool),
-                               tool.rated_torque_nm, tool.max_payload_kg)
-    if not probe["payload_ok"]:
-        return {"payload": n}
-    if not probe["force_ok"][0]:
-        return {"force": n}
-    return None
+    verdict = loads.unliftable(ctx.part, ctx.options, tool.max_payload_kg, _capacity_n(tool))
+    return None if verdict is None else {verdict: len(ctx.samples)}
 
 
 def _twist_capacity_nm(tool: ParallelGripper) -> float:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cadgrasp.core.physics import vacuum_force_n
 from cadgrasp.families import drawing
 from cadgrasp.families.base import DBSCAN, Family, mm_text
 from cadgrasp.families.sponge.spec import FoamPad
@@ -15,6 +16,17 @@ class SpongeFamily(Family):
     thinning = DBSCAN
     verifies = True  # curved faces are planned on a coarser lattice; verify re-tests at full resolution
     planning_weight = 8.0  # every pad rotation resamples the plane lattices
+
+    def most_force_n(self, tool) -> float | None:
+        # Vacuum holds in proportion to the covered area, at most the whole pad's.
+        if tool.rated_force_n is not None or tool.vacuum_kpa is None:
+            return tool.rated_force_n
+        return float(vacuum_force_n(tool.vacuum_kpa, tool.area_mm2))
+
+    def outgrows(self, tool, part, options) -> str | None:
+        from cadgrasp.families.sponge.planner import outgrown
+
+        return "low_coverage" if outgrown(tool, part.extent, options.resolution_mm) else None
 
     def no_geometry_reason(self, tool, part) -> str:
         dims = sorted(part.extent)[-2:]

@@ -540,6 +540,27 @@ def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups=None, passing_on
     return results
 
 
+def most_covered_share(pad: FoamPad, extent: np.ndarray, step: float) -> float:
+    """An upper bound of the covered share any footprint of ``pad`` reaches, on a lattice of
+    ``step`` mm, on a part whose box has sides ``extent`` (3,) mm. A covered node stands on a ray
+    hit, which lies in the part's projection onto the pad's plane, inside the box's projection: a
+    convex hexagon of area at most |(L2 L3, L1 L3, L1 L2)| and perimeter at most 2 (L1 + L2 + L3),
+    which holds at most A / s^2 + P / (2 s) + 1 lattice nodes (Bokowski, Hadwiger and Wills); a
+    turned pad puts at most four of its nodes on one lattice node."""
+    l1, l2, l3 = (float(x) for x in extent)
+    area = float(np.linalg.norm([l2 * l3, l1 * l3, l1 * l2]))
+    nodes = area / step ** 2 + (l1 + l2 + l3) / step + 1.0
+    nw, nh = _cells(pad, step)
+    return 4.0 * nodes / (nw * nh)
+
+
+def outgrown(pad: FoamPad, extent: np.ndarray, resolution: float) -> bool:
+    """True when no footprint of ``pad`` can reach its minimum coverage on a part whose box has
+    sides ``extent`` (3,) mm, on the plane lattice (``resolution``) or the curved one."""
+    best = max(most_covered_share(pad, extent, step) for step in (resolution, _curved_step(pad, resolution)))
+    return best < pad.min_coverage - 1e-9
+
+
 def coverage_slack(pad: FoamPad, step: float) -> float:
     """How far a lattice count of covered cells can overstate the covered share: the footprint is
     placed to the nearest node and resampled to the nearest cell, and a face's edges may fall on
@@ -579,14 +600,12 @@ def plan(ctx: PlanContext, tools: list[FoamPad]) -> list[GraspSet]:
         return [GraspSet.empty(t, {"no_samples": 0}) for t in tools]
     x0, _ = tangent_frames(samples.normals)
     results = []
-    required = required_force_n(ctx.part.mass, opts.acceleration, opts.safety_factor)
     skipped = {}
     for i, pad in enumerate(tools):
         # A part over the payload, or over a fixed force rating, fails at every sample: skip the maps.
-        if pad.max_payload_kg is not None and ctx.part.mass_kg > pad.max_payload_kg:
-            skipped[i] = GraspSet.empty(pad, {"payload": len(samples)}, len(samples))
-        elif pad.rated_force_n is not None and pad.rated_force_n < required:
-            skipped[i] = GraspSet.empty(pad, {"force": len(samples)}, len(samples))
+        verdict = loads.unliftable(ctx.part, opts, pad.max_payload_kg, pad.rated_force_n)
+        if verdict is not None:
+            skipped[i] = GraspSet.empty(pad, {verdict: len(samples)}, len(samples))
     able = [pad for i, pad in enumerate(tools) if i not in skipped]
     # One set of plane maps, wide enough for the largest pad, serves every pad.
     evaluated = iter(evaluate_pads(ctx, able, _plane_maps(ctx, tools),

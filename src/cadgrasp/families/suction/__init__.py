@@ -1,6 +1,8 @@
 """Suction cups: a round cup that seals where its whole disk lies within d_p of a plane."""
 from __future__ import annotations
 
+import numpy as np
+
 from cadgrasp.families import drawing
 from cadgrasp.families.base import DBSCAN, Family, mm_text
 from cadgrasp.families.suction.spec import SuctionCup
@@ -11,6 +13,17 @@ class SuctionFamily(Family):
     planner = "cadgrasp.families.suction.planner"
     spec = SuctionCup
     thinning = DBSCAN
+
+    def most_force_n(self, tool) -> float | None:
+        return tool.holding_force_n()
+
+    def outgrows(self, tool, part, options) -> str | None:
+        # A cup seals where its whole disk lies within d_p of a plane on the part, so the part spans
+        # the diameter along every direction of that plane. Every plane holds a direction in the
+        # plane of the box's two shortest sides, along which the box (and the part) is at most
+        # their hypotenuse long.
+        shortest = np.sort(part.extent)[:2]
+        return "no_flat_area" if tool.diameter_mm > float(np.hypot(*shortest)) else None
 
     def no_geometry_reason(self, tool, part) -> str:
         return (f"no flat area for a {mm_text(tool.diameter_mm)} mm cup "

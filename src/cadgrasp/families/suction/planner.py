@@ -28,7 +28,6 @@ from scipy.spatial import cKDTree
 from cadgrasp.core.frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups, plane_map
-from cadgrasp.core.physics import vacuum_force_n
 from cadgrasp.families import loads
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction.spec import SuctionCup
@@ -189,10 +188,7 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
         # surface's own curvature reads as a failing height although a slid cup would follow it;
         # there the fit alone (margin > 0) is required, on planes the full minimum margin.
         geometry_ok = np.where(samples.planar, margin >= opts.min_margin_mm, margin > 0)
-        hold = tool.rated_force_n
-        if hold is None and tool.vacuum_kpa is not None:
-            hold = float(vacuum_force_n(tool.vacuum_kpa, np.pi * tool.radius_mm ** 2))
-        checks = loads.load_checks(ctx, samples.points, samples.normals, hold, tool.rated_torque_nm,
+        checks = loads.load_checks(ctx, samples.points, samples.normals, tool.holding_force_n(), tool.rated_torque_nm,
                                     tool.max_payload_kg)
         ok = geometry_ok & checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
         rejected = loads.rejection_counts({

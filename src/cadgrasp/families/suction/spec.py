@@ -6,7 +6,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from cadgrasp.core.physics import NM_TO_GMM
+from cadgrasp.core.physics import NM_TO_GMM, vacuum_force_n
 from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
 from cadgrasp.families.template import body_length, lip_friction, need
 
@@ -43,6 +43,15 @@ class SuctionCup(ToolSpec):
 
     def footprint_radius_mm(self) -> float:
         return self.radius_mm
+
+    def holding_force_n(self) -> float | None:
+        """What the cup holds wherever it seals, N: its rating, else its vacuum over its disk;
+        None when neither is given (not rated)."""
+        if self.rated_force_n is not None:
+            return self.rated_force_n
+        if self.vacuum_kpa is not None:
+            return float(vacuum_force_n(self.vacuum_kpa, np.pi * self.radius_mm ** 2))
+        return None
 
     def tcp_press_mm(self) -> float:
         """The lip is compressed by ``penetration_mm`` when the cup seals."""
