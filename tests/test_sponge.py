@@ -10,7 +10,9 @@ import pytest
 from cadgrasp.cad import shapes
 from cadgrasp.part.model import load_part
 from cadgrasp.planning.pipeline import plan, plan_part
+from cadgrasp.families.sponge import lattice
 from cadgrasp.families.sponge import planner as sponge
+from cadgrasp.families.sponge.curved import curved_step
 from cadgrasp.families.planning import PlanContext, PlanOptions
 from cadgrasp.geometry.raycast import RayCaster
 from cadgrasp.part.sampling import SurfaceSamples, sample_surface
@@ -77,7 +79,7 @@ def test_window_max_matches_brute_force():
     grid[rng.random(grid.shape) < 0.2] = -np.inf
     for nw, nh in ((5, 4), (6, 7), (1, 1), (23, 17)):
         view = np.lib.stride_tricks.sliding_window_view(grid, (nw, nh))
-        assert np.array_equal(sponge.window_max(grid, nw, nh), view.max(axis=(2, 3)))
+        assert np.array_equal(lattice.window_max(grid, nw, nh), view.max(axis=(2, 3)))
 
 
 def test_cube_110_pad_coverage_is_the_pad_face_overlap(cube):
@@ -85,7 +87,8 @@ def test_cube_110_pad_coverage_is_the_pad_face_overlap(cube):
     the face (nothing else of the cube is within 20 mm below it), to the 1 mm lattice's accuracy."""
     ctx = context(cube)
     tool = pad()
-    angles, peak, coverage, margin = sponge.evaluate(ctx, tool)
+    evaluation = sponge.evaluate(ctx, tool)
+    angles, peak, coverage = evaluation.angles, evaluation.peak, evaluation.coverage
     top = np.flatnonzero(ctx.samples.normals[:, 2] > 0.999)
     assert len(top) > 500
     expected = np.array([[clip_area(60.0, ctx.samples.points[k, :2], 55, 55, a) / 110 ** 2 for a in angles]
@@ -136,9 +139,9 @@ def test_plate_with_holes_higher_coverage_gives_a_subset(write_part):
     # A pad centred on the middle hole's axis covers 1 - pi 12^2 / 80^2 = 0.929 of itself.
     points = np.array([[100.0, 75.0, 10.0]])
     ctx = context(path, SurfaceSamples(points, np.array([[0.0, 0, 1]]), np.zeros(1, np.int64), np.ones(1, bool), 3))
-    _, _, coverage, _ = sponge.evaluate(ctx, loose)
+    coverage = sponge.evaluate(ctx, loose).coverage
     exact = 1 - np.pi * 12 ** 2 / 80 ** 2
-    slack = sponge.coverage_slack(loose, ctx.options.resolution_mm)
+    slack = lattice.coverage_slack(loose, ctx.options.resolution_mm)
     assert np.all(coverage[0] <= exact + 1e-3)  # never overstated...
     assert np.all(coverage[0] >= exact - slack - 0.012)  # ...and understated by at most the slack
 
@@ -201,7 +204,8 @@ def test_foam_margin_on_a_plate_edge(write_part):
     points = np.array([[inside, 50.0, 10.0], [inside + 0.3, 50.0, 10.0], [20.0, 50.0, 10.0]])
     samples = SurfaceSamples(points, np.tile([0.0, 0, 1], (3, 1)), np.zeros(3, np.int64), np.ones(3, bool), 3.0)
     ctx = context(path, samples)
-    _, _, coverage, margin = sponge.evaluate(ctx, pad(30, 30, 5, 0.5))
+    evaluation = sponge.evaluate(ctx, pad(30, 30, 5, 0.5))
+    coverage, margin = evaluation.coverage, evaluation.margin
     # One lattice row of a 30-cell pad is 1/30 of its area: the lattice's accuracy here.
     assert abs(coverage[0, 0] - (15 + inside) / 30) <= 1 / 30 + 1e-9
     assert abs(margin[0, 0] - inside) <= ctx.options.resolution_mm
@@ -216,10 +220,11 @@ def test_curved_face_coverage_matches_the_sag(write_part):
     curved = ~ctx.samples.planar & (np.abs(ctx.samples.points[:, 0] - 100) < 40)
     sub = ctx.samples.take(np.flatnonzero(curved))
     ctx = PlanContext(ctx.part, sub, ctx.caster, ctx.options)
-    angles, peak, coverage, margin = sponge.evaluate(ctx, pad(60, 60, 10, 0.5))
+    evaluation = sponge.evaluate(ctx, pad(60, 60, 10, 0.5))
+    angles, peak, coverage, margin = evaluation.angles, evaluation.peak, evaluation.coverage, evaluation.margin
     expected = np.sqrt(40 ** 2 - 30 ** 2) / 30
     # The tangent frame's x axis on this cylinder is its axis (+X), so rotation 0 lies the pad along it.
-    slack = sponge.coverage_slack(pad(60, 60, 10, 0.5), sponge._curved_step(pad(60, 60, 10, 0.5), 1.0))
+    slack = lattice.coverage_slack(pad(60, 60, 10, 0.5), curved_step(pad(60, 60, 10, 0.5), 1.0))
     assert np.all(coverage[:, 0] <= expected + 0.005)
     assert np.all(coverage[:, 0] >= expected - slack - 0.04)
     assert np.all(np.abs(peak[:, 0]) < 0.05)

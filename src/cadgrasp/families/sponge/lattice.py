@@ -1,0 +1,156 @@
+"""Lattice kernels of the foam-pad test, shared by the plane-face and the curved-face paths.
+
+A pad's footprint on a lattice of step h is a window of nw x nh nodes (``cells``); its peak is the
+window's highest height, its coverage the share of nodes within d_p below the peak. Here: window
+maxima by doubling running maxima, covered-node counts by summed-area tables per peak level, the
+shift rings of the positional margin, and how far a lattice count can overstate the coverage.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cadgrasp.families.sponge.spec import FoamPad
+
+TOL_MM = 1e-3             # float32 ray noise on plane heights is ~1e-4 mm
+_LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
+_MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
+#: The eight shift directions of the margin test, unit vectors along the pad's edges and diagonals.
+DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
+DIRECTIONS /= np.linalg.norm(DIRECTIONS, axis=1, keepdims=True)
+
+
+@dataclass
+class Windows:
+    """Per sample (K,) or per sample and rotation (K, R) of one pad: its peak (mm, +inf where
+    something stands above d_p when only obstruction is measured), covered share (the lattice
+    count) and margin (mm; measured where the unshifted pad passes, else 0; -1 = not measured)."""
+
+    peak: np.ndarray
+    coverage: np.ndarray
+    margin: np.ndarray
+
+
+def cells(pad: FoamPad, h: float) -> tuple[int, int]:
+    """Nodes (nw, nh) of the pad's footprint along its width and height on a lattice of step h mm."""
+    return max(1, int(round(pad.width_mm / h))), max(1, int(round(pad.height_mm / h)))
+
+
+def shift_rings(h: float, cap_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Shift radii (R,) mm = h, 2h, ... <= cap, and their node shifts (R, 8, 2) along the pad's axes."""
+    radii = h * np.arange(1, int(np.floor(cap_mm / h + 1e-9)) + 1)
+    return radii, np.rint(radii[:, None, None] * DIRECTIONS[None] / h).astype(np.int64)
+
+
+def running_max(values: np.ndarray, n: int) -> np.ndarray:
+    """Maximum of every n consecutive rows of ``values`` (n - 1 rows fewer): windows of 1, 2, 4, ...
+    rows, each the maximum of two halves, and the last from two overlapping ones."""
+    width = 1
+    while 2 * width <= n:
+        values = np.maximum(values[:len(values) - width], values[width:])
+        width *= 2
+    if width < n:
+        values = np.maximum(values[:len(values) - (n - width)], values[n - width:])
+    return values
+
+
+def window_max(heights: np.ndarray, nw: int, nh: int) -> np.ndarray:
+    """(GU-nw+1, GV-nh+1): the maximum of ``heights`` over the nw x nh window starting at each node."""
+    return running_max(np.ascontiguousarray(running_max(heights, nw).T), nh).T
+
+
+def levels(peaks: np.ndarray) -> np.ndarray:
+    """Peak levels for counting, never below the peak (a higher level counts fewer cells: conservative)."""
+    steps = np.ceil(peaks / _LEVEL_MM - 1e-6)
+    level = steps * _LEVEL_MM
+    # Levels are whole steps: fewer than _MAX_LEVELS steps from the lowest to the highest cannot
+    # make more than _MAX_LEVELS distinct levels.
+    if len(level) and steps.max() - steps.min() >= _MAX_LEVELS and len(np.unique(level)) > _MAX_LEVELS:
+        step = max(_LEVEL_MM, float(np.ptp(level)) / _MAX_LEVELS)
+        level = np.ceil(level / step - 1e-9) * step
+    return level
+
+
+class CoverageCounter:
+    """Covered cells of nw x nh windows of one lattice of heights, at given peak levels: a cell is
+    covered at level L when its height is >= L - d_p. One summed-area table per level, over the
+    block of the lattice that the windows asked for span, widened by ``spread`` nodes (the shifted
+    windows asked for next lie there); a later window outside it makes the table again, larger."""
+
+    def __init__(self, heights: np.ndarray, nw: int, nh: int, dp: float, spread: int):
+        self.heights, self.nw, self.nh, self.dp, self.spread = heights, nw, nh, dp, spread
+        self.tables: dict = {}
+
+    def coverage(self, starts: np.ndarray, level: np.ndarray) -> np.ndarray:
+        """(K,) share of covered cells of the windows starting at ``starts`` (K, 2), at ``level`` (K,)."""
+        out = np.zeros(len(starts))
+        if len(starts) == 0:
+            return out
+        values, inverse = np.unique(level, return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        bounds = np.searchsorted(inverse[order], np.arange(len(values) + 1))
+        nw, nh = self.nw, self.nh
+        for value, lo, hi in zip(values, bounds[:-1], bounds[1:]):
+            rows = order[lo:hi]
+            i, j = starts[rows, 0], starts[rows, 1]
+            i0, j0, table = self._table(float(value), i.min(), j.min(), i.max() + nw, j.max() + nh)
+            a, b = i - i0, j - j0
+            count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
+            out[rows] = count / float(nw * nh)
+        return out
+
+    def _table(self, value: float, i0: int, j0: int, i1: int, j1: int):
+        """The table of ``value`` covering rows i0:i1 and columns j0:j1 of the lattice."""
+        if value in self.tables:
+            block, table = self.tables[value]
+            if block[0] <= i0 and block[1] <= j0 and block[2] >= i1 and block[3] >= j1:
+                return block[0], block[1], table
+            i0, j0, i1, j1 = min(i0, block[0]), min(j0, block[1]), max(i1, block[2]), max(j1, block[3])
+        gu, gv = self.heights.shape
+        i0, j0 = max(0, i0 - self.spread), max(0, j0 - self.spread)
+        i1, j1 = min(gu, i1 + self.spread), min(gv, j1 + self.spread)
+        covered = self.heights[i0:i1, j0:j1] >= value - self.dp - TOL_MM
+        table = np.zeros((i1 - i0 + 1, j1 - j0 + 1), dtype=np.int32)
+        np.cumsum(covered, axis=0, dtype=np.int32, out=table[1:, 1:])
+        np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
+        self.tables[value] = ((i0, j0, i1, j1), table)
+        return i0, j0, table
+
+
+def margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """ring_pass (K, R): every shift of ring r passes -> the margin (mm): radius of the last ring before
+    the first failing one."""
+    if ring_pass.shape[1] == 0:
+        return np.zeros(len(ring_pass))
+    leading = np.cumprod(ring_pass, axis=1).sum(axis=1)
+    return np.concatenate([[0.0], radii])[leading]
+
+
+def coverage_slack(pad: FoamPad, step: float) -> float:
+    """How far a lattice count of covered cells can overstate the covered share: the footprint is
+    placed to the nearest node and resampled to the nearest cell, and a face's edges may fall on
+    nodes (both boundary rows count), so the covered region can gain up to one row of cells along
+    each of the pad's axes: 1 / nw + 1 / nh."""
+    nw, nh = cells(pad, step)
+    return 1.0 / nw + 1.0 / nh
+
+
+def safe_coverage(coverage: np.ndarray, slack: float) -> np.ndarray:
+    """Coverage stated on the safe side: a footprint with every cell covered is exact; a partial one
+    is reduced by the lattice's possible overstatement."""
+    return np.where(coverage < 1.0, np.maximum(coverage - slack, 0.0), coverage)
+
+
+def most_covered_share(pad: FoamPad, extent: np.ndarray, step: float) -> float:
+    """An upper bound of the covered share any footprint of ``pad`` reaches, on a lattice of
+    ``step`` mm, on a part whose box has sides ``extent`` (3,) mm. A covered node stands on a ray
+    hit, which lies in the part's projection onto the pad's plane, inside the box's projection: a
+    convex hexagon of area at most |(L2 L3, L1 L3, L1 L2)| and perimeter at most 2 (L1 + L2 + L3),
+    which holds at most A / s^2 + P / (2 s) + 1 lattice nodes (Bokowski, Hadwiger and Wills); a
+    footprint puts at most four of its nodes on one lattice node."""
+    l1, l2, l3 = (float(x) for x in extent)
+    area = float(np.linalg.norm([l2 * l3, l1 * l3, l1 * l2]))
+    nodes = area / step ** 2 + (l1 + l2 + l3) / step + 1.0
+    nw, nh = cells(pad, step)
+    return 4.0 * nodes / (nw * nh)
