@@ -16,8 +16,6 @@ LIMIT = 60
 KNOWN = {
     "cli/simulate.py:run",
     "export/thesis_json.py:to_document",
-    "families/sponge/planner.py:_evaluate_plane",
-    "families/sponge/planner.py:plan",
     "runtime/isolate.py:run_isolated",
     "sim/vacuum.py:run_trial",
     "viewer/render.py:render",
