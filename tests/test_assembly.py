@@ -242,6 +242,7 @@ def test_solid_file_names_are_safe_and_unique():
     assert all(set(n) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-") for n in names)
 
 
+@pytest.mark.slow
 def test_per_solid_batch_writes_one_file_per_solid_and_resumes(wedges, tmp_path):
     tools = tmp_path / "cups.json"
     tools.write_text(json.dumps(CUPS))

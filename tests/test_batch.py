@@ -47,6 +47,7 @@ def comparable(path):
     return document
 
 
+@pytest.mark.slow
 def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path, cli):
     out = tmp_path / "out"
     result = cli("batch", catalogue, "-o", out, "--tools", tools_file, "--spacing", "2", "--jobs", "2")
@@ -73,6 +74,7 @@ def test_bad_part_is_an_error_row_and_exit_3(catalogue, tools_file, tmp_path, cl
     assert "1 failed" in result.stdout
 
 
+@pytest.mark.slow
 def test_all_good_exits_0_and_a_list_file_works(catalogue, tools_file, tmp_path, cli):
     listing = tmp_path / "parts.txt"
     listing.write_text("# the good ones\nparts/a.step\n\nparts/sub/b.STP  # a cylinder\n")
@@ -125,6 +127,7 @@ def test_resume_skips_current_outputs_and_redoes_stale_ones(catalogue, tools_fil
     assert not any(r.resumed for r in fourth.rows)
 
 
+@pytest.mark.slow
 def test_manifest_material_changes_the_mass(catalogue, tools_file, tmp_path, cli):
     manifest = tmp_path / "parts.csv"
     manifest.write_text("path,material,density,unit\nparts/a.step,aluminium,,\nparts/sub/b.STP,,1.25,\n")
@@ -188,6 +191,7 @@ def test_plan_task_turns_any_failure_into_a_message(tmp_path):
     assert "missing.step" in outcome["error"] and "document" not in outcome
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_outputs(catalogue, tools_file, tmp_path):
     """A LocalCluster batch of 3 parts (Dask is in the test extra: this runs in CI, never skips). Each
     part is planned in a child of the Dask worker, so a part that crashes the reader is that part's

@@ -64,6 +64,7 @@ def _assert_clean_error(result, out, *words):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_bad_inputs_exit_2_with_one_line(tmp_path, write_part, tools_file, cli):
     out = tmp_path / "out.json"
     _assert_clean_error(cli("plan", tmp_path / "missing.step", "-o", out), out, "missing.step", "not found")

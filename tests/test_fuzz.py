@@ -48,6 +48,7 @@ def test_mutations_are_deterministic_and_really_differ():
     assert len({mutate(data, "flip", s) for s in range(10)}) == 10
 
 
+@pytest.mark.slow
 def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path, cli):
     folder, paths, tools = mutated
     assert len(paths) >= 40
@@ -75,6 +76,7 @@ def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path, cli):
     assert all(len(v) == PER_KIND for v in kinds.values())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_plan_on_a_mutated_part_exits_0_with_a_valid_file_or_2_with_one_line(mutated, tmp_path, kind, cli):
     folder, _, tools = mutated

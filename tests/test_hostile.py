@@ -87,6 +87,7 @@ def test_plan_on_a_file_that_crashes_the_reader_exits_2_with_one_line(path, tmp_
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path, cli):
     """One process for the whole corpus: each file crashes its own child, never the batch."""
     out = tmp_path / "out"
@@ -106,6 +107,7 @@ def test_batch_over_the_corpus_reports_every_crash_as_a_row(tmp_path, cli):
 HANGS = Path(__file__).resolve().parent / "data" / "reader_hang" / "mounting_plate_numbers_11000.step"
 
 
+@pytest.mark.slow
 def test_a_file_that_hangs_the_reader_is_stopped_by_the_time_limit(tmp_path, cli):
     """A mutated example part (tests/mutations.py, numbers, seed 11000) on which OpenCASCADE's reader
     runs for more than 15 minutes: --time-limit ends it, names the stage, and nothing is written."""

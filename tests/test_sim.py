@@ -163,6 +163,7 @@ def test_gripper_holds_a_light_thin_plate_across_its_thickness(write_part):
     assert trial.code == "success" and trial.detail["slip_mm"] < 1.0, trial.detail
 
 
+@pytest.mark.slow
 def test_gripper_holds_a_plate_by_its_edge_with_the_pads_overhanging(write_part):
     # 120 x 120 x 7 mm steel plate (790 g) pinched through its 7 mm at the edge, pads (22 mm) reaching
     # 7 mm past it. One-box pads pressed at one point each, at different corners: the couple turned

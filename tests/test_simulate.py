@@ -115,6 +115,7 @@ def test_unknown_tool_name_is_a_one_line_error(planned, tmp_path, cli):
 CUP_TRIALS_RUNNING = r"cup 30\b.*\b[1-9]\d*/\d+"
 
 
+@pytest.mark.slow
 def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path, cli):
     part, grasps, _ = planned
     out = tmp_path / "sim"
@@ -135,6 +136,7 @@ def test_ctrl_c_writes_the_trials_done_and_exits_130(planned, tmp_path, cli):
     assert 0 < len(trials) - 1 == row["n_ours"] + row["n_random"] + row["n_noisy"] < 5000 + 2 * row["n_ours"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_a_pool_of_workers_leaves_no_process_behind(planned, tmp_path, cli):
     """With --jobs 2 the trials run on worker processes: after Ctrl-C none of them (nor anything else
     the command started) is left running."""

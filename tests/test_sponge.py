@@ -285,6 +285,7 @@ def test_coverage_never_overstated_at_the_threshold(write_part):
     assert g.extras["coverage"][top_centre][0] <= exact + 1e-9
 
 
+@pytest.mark.slow
 def test_thin_wall_on_a_curved_face_is_never_under_a_pad(write_part):
     """A 0.8 mm fin 25 mm tall on a gentle cylinder (R 200): curved faces are searched on a coarse
     lattice that can step over the fin, so the pipeline re-tests survivors at full resolution.

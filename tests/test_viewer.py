@@ -77,6 +77,7 @@ def test_render_draws_each_grasp_where_it_projects(planned, tmp_path):
     assert top[2] > top[0] + 10  # bluish grey, not white background or the marker
 
 
+@pytest.mark.slow
 def test_render_command_views_and_tool_choice(planned, tmp_path, cli):
     _, part_path, grasps = planned
     out = tmp_path / "top.png"
