@@ -14,7 +14,6 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "cadgrasp"
 LIMIT = 60
 #: "path under src/cadgrasp:qualified name" of the functions still over the limit.
 KNOWN = {
-    "cli/simulate.py:run",
     "export/thesis_json.py:to_document",
     "runtime/isolate.py:run_isolated",
     "sim/vacuum.py:run_trial",
