@@ -85,3 +85,13 @@ def test_simulation_page_shows_the_reports_lift_rates():
                                                                          "simulation_report_abs.json"))
     assert shown == [steel["suction"], abs_["suction"], steel["sponge"], abs_["sponge"],
                      steel["gripper"], abs_["gripper"], steel["random"], abs_["random"]]
+
+
+def test_paths_named_in_readme_and_docs_exist():
+    """A repo path in a code span of the README or docs/ (`src/...`, `tests/...`, `bench/...`) names a real file."""
+    missing = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for path in re.findall(r"`((?:src|tests|bench|examples|docs)/[^`\s]*)`", page.read_text(encoding="utf-8")):
+            if not any(c in path for c in "<*") and not (ROOT / path).exists():
+                missing.append(f"{page.relative_to(ROOT)}: {path}")
+    assert not missing, f"moved or deleted? update the page: {missing}"
