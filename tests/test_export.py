@@ -257,7 +257,23 @@ def test_bag_reads_back_with_rosbags(planned):
         bag_grasps = messages.get(f"/cadgrasp/{name}/grasps", [])
         assert len(bag_grasps) == len(points)
         for message in bag_grasps:
-            assert plain(message) == grasps_yaml[message.id]  # the same fields, to the bit
+            assert _float32_read(plain(message)) == grasps_yaml[message.id]  # the same fields, to the bit
+
+
+#: The float32 fields of moveit_msgs/Grasp and GripperTranslation.
+_FLOAT32 = {"desired_distance", "min_distance", "max_contact_force"}
+
+
+def _float32_read(value, key=None):
+    """A plain message with its float32 fields as the YAML writes them: the shortest decimal that
+    reads back as the same float32 (the bag holds 0.05 as 0.05000000074505806 in float64)."""
+    if isinstance(value, dict):
+        return {k: _float32_read(v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_float32_read(v) for v in value]
+    if key in _FLOAT32:
+        return float(str(np.float32(value)))
+    return value
 
 
 def test_topic_names_are_ros_tokens_and_unique():
@@ -569,3 +585,30 @@ def argparse_namespace(**options):
     import argparse
 
     return argparse.Namespace(**options)
+
+
+def test_every_output_is_rounded_without_negative_zeros(planned):
+    """Values carry no round-off of the work (``2.1e-17`` for a zero, ``0.05000000074505806`` for
+    50 mm in m, ``-0.0``): lengths to 1e-6 mm, unit quantities to 1e-9 (core/numbers.py)."""
+    import re
+
+    folder, grasps, document = planned
+    texts = {path.name: path.read_text() for path in (grasps, folder / "box_grasps.csv", folder / "box_grasps.yaml")}
+    for name, text in texts.items():
+        assert not re.search(r"(?<![\w.])-0(\.0*)?(?![\d.])", text), name      # no negative zero
+        assert not re.search(r"\d\.\d{10,}", text), name                       # nothing finer than 1e-9
+        assert not re.search(r"\de-1\d", text), name                           # no round-off residue
+    assert "desired_distance: 0.05," in texts["box_grasps.yaml"] or "desired_distance: 0.05\n" in texts[
+        "box_grasps.yaml"]
+    top = _top(_points(document, "cup 20"))
+    assert top["max_torque"] == 0 and top["normal"] == {"x": 0.0, "y": 0.0, "z": 1.0}
+    assert document["meta"]["descriptions"]["precision"].startswith("lengths 1e-6 mm")
+
+
+def test_numbers_are_cleaned_to_their_precision():
+    from cadgrasp.core.numbers import clean, clean_list, clean_tree
+
+    assert str(clean(-1e-12)) == "0.0" and clean(0.1 + 0.2) == 0.3 and clean(7.999999713897705) == 8.0
+    assert clean(float("nan")) is None and clean(None) is None and clean(0.1234567891234, 9) == 0.123456789
+    assert clean_list([[-0.0, 1.00000000001]]) == [[0.0, 1.0]]
+    assert clean_tree({"a": [np.float64(-2e-17), 3, True, "x"]}) == {"a": [0.0, 3, True, "x"]}

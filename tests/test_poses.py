@@ -294,7 +294,8 @@ def test_document_poses_section(box_part, write_part, tmp_path):
     assert t[3] == pytest.approx([0, 0, 0, 1]) and t[:3, :3] @ first["up"] == pytest.approx([0, 0, 1])
     for key, names in first["reachable"].items():
         points = document["point_sets"][key]["points"]
-        assert all(points[n]["normal"]["z"] * np.sign(first["up"][2]) > 0.5 for n in names)
+        # Within the 60 deg tilt limit: cos 60 deg = 0.5 (written to 1e-9).
+        assert all(points[n]["normal"]["z"] * np.sign(first["up"][2]) >= 0.5 - 1e-9 for n in names)
     rows = {r["tool"]: r for r in first["tool_selection"]["tools"]}
     assert rows["gripper 85"]["verdict"] == "qualifies"
     best = rows["gripper 85"]["best_grasp"]
@@ -302,7 +303,9 @@ def test_document_poses_section(box_part, write_part, tmp_path):
     # The top-level sections stay as they are without poses.
     _, _, plain = plan_document(path, [CUP, GRIPPER], options=PlanOptions(poses="none"), density=0.5)
     assert "poses" not in plain
-    assert plain["point_sets"] == document["point_sets"] and plain["tool_selection"] == selection
+    from cadgrasp.core.numbers import clean_tree
+
+    assert plain["point_sets"] == document["point_sets"] and plain["tool_selection"] == clean_tree(selection)
 
 
 def test_pose_verdict_names_why_a_tool_is_out_of_reach(plate_part):

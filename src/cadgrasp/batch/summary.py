@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, field
 from cadgrasp import __version__
 from cadgrasp.io.atomic import write_text_atomic
 from cadgrasp.core.errors import EXIT_SOME_FAILED
+from cadgrasp.core.numbers import clean_tree
 
 SUMMARY_COLUMNS = ("path", "solid", "output", "status", "error", "mass_g", "samples", "seconds", "best_tool",
                    "qualifying_tools", "resumed")
@@ -76,7 +77,7 @@ class BatchReport:
 
     def summary_document(self) -> dict:
         return {"generator": f"cadgrasp {__version__}", "counts": self.counts, "tools": self.tool_names,
-                "seconds": round(self.seconds, 3), "parts": [asdict(r) for r in self.rows]}
+                "seconds": round(self.seconds, 3), "parts": [clean_tree(asdict(r)) for r in self.rows]}
 
     def write_summaries(self) -> tuple[str, str]:
         csv_path = os.path.join(self.out_dir, "summary.csv")

@@ -43,3 +43,19 @@ def clean_list(values, decimals: int = DECIMALS) -> list:
     if array.ndim == 0:
         return clean(array, decimals)
     return [clean_list(v, decimals) for v in array]
+
+
+def clean_tree(value, decimals: int = DECIMALS):
+    """A JSON-ready tree (dicts, lists, numbers, strings) with every float ``clean``ed; ints, bools
+    and strings as they are."""
+    if isinstance(value, dict):
+        return {k: clean_tree(v, decimals) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean_tree(v, decimals) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return clean(value, decimals)
+    return value

@@ -10,6 +10,7 @@ import io
 
 import numpy as np
 
+from cadgrasp.core.numbers import DECIMALS, UNIT_DECIMALS, clean
 from cadgrasp.io.atomic import write_text_atomic
 from cadgrasp.export.picks import Picks
 
@@ -34,10 +35,11 @@ def rotation_vectors(quaternions: np.ndarray) -> np.ndarray:
     return v * factor[:, None]
 
 
-def _fmt(value, digits: int) -> str:
-    if value is None or not np.isfinite(value):
-        return ""
-    return f"{round(float(value), digits) + 0.0:.{digits}f}"  # + 0.0: no "-0.0000" for rounding noise
+def _fmt(value, decimals: int = DECIMALS) -> str:
+    """A number rounded as ``core.numbers`` says, written positionally with the digits it needs
+    (``8``, ``0.05``, ``-12.345678``); empty when not given."""
+    value = clean(value, decimals)
+    return "" if value is None else np.format_float_positional(value, trim="-")
 
 
 def to_csv(picks: Picks) -> str:
@@ -52,12 +54,11 @@ def to_csv(picks: Picks) -> str:
             writer.writerow([
                 tool.name, tool.key, tool.family, int(tool.rank[i]), tool.points[i], picks.frame,
                 picks.pose_id or "", reachable,
-                *(_fmt(v, 4) for v in tool.tcp[i]), *(_fmt(v, 9) for v in tool.quaternions[i]),
-                *(_fmt(v, 9) for v in rotvec[i]),
-                *(_fmt(v, 4) for v in tool.pre_grasp[i]), *(_fmt(v, 4) for v in tool.retreat[i]),
-                *(_fmt(v, 4) for v in flange),
-                _fmt(tool.score[i], 6), _fmt(tool.force_safety_factor[i], 4), _fmt(tool.jaw_width_mm[i], 4),
-                _fmt(tool.pre_grasp_opening_mm[i], 4),
+                *map(_fmt, tool.tcp[i]), *(_fmt(v, UNIT_DECIMALS) for v in tool.quaternions[i]),
+                *(_fmt(v, UNIT_DECIMALS) for v in rotvec[i]),
+                *map(_fmt, tool.pre_grasp[i]), *map(_fmt, tool.retreat[i]), *map(_fmt, flange),
+                _fmt(tool.score[i]), _fmt(tool.force_safety_factor[i]), _fmt(tool.jaw_width_mm[i]),
+                _fmt(tool.pre_grasp_opening_mm[i]),
             ])
     return buffer.getvalue()
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cadgrasp.core.frames import matrices_from_quaternions, quaternions_from_matrices
+from cadgrasp.core.numbers import DECIMALS, UNIT_DECIMALS, clean
 
 #: Default distances (mm) of the pre-grasp and the retreat from the TCP.
 APPROACH_MM = 50.0
@@ -88,12 +89,12 @@ def retreat_positions(tcp: np.ndarray, tool_z: np.ndarray, distance_mm, up: np.n
     return tcp + distance * (up / np.linalg.norm(up))
 
 
-def _floats(values, names: str) -> dict:
-    return {k: float(v) + 0.0 for k, v in zip(names, values)}  # + 0.0: no -0.0 in the file
+def _floats(values, names: str, decimals: int = DECIMALS) -> dict:
+    return {k: clean(v, decimals) for k, v in zip(names, values)}
 
 
 def _pose(position, quaternion) -> dict:
-    return {"position": _floats(position, "xyz"), "quaternion": _floats(quaternion, "xyzw")}
+    return {"position": _floats(position, "xyz"), "quaternion": _floats(quaternion, "xyzw", UNIT_DECIMALS)}
 
 
 def point_fields(targets: RobotTargets, k: int) -> dict:
@@ -102,8 +103,8 @@ def point_fields(targets: RobotTargets, k: int) -> dict:
     fields = {"tcp": _pose(targets.tcp[k], q), "pre_grasp": _pose(targets.pre_grasp[k], q),
               "retreat": _pose(targets.retreat[k], q)}
     if targets.grasp_opening_mm is not None:
-        fields["pre_grasp_opening_mm"] = float(targets.pre_grasp_opening_mm[k])
-        fields["grasp_opening_mm"] = float(targets.grasp_opening_mm[k])
+        fields["pre_grasp_opening_mm"] = clean(targets.pre_grasp_opening_mm[k])
+        fields["grasp_opening_mm"] = clean(targets.grasp_opening_mm[k])
     if targets.flange is not None:
         fields["flange"] = {name: _pose(p[k], q) for name, p in targets.flange.items()}
     return fields

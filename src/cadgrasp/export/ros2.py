@@ -40,6 +40,7 @@ import numpy as np
 from cadgrasp import __version__
 from cadgrasp.io.atomic import replace_tree_atomic, write_text_atomic
 from cadgrasp.core.errors import InputError
+from cadgrasp.core.numbers import DECIMALS, UNIT_DECIMALS, clean
 from cadgrasp.export.picks import Picks, ToolPicks
 
 #: Message types defined in ``ros2_msgs/`` (dependencies first).
@@ -74,9 +75,16 @@ def typestore():
     return store
 
 
-def _f32(value: float) -> float:
-    """The value a float32 field will hold, so the YAML and the bag agree to the bit."""
-    return float(np.float32(value))
+def _f32(value: float, decimals: int = DECIMALS) -> float:
+    """A float32 field's value: rounded (``core.numbers``), then the shortest decimal that reads
+    back as the float32 the bag holds, so the YAML says 0.05 (not 0.05000000074505806) and a
+    reader of either gets the same bits."""
+    return float(str(np.float32(clean(value, decimals))))
+
+
+def _m(value_mm: float) -> float:
+    """mm -> m, rounded to 1e-9 m (the grasp file's 1e-6 mm)."""
+    return clean(float(value_mm) * MM, DECIMALS + 3)
 
 
 class _Builder:
@@ -90,8 +98,8 @@ class _Builder:
 
     def pose(self, position_mm, quaternion):
         t = self.t
-        x, y, z = (float(v) * MM for v in position_mm)
-        qx, qy, qz, qw = map(float, quaternion)
+        x, y, z = map(_m, position_mm)
+        qx, qy, qz, qw = (clean(v, UNIT_DECIMALS) for v in quaternion)
         return t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=x, y=y, z=z),
                                            orientation=t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))
 
@@ -102,19 +110,21 @@ class _Builder:
     def translation(self, direction, distance_mm: float):
         t = self.t
         direction = np.asarray(direction, dtype=float)
-        vector = t["geometry_msgs/msg/Vector3"](x=float(direction[0]), y=float(direction[1]), z=float(direction[2]))
+        x, y, z = (clean(c, UNIT_DECIMALS) for c in direction)
+        vector = t["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
         return t["moveit_msgs/msg/GripperTranslation"](
             direction=t["geometry_msgs/msg/Vector3Stamped"](header=self.header(), vector=vector),
-            desired_distance=_f32(distance_mm * MM), min_distance=_f32(MIN_DISTANCE_SHARE * distance_mm * MM))
+            desired_distance=_f32(_m(distance_mm), DECIMALS + 3),
+            min_distance=_f32(_m(MIN_DISTANCE_SHARE * distance_mm), DECIMALS + 3))
 
     def posture(self, opening_mm: float | None, effort_n: float | None):
         t = self.t
         if opening_mm is None:
             return t["trajectory_msgs/msg/JointTrajectory"](header=self.header(), joint_names=[], points=[])
         point = t["trajectory_msgs/msg/JointTrajectoryPoint"](
-            positions=np.array([opening_mm * MM]), velocities=np.array([], dtype=float),
+            positions=np.array([_m(opening_mm)]), velocities=np.array([], dtype=float),
             accelerations=np.array([], dtype=float),
-            effort=np.array([] if effort_n is None else [effort_n], dtype=float),
+            effort=np.array([] if effort_n is None else [clean(effort_n)], dtype=float),
             time_from_start=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0))
         return t["trajectory_msgs/msg/JointTrajectory"](header=self.header(), joint_names=[JAW_JOINT], points=[point])
 
@@ -134,7 +144,7 @@ class _Builder:
                 grasp_posture=self.posture(tool.jaw_width_mm[i] if jawed[i] else None, force if jawed[i] else None),
                 grasp_pose=self.t["geometry_msgs/msg/PoseStamped"](
                     header=self.header(), pose=self.pose(tool.grasp_pose[i], tool.quaternions[i])),
-                grasp_quality=float(tool.score[i]),
+                grasp_quality=clean(tool.score[i]),
                 pre_grasp_approach=self.translation(z[i], approach_mm),
                 post_grasp_retreat=self.translation(retreat_dir, retreat_mm),
                 post_place_retreat=self.translation(-z[i], approach_mm),

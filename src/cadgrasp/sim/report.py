@@ -6,13 +6,14 @@ from __future__ import annotations
 import csv
 import io
 
+from cadgrasp.core.numbers import clean
 from cadgrasp.sim.trial import KINDS
 
 
 def _rate(trials, attr: str):
     if not trials:
         return None
-    return 100.0 * sum(getattr(t, attr) == "success" for t in trials) / len(trials)
+    return clean(100.0 * sum(getattr(t, attr) == "success" for t in trials) / len(trials))
 
 
 def summary_row(part_name: str, tool, ours: list, rand: list, noisy: list, seconds: float, cpu_seconds: float,
@@ -47,7 +48,7 @@ def totals(summary: list[dict]) -> dict:
         n = sum(r[f"n_{kind}"] for r in summary)
         for phase in ("lift", "perturb"):
             ok = sum(r[f"n_{kind}"] * (r[f"{kind}_{phase}_pct"] or 0) / 100.0 for r in summary)
-            out[f"{kind}_{phase}_pct"] = None if n == 0 else 100.0 * ok / n
+            out[f"{kind}_{phase}_pct"] = None if n == 0 else clean(100.0 * ok / n)
         out[f"n_{kind}"] = n
     return out
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from cadgrasp.families import family
 from cadgrasp.core.frames import matrices_from_quaternions
+from cadgrasp.core.numbers import clean_tree
 from cadgrasp.geometry.raycast import RayCaster
 from cadgrasp.tools import parse_tool
 from cadgrasp.sim import baseline, report, runner
@@ -216,6 +217,5 @@ def simulate_document(part, document: dict, options: RunOptions, source: str = "
 
 
 def _plain(value):
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return value
+    """A trial's detail as written to the trials CSV: floats rounded (``core.numbers``)."""
+    return clean_tree(value.item() if isinstance(value, (np.floating, np.integer)) else value)
