@@ -325,6 +325,25 @@ def test_pose_retreat_goes_along_world_up_and_marks_reachable(with_poses, tmp_pa
         assert row["pose"] == "1" and row["reachable"] == ("yes" if point["normal"]["x"] > 0.999 else "no")
 
 
+def test_every_format_lists_a_poses_grasps_in_the_poses_order(with_poses, tmp_path, cli):
+    """With --pose the CSV's rows and the MoveIt YAML agree on the order: the pose's (the fixture's
+    pose 1 lists its grasps against the rank order)."""
+    path, document = with_poses
+    assert cli.inline("export", path, "-f", "csv", "--pose", "1", "-o", tmp_path / "p.csv").returncode == 0
+    assert cli.inline("export", path, "-f", "ros2-yaml", "--pose", "1", "-o", tmp_path / "p.yaml").returncode == 0
+    rows = _csv_rows(tmp_path / "p.csv")
+    ids = [g["id"] for g in yaml.safe_load((tmp_path / "p.yaml").read_text())]
+    reachable = [f"{r['tool_key']}.{r['point']}" for r in rows if r["reachable"] == "yes"]
+    assert reachable == ids and len(ids) >= 2
+    wanted = [f"{k}.{p}" for k in document["point_sets"] for p in document["poses"][1]["reachable"][k]]
+    assert ids == wanted
+    for key in document["point_sets"]:  # per tool: the reachable rows first, then the rest by rank
+        flags = [r["reachable"] for r in rows if r["tool_key"] == key]
+        assert flags == sorted(flags, reverse=True)
+        rest = [int(r["rank"]) for r in rows if r["tool_key"] == key and r["reachable"] == "no"]
+        assert rest == sorted(rest)
+
+
 def test_world_frame_puts_the_top_grasp_above_the_support_pointing_down(with_poses, tmp_path, cli):
     path, document = with_poses
     out = tmp_path / "world.yaml"

@@ -46,7 +46,7 @@ def to_csv(picks: Picks) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
-    for tool in picks.tools:
+    for tool in (t.pose_first() for t in picks.tools):  # with a pose, in the pose's order, as the ROS outputs
         rotvec = rotation_vectors(tool.quaternions)
         for i in range(len(tool)):
             reachable = "" if tool.reachable is None else ("yes" if tool.reachable[i] else "no")

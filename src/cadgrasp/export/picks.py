@@ -73,6 +73,14 @@ class ToolPicks:
         """The grasps reachable in the chosen pose, in the pose's order (best first there)."""
         return self.take(self.pose_order)
 
+    def pose_first(self) -> "ToolPicks":
+        """Every grasp, those reachable in the chosen pose first in the pose's order (what the ROS
+        outputs hold, in the same order), then the others best first; as they are without a pose."""
+        if self.pose_order is None:
+            return self
+        rest = np.setdiff1d(np.arange(len(self)), self.pose_order)  # ascending: the file's rank order
+        return self.take(np.concatenate([self.pose_order, rest]))
+
 
 @dataclass
 class Picks:
