@@ -631,3 +631,47 @@ def test_numbers_are_cleaned_to_their_precision():
     assert clean(float("nan")) is None and clean(None) is None and clean(0.1234567891234, 9) == 0.123456789
     assert clean_list([[-0.0, 1.00000000001]]) == [[0.0, 1.0]]
     assert clean_tree({"a": [np.float64(-2e-17), 3, True, "x"]}) == {"a": [0.0, 3, True, "x"]}
+
+
+LINKAGE = {"names": ["finger_joint"], "openings_mm": [0, 40, 85], "positions": [[0.8], [0.45], [0.0]]}
+TWO_SLIDES = {"names": ["left_finger", "right_finger"], "openings_mm": [0, 85], "positions": [[0, 0], [0.0425, 0.0425]]}
+
+
+@pytest.mark.parametrize("joints", [LINKAGE, TWO_SLIDES], ids=["linkage table", "two linear slides"])
+def test_gripper_postures_name_the_real_joints_squeeze_and_take_their_time(planned, tmp_path, cli, joints):
+    """A gripper spec with finger joints: the MoveIt postures name them, at positions interpolated
+    from the spec's table at the pre-grasp opening and at the jaw width less the squeeze."""
+    _, grasps, _ = planned
+    document = json.loads(grasps.read_text())
+    (key,) = [k for k, s in document["point_sets"].items() if s["family"] == "gripper"]
+    document["point_sets"][key]["tool"].update(finger_joints=joints, squeeze_mm=2.0, posture_s=1.25)
+    path = tmp_path / "joints_grasps.json"
+    path.write_text(json.dumps(document))
+    assert cli.inline("export", path, "-f", "ros2-yaml", "-o", tmp_path / "j.yaml").returncode == 0
+    by_id = {g["id"]: g for g in yaml.safe_load((tmp_path / "j.yaml").read_text())}
+    table = np.array(joints["positions"], dtype=float)
+    for point_key, point in document["point_sets"][key]["points"].items():
+        message = by_id[f"{key}.{point_key}"]
+        for posture, opening in ((message["pre_grasp_posture"], point["pre_grasp_opening_mm"]),
+                                 (message["grasp_posture"], point["grasp_opening_mm"] - 2.0)):
+            assert posture["joint_names"] == joints["names"]
+            (at,) = posture["points"]
+            wanted = [np.interp(opening, joints["openings_mm"], table[:, j]) for j in range(len(joints["names"]))]
+            assert at["positions"] == pytest.approx(wanted, abs=1e-9)
+            assert at["time_from_start"] == {"sec": 1, "nanosec": 250_000_000}
+        assert message["grasp_posture"]["points"][0]["effort"] == [GRIPPER["grip_force_n"]] * len(joints["names"])
+        assert message["pre_grasp_posture"]["points"][0]["effort"] == []
+
+
+def test_finger_joint_tables_are_checked():
+    from cadgrasp.tools import parse_tool
+
+    base = {**GRIPPER, "min_opening_mm": 0}
+    with pytest.raises(ValueError, match="must span the stroke"):
+        parse_tool({**base, "finger_joints": {**LINKAGE, "openings_mm": [10, 40, 85]}})
+    with pytest.raises(ValueError, match="one row per opening"):
+        parse_tool({**base, "finger_joints": {**LINKAGE, "positions": [[0.8], [0.0]]}})
+    with pytest.raises(ValueError, match="must increase"):
+        parse_tool({**base, "finger_joints": {**LINKAGE, "openings_mm": [0, 85, 40]}})
+    plain_jaws = parse_tool(base).joint_posture(30.0, grasp=True)
+    assert (plain_jaws.names, plain_jaws.positions, plain_jaws.seconds) == (["jaw_opening"], [0.03], 0.0)

@@ -16,9 +16,11 @@ Per grasp:
 * ``post_place_retreat``: back out along -Z after releasing, the pre-grasp distance;
 * ``min_distance`` of each move: half its desired distance (MoveIt then still tries a grasp whose
   straight move is cut short by a nearby obstacle);
-* grippers: one prismatic joint ``JAW_JOINT`` = the jaw opening in m, at the pre-grasp opening
-  before and the jaw width (effort = grip force, N) at the grasp; vacuum tools leave both postures
-  empty; ``max_contact_force`` = the tool's ``max_contact_force_n()`` (0 = no limit);
+* grippers: the postures are the spec's ``joint_posture`` at the pre-grasp opening before and at
+  the jaw width (less the spec's squeeze; effort = grip force, N) at the grasp: its finger joints
+  and their positions, or one prismatic joint ``jaw_opening`` = the opening in m; reached in the
+  spec's ``posture_s``; vacuum tools leave both postures empty; ``max_contact_force`` = the tool's
+  ``max_contact_force_n()`` (0 = no limit);
 * ``grasp_quality`` = the score (0..1).
 
 The bag has, per tool, one ``geometry_msgs/msg/PoseArray`` of its TCP poses on
@@ -48,8 +50,6 @@ OWN_TYPES = ("trajectory_msgs/msg/JointTrajectoryPoint", "trajectory_msgs/msg/Jo
              "moveit_msgs/msg/GripperTranslation", "moveit_msgs/msg/Grasp")
 GRASP = "moveit_msgs/msg/Grasp"
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"
-#: The gripper joint the postures name: the distance between the jaws, m.
-JAW_JOINT = "jaw_opening"
 #: min_distance of each straight move, as a share of its desired distance.
 MIN_DISTANCE_SHARE = 0.5
 STORAGES = ("mcap", "sqlite3")
@@ -117,16 +117,22 @@ class _Builder:
             desired_distance=_f32(_m(distance_mm), DECIMALS + 3),
             min_distance=_f32(_m(MIN_DISTANCE_SHARE * distance_mm), DECIMALS + 3))
 
-    def posture(self, opening_mm: float | None, effort_n: float | None):
+    def posture(self, spec, opening_mm: float | None, grasp: bool):
+        """A JointTrajectory of one point: the tool's ``joint_posture`` at ``opening_mm`` (None, or
+        a tool without jaws: no joints, no points)."""
         t = self.t
-        if opening_mm is None:
+        posture = None if opening_mm is None else spec.joint_posture(opening_mm, grasp)
+        if posture is None:
             return t["trajectory_msgs/msg/JointTrajectory"](header=self.header(), joint_names=[], points=[])
+        seconds = clean(posture.seconds)
+        sec = int(seconds // 1)
         point = t["trajectory_msgs/msg/JointTrajectoryPoint"](
-            positions=np.array([_m(opening_mm)]), velocities=np.array([], dtype=float),
-            accelerations=np.array([], dtype=float),
-            effort=np.array([] if effort_n is None else [clean(effort_n)], dtype=float),
-            time_from_start=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0))
-        return t["trajectory_msgs/msg/JointTrajectory"](header=self.header(), joint_names=[JAW_JOINT], points=[point])
+            positions=np.array([clean(v, UNIT_DECIMALS) for v in posture.positions], dtype=float),
+            velocities=np.array([], dtype=float), accelerations=np.array([], dtype=float),
+            effort=np.array([clean(v) for v in posture.effort], dtype=float),
+            time_from_start=t["builtin_interfaces/msg/Duration"](sec=sec, nanosec=int(round((seconds - sec) * 1e9))))
+        return t["trajectory_msgs/msg/JointTrajectory"](header=self.header(), joint_names=list(posture.names),
+                                                        points=[point])
 
     def grasps(self, tool: ToolPicks) -> list:
         out = []
@@ -140,8 +146,8 @@ class _Builder:
             retreat_dir = lift / retreat_mm if retreat_mm > 0 else -z[i]
             out.append(self.t[GRASP](
                 id=f"{tool.key}.{tool.points[i]}",
-                pre_grasp_posture=self.posture(tool.pre_grasp_opening_mm[i] if jawed[i] else None, None),
-                grasp_posture=self.posture(tool.jaw_width_mm[i] if jawed[i] else None, force if jawed[i] else None),
+                pre_grasp_posture=self.posture(tool.tool, tool.pre_grasp_opening_mm[i] if jawed[i] else None, False),
+                grasp_posture=self.posture(tool.tool, tool.jaw_width_mm[i] if jawed[i] else None, True),
                 grasp_pose=self.t["geometry_msgs/msg/PoseStamped"](
                     header=self.header(), pose=self.pose(tool.grasp_pose[i], tool.quaternions[i])),
                 grasp_quality=clean(tool.score[i]),

@@ -1,6 +1,7 @@
 """What every tool spec has. A family adds its own fields in its own module."""
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
@@ -18,6 +19,18 @@ DEFAULT_BODY_LENGTH_MM = 100.0
 #: Friction coefficient of a vacuum lip (cup or foam) on the part when a tool file gives none: the
 #: 0.5 the suction-cup makers' catalogues calculate shear with (dry, clean surfaces; oily ones less).
 DEFAULT_LIP_FRICTION = 0.5
+
+
+@dataclass(frozen=True)
+class JointPosture:
+    """What a gripper's joints are sent to at one posture (``trajectory_msgs/JointTrajectoryPoint``):
+    the joints' names as the robot's description names them, their positions (rad or m, each
+    joint's own unit), efforts (N; empty: not limited) and the time to reach it, s."""
+
+    names: list[str]
+    positions: list[float]
+    effort: list[float] = field(default_factory=list)
+    seconds: float = 0.0
 
 
 class ToolSpec(BaseModel):
@@ -59,6 +72,11 @@ class ToolSpec(BaseModel):
     def openings_mm(self, jaw_width_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """``(pre_grasp, grasp)`` openings, mm, (n,) each, for (n,) jaw widths; None for a tool
         without jaws."""
+        return None
+
+    def joint_posture(self, opening_mm: float, grasp: bool) -> JointPosture | None:
+        """The finger joints at jaw opening ``opening_mm`` (the pre-grasp opening, or with
+        ``grasp`` the jaw width the grasp closes on); None for a tool without jaws."""
         return None
 
     def max_contact_force_n(self) -> float:

@@ -28,10 +28,10 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, JointPosture, ToolSpec, in_part_frame, prism_corners
 from cadgrasp.families.template import lip_friction, need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in docs/tools.md.
@@ -40,6 +40,40 @@ DEFAULT_FRICTION = 0.5
 PRE_GRASP_CLEARANCE_MM = 5.0
 #: Finger thickness when a template does not give ``dimensions.x``: a typical aluminium finger.
 DEFAULT_FINGER_THICKNESS_MM = 10.0
+
+
+#: The joint a gripper without ``finger_joints`` is described by: the distance between the jaws, m.
+JAW_JOINT = "jaw_opening"
+
+
+class FingerJoints(BaseModel):
+    """A gripper's finger joints and their positions at jaw openings: ``positions[i]`` (one value
+    per joint of ``names``, rad or m as the robot's description has it) holds at ``openings_mm[i]``;
+    between rows the positions are interpolated linearly. Two rows describe a gripper whose joints
+    move in proportion to the opening; more rows follow a linkage (a Robotiq 2F's finger joint
+    turns by an angle that is not proportional to the opening)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    names: list[str] = Field(min_length=1, description="joint names, as the robot's URDF names them")
+    openings_mm: list[float] = Field(min_length=2, description="jaw openings, mm, increasing")
+    positions: list[list[float]] = Field(description="per opening, one position per joint (rad or m)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if len(set(self.names)) != len(self.names):
+            raise ValueError("finger_joints.names must not repeat a joint")
+        if any(b <= a for a, b in zip(self.openings_mm, self.openings_mm[1:])):
+            raise ValueError("finger_joints.openings_mm must increase")
+        if len(self.positions) != len(self.openings_mm) or any(len(row) != len(self.names) for row in self.positions):
+            raise ValueError(f"finger_joints.positions needs one row per opening ({len(self.openings_mm)}) of "
+                             f"one value per joint ({len(self.names)})")
+        return self
+
+    def at(self, opening_mm: float) -> list[float]:
+        """(joints,) positions at a jaw opening, mm (inside the table: the spec checks it spans the stroke)."""
+        table = np.asarray(self.positions, dtype=np.float64)
+        return [float(np.interp(opening_mm, self.openings_mm, table[:, j])) for j in range(len(self.names))]
 
 
 class ParallelGripper(ToolSpec):
@@ -67,9 +101,19 @@ class ParallelGripper(ToolSpec):
     reach_mm: float | None = Field(default=None, ge=0, description="tool length from flange, mm (kept)")
     body_length_mm: float = Field(default=DEFAULT_BODY_LENGTH_MM, gt=0, le=5000,
                                   description="palm and body behind the fingers along the approach, mm")
+    finger_joints: FingerJoints | None = Field(default=None, description="the robot's finger joints and their "
+                                               "positions by jaw opening; default one joint `jaw_opening`, m")
+    squeeze_mm: float = Field(default=0.0, ge=0, le=100, description="the grasp posture closes to the jaw "
+                                                                      "width less this, mm (the fingers press)")
+    posture_s: float = Field(default=0.0, ge=0, le=60, description="time to reach each posture, s")
 
     @model_validator(mode="after")
     def _check(self):
+        joints = self.finger_joints
+        if joints is not None and not (joints.openings_mm[0] <= self.min_opening_mm
+                                       and joints.openings_mm[-1] >= self.max_opening_mm):
+            raise ValueError(f"finger_joints.openings_mm ({joints.openings_mm[0]:g} .. {joints.openings_mm[-1]:g}) "
+                             f"must span the stroke, {self.min_opening_mm:g} .. {self.max_opening_mm:g} mm")
         if self.min_opening_mm >= self.max_opening_mm:
             raise ValueError(f"min_opening_mm ({self.min_opening_mm}) must be below max_opening_mm "
                              f"({self.max_opening_mm})")
@@ -104,6 +148,17 @@ class ParallelGripper(ToolSpec):
 
     def max_contact_force_n(self) -> float:
         return self.grip_force_n
+
+    def joint_posture(self, opening_mm: float, grasp: bool) -> JointPosture:
+        """The finger joints at ``opening_mm``; the grasp posture closes ``squeeze_mm`` past the jaw
+        width (not below the smallest opening) and pushes with the grip force on every joint."""
+        target = max(float(opening_mm) - self.squeeze_mm, self.min_opening_mm) if grasp else float(opening_mm)
+        if self.finger_joints is None:
+            names, positions = [JAW_JOINT], [target * 1e-3]
+        else:
+            names, positions = list(self.finger_joints.names), self.finger_joints.at(target)
+        return JointPosture(names=names, positions=positions, effort=[self.grip_force_n] * len(names) if grasp else [],
+                            seconds=self.posture_s)
 
     def pad_mean_radius_mm(self) -> float:
         """Mean distance (mm) of a pad's area (finger width x pad length) from its centre: the lever
