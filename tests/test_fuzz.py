@@ -70,7 +70,7 @@ def test_every_mutated_part_ends_in_grasps_or_one_line(mutated, tmp_path, cli):
             error = row["error"]
             assert "\n" not in error and error.startswith(row["path"] + ": "), error
             assert "internal error" not in error and "planner crashed" not in error, error
-            assert not os.path.exists(row["output"])
+            assert row["output"] is None  # a failed part names no output: none was written
     assert set(os.listdir(out)) == expected_files  # no temp file, no half-written grasp file
     kinds = {k: [r["status"] for r in rows if Path(r["path"]).name.startswith(k)] for k in KINDS}
     assert all(len(v) == PER_KIND for v in kinds.values())
