@@ -169,3 +169,45 @@ def test_bad_grasp_files_exit_2_and_a_renamed_part_only_warns(planned, tmp_path,
     result = cli("render", renamed, grasps, "-o", out, "--quiet")
     assert result.returncode == 0, result.stderr
     assert "warning:" in result.stderr and "box.step" in result.stderr and out.exists()
+
+
+GRIPPER = {"name": "gripper 100", "type": "gripper", "max_opening_mm": 100, "finger_width_mm": 20,
+           "finger_depth_mm": 45, "grip_force_n": 150}
+
+
+def test_ten_gripper_grasps_read_at_a_glance_and_captions_fit_their_panels(tmp_path):
+    """Two narrow panels: every caption line fits its panel (wrapped, a long name shortened with an
+    ellipsis); a gripper's best three grasps are drawn with fingers, the next seven as their
+    contacts and closing line."""
+    from cadgrasp.planning.pipeline import plan_document
+    from cadgrasp.tools.loader import parse_tools
+
+    path = shapes.write_step(shapes.centred_box(80, 60, 40), str(tmp_path / "box.step"), "MM")
+    long_cup = {**CUP, "name": "A suction cup whose catalogue name is far too long for its panel"}
+    result, _, document = plan_document(path, parse_tools([long_cup, GRIPPER], "tools"), spacing=4.0, density=1.0)
+    sets = tool_grasps(document)
+    out = tmp_path / "narrow.png"
+    drawn = render_module.render(result.part, sets, str(out), size=(760, 420))
+    cup, jaws = drawn.panels
+    for panel in drawn.panels:
+        room = panel.bbox_px[2] - panel.bbox_px[0]
+        name, *caption = panel.captions
+        assert render_module._text_px(name, 12.5, bold=True) <= room
+        assert caption and all(render_module._text_px(line, 9.5) <= room for line in caption)
+    assert cup.captions[0].endswith("\u2026") and long_cup["name"].startswith(cup.captions[0][:-1])
+    assert any("best score" in line for line in jaws.captions)  # wrapped, not cut off
+    assert (jaws.n_drawn, jaws.n_brief) == (10, 10 - render_module.FULL_SHAPES) and cup.n_brief == 0
+    brief = render_module.grasp_marker(sets[1], sets[1].grasps[5], 10.0, brief=True)
+    assert brief.outlines == [] and brief.arrow is None and len(brief.dots) == 2
+    contacts = [[sets[1].grasps[5].raw[k][c] for c in "xyz"] for k in ("contact_a", "contact_b")]
+    np.testing.assert_allclose(brief.lines[0], contacts)  # the closing line joins the contacts
+
+
+def test_fit_lines_breaks_between_pieces_and_shortens_what_cannot_fit():
+    lines = render_module.fit_lines(["gripper, stroke 0-140 mm", "123 grasps, best 10 shown", "best score 0.970"],
+                                    380, 9.5)
+    assert lines == ["gripper, stroke 0-140 mm  \u00b7  123 grasps, best 10 shown", "best score 0.970"]
+    narrow = render_module.fit_lines(["gripper, stroke 0-140 mm", "123 grasps, best 10 shown", "best score 0.970"],
+                                     330, 9.5)
+    assert narrow == ["gripper, stroke 0-140 mm", "123 grasps, best 10 shown  \u00b7  best score 0.970"]
+    assert render_module.fit_lines(["x" * 400], 200, 9.5)[0].endswith("\u2026")

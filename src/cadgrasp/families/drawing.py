@@ -8,7 +8,10 @@ A shape is JSON-ready, lengths in mm::
                  "facing": F}, ...],
      "line": [[A, dz], [A, dz]] | None,   # an open line (a gripper's palm): anchor + dz * tool z
      "arrow": [A, dz],                     # the approach arrow ends at anchor + dz * tool z
-     "fill": bool}                         # fill the outlines lightly (overlapping fingers stay open)
+     "fill": bool,                         # fill the outlines lightly (overlapping fingers stay open)
+     "brief": [[A, dz], [A, dz]] | None}   # drawn instead of the pieces for all but the best few
+                                           # grasps (a gripper's closing line between its contacts),
+                                           # so many grasps read at a glance; None: always the pieces
 
 ``U``, ``V`` and ``F`` (the side a piece is seen from) are tool axes: "x", "y", "z", "-x", ...
 Anchors: "position" (the grasp point), "contact_a", "contact_b" (a gripper's contacts; a point
@@ -30,14 +33,14 @@ def disk(radius_mm: float) -> dict:
     t = 2.0 * math.pi * np.arange(CIRCLE_POINTS) / CIRCLE_POINTS
     outline = np.column_stack([np.cos(t), np.sin(t)]) * radius_mm
     return {"pieces": [_piece("position", ["x", "y"], outline, None, "z")], "line": None,
-            "arrow": ["position", 0.0], "fill": True}
+            "arrow": ["position", 0.0], "fill": True, "brief": None}
 
 
 def rectangle(width_mm: float, height_mm: float) -> dict:
     """A pad's rectangle, ``width_mm`` along tool x, ``height_mm`` along y."""
     outline = _rect(-width_mm / 2, width_mm / 2, -height_mm / 2, height_mm / 2)
     return {"pieces": [_piece("position", ["x", "y"], outline, None, "z")], "line": None,
-            "arrow": ["position", 0.0], "fill": True}
+            "arrow": ["position", 0.0], "fill": True, "brief": None}
 
 
 def two_fingers(width_mm: float, tip_mm: float, palm_mm: float, pad_mm: float) -> dict:
@@ -49,7 +52,7 @@ def two_fingers(width_mm: float, tip_mm: float, palm_mm: float, pad_mm: float) -
     return {"pieces": [_piece("contact_a", ["y", "z"], finger, pad, "-x"),
                        _piece("contact_b", ["y", "z"], finger, pad, "x")],
             "line": [["contact_a", palm_mm], ["contact_b", palm_mm]], "arrow": ["contacts", palm_mm],
-            "fill": False}
+            "fill": False, "brief": [["contact_a", 0.0], ["contact_b", 0.0]]}
 
 
 def _rect(u0, u1, v0, v1) -> np.ndarray:
@@ -82,7 +85,8 @@ def anchors(position: np.ndarray, rotation: np.ndarray, point: dict) -> dict:
 
 def place(shape: dict, position: np.ndarray, rotation: np.ndarray, point: dict) -> dict:
     """The shape at a grasp, part frame, mm: ``pieces`` as dicts of ``outline`` (N, 3), ``pad``
-    (M, 3) or None, ``anchor`` (3,) and ``facing`` (3,) unit; ``line`` (2, 3) or None; ``arrow`` (3,)."""
+    (M, 3) or None, ``anchor`` (3,) and ``facing`` (3,) unit; ``line`` (2, 3) or None; ``arrow`` (3,);
+    ``brief`` (2, 3) or None."""
     at = anchors(np.asarray(position, float), rotation, point)
     z = rotation[:, 2]
     pieces = []
@@ -97,4 +101,6 @@ def place(shape: dict, position: np.ndarray, rotation: np.ndarray, point: dict) 
                        "anchor": origin, "facing": _axis(rotation, piece["facing"])})
     line = None if shape["line"] is None else np.array([at[a] + z * dz for a, dz in shape["line"]])
     anchor, dz = shape["arrow"]
-    return {"pieces": pieces, "line": line, "arrow": at[anchor] + z * dz, "fill": bool(shape["fill"])}
+    brief = shape.get("brief")
+    brief = None if brief is None else np.array([at[a] + z * dz for a, dz in brief])
+    return {"pieces": pieces, "line": line, "arrow": at[anchor] + z * dz, "fill": bool(shape["fill"]), "brief": brief}

@@ -35,7 +35,9 @@ def _box(lo, hi) -> str:
 
 def as_it_lies(part, sets: list[ToolGrasps], pose: dict):
     """The part and grasps moved into a resting pose's world frame (support at z = 0, +Z up), each
-    grasp marked reachable or not from the pose's ``reachable`` lists: ``(part, sets)``."""
+    grasp marked reachable or not from the pose's ``reachable`` lists: ``(part, sets)``. Each
+    tool's grasps are in the pose's order, as the robot outputs have them: the reachable ones first,
+    best first in the pose, then the others by rank (so ``--top`` shows what the pose can use)."""
     import dataclasses
 
     transform = np.asarray(pose["transform"], dtype=float)
@@ -50,17 +52,19 @@ def as_it_lies(part, sets: list[ToolGrasps], pose: dict):
         point = rotation @ np.array([value[k] for k in "xyz"], dtype=float) + shift
         return dict(zip("xyz", map(float, point)))
 
-    reachable = {key: set(names) for key, names in (pose.get("reachable") or {}).items()}
+    order = {key: {name: i for i, name in enumerate(names)} for key, names in (pose.get("reachable") or {}).items()}
     moved = []
     for tool in sets:
         grasps = []
+        reachable = order.get(tool.key, {})
         for g in tool.grasps:
             raw = dict(g.raw)
             for name in ("contact_a", "contact_b"):
                 if isinstance(raw.get(name), dict):
                     raw[name] = move(raw[name])
             grasps.append(dataclasses.replace(g, position=rotation @ g.position + shift, rotation=rotation @ g.rotation,
-                                              raw=raw, reachable=g.key in reachable.get(tool.key, ())))
+                                              raw=raw, reachable=g.key in reachable))
+        grasps.sort(key=lambda g: (not g.reachable, reachable.get(g.key, 0)))  # stable: the rest keep rank order
         moved.append(dataclasses.replace(tool, grasps=grasps))
     return moved_part, moved
 

@@ -39,7 +39,7 @@ MESH_BUDGET = 30_000
 PANEL_PX = (640, 560)
 HEADER_PX = 44
 FOOTER_PX = 40
-TITLE_PX = 50
+TITLE_PX = 64
 DPI = 100
 #: Edges sharper than this (degrees) are drawn as lines; tessellated curves stay below it.
 FEATURE_ANGLE_DEG = 30.0
@@ -92,6 +92,8 @@ class Panel:
     ylim: tuple
     n_drawn: int = 0
     n_hidden: int = 0
+    n_brief: int = 0                     # grasps drawn in their brief form (contacts and closing line)
+    captions: list = field(default_factory=list)  # the title's lines as drawn: name, then the caption
 
     def pixel(self, screen_xy) -> tuple[float, float]:
         x0, y0, x1, y1 = self.bbox_px
@@ -114,27 +116,45 @@ class RenderResult:
 
 @dataclass
 class Marker:
-    """One grasp's overlay in 3-D: filled outlines, an optional open line, contact dots and the arrow."""
+    """One grasp's overlay in 3-D: filled outlines, an optional open line, contact dots and the arrow.
+    A brief marker (all but the best few grasps of a tool whose shape gives a brief form) has no
+    outlines, pads or arrow: its line (a gripper's closing line) and contact dots say where it holds."""
 
     outlines: list        # (N, 3) closed polygons: piece i (the cup or pad, or finger i)
     pads: list            # (N, 3) closed polygons filled solid (gripper pads), piece i
-    lines: list           # (N, 3) open polylines (gripper palm)
+    lines: list           # (N, 3) open polylines (gripper palm; a brief marker's closing line)
     dots: np.ndarray      # (K, 3) where the tool touches, piece i
-    arrow: tuple          # (tail, head) 3-D, head at the tool's contact side
+    arrow: tuple | None   # (tail, head) 3-D, head at the tool's contact side; None: brief
     probes: np.ndarray    # (K, 3) just outside the surface; probe i decides whether piece i is visible
     fill: bool = True     # fill the outlines lightly (a finger's outline stays open: they overlap a lot)
 
+    @property
+    def brief(self) -> bool:
+        return self.arrow is None
 
-def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float) -> Marker:
+    def points(self) -> np.ndarray:
+        """(n, 3) every point drawn, mm."""
+        return np.vstack(self.outlines + self.lines + [self.dots] + ([] if self.brief else [np.array(self.arrow)]))
+
+
+#: Grasps per tool drawn whole; the rest in their brief form where the tool's shape has one.
+FULL_SHAPES = 3
+
+
+def grasp_marker(tool: ToolGrasps, grasp, arrow_mm: float, brief: bool = False) -> Marker:
     """The tool's footprint at a grasp, from the shape data its family gives (``families.drawing``):
-    a cup's circle, a pad's rectangle, a gripper's fingers at the contacts."""
+    a cup's circle, a pad's rectangle, a gripper's fingers at the contacts; ``brief``: the shape's
+    brief form when it has one (a gripper's contacts and closing line)."""
     shape = tool.shape or drawing.disk(arrow_mm / 4)  # a file that does not say the tool's size
     placed = drawing.place(shape, grasp.position, grasp.rotation, grasp.raw)
     pieces, head, z = placed["pieces"], placed["arrow"], grasp.rotation[:, 2]
     eps = 0.05 + 2e-4 * arrow_mm
+    dots = np.array([p["anchor"] for p in pieces])
+    probes = np.array([p["anchor"] + p["facing"] * eps for p in pieces])
+    if brief and placed["brief"] is not None:
+        return Marker([], [], [placed["brief"]], dots, None, probes, fill=False)
     return Marker([p["outline"] for p in pieces], [p["pad"] for p in pieces if p["pad"] is not None],
-                  [] if placed["line"] is None else [placed["line"]], np.array([p["anchor"] for p in pieces]),
-                  (head + z * arrow_mm, head), np.array([p["anchor"] + p["facing"] * eps for p in pieces]),
+                  [] if placed["line"] is None else [placed["line"]], dots, (head + z * arrow_mm, head), probes,
                   fill=placed["fill"])
 
 
@@ -254,12 +274,12 @@ def _prepare(scene, chosen, panels_sets, top, arrow_mm, com_xy, support):
         extent.append(chosen.project(support))
     for tool in panels_sets:
         grasps = tool.top(top) if tool is not None else []
-        markers = [grasp_marker(tool, g, arrow_mm) for g in grasps]
+        markers = [grasp_marker(tool, g, arrow_mm, brief=k >= FULL_SHAPES) for k, g in enumerate(grasps)]
         seen = [scene.visible(m.probes) for m in markers]  # per piece (cup, or each finger)
         shown = np.array([v.any() for v in seen], dtype=bool)
         prepared.append((grasps, markers, seen, shown))
         for m in markers:
-            extent.append(chosen.project(np.vstack(m.outlines + m.lines + [m.dots, np.array(m.arrow)])))
+            extent.append(chosen.project(m.points()))
     pts = np.vstack(extent)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return prepared, (lo + hi) / 2, np.maximum(hi - lo, 1e-6) * 1.08
@@ -268,7 +288,7 @@ def _prepare(scene, chosen, panels_sets, top, arrow_mm, com_xy, support):
 def _draw_marker(ax, chosen, m: Marker, grasp, seen, shown: bool, best: bool, span, halo) -> None:
     """One grasp's footprint, arrow, contact dots and rank label; far-side pieces dashed, pieces
     faded when on the far side or out of reach in the pose drawn."""
-    from matplotlib.patches import FancyArrowPatch, Polygon
+    from matplotlib.patches import Polygon
 
     rank = grasp.rank
     color = BEST_COLOR if best else MARKER_COLOR
@@ -296,14 +316,12 @@ def _draw_marker(ax, chosen, m: Marker, grasp, seen, shown: bool, best: bool, sp
     alpha, style, z = look(shown)
     for line in m.lines:
         xy = chosen.project(line)
-        ax.plot(xy[:, 0], xy[:, 1], color=color, lw=lw, ls=style, alpha=alpha, zorder=z, solid_capstyle="round")
-    tail, head = chosen.project(np.array(m.arrow))
-    if np.linalg.norm(tail - head) > 0.04 * np.linalg.norm(span):
-        ax.add_patch(FancyArrowPatch(tail, head, arrowstyle="-|>", mutation_scale=12, color=color, lw=1.3,
-                                     alpha=alpha, linestyle=style, zorder=z + 0.5, shrinkA=0, shrinkB=2))
-        label_at, align = tail, ("center", "center")
-    else:  # approach straight at the camera: the arrow is a point, label beside the outline
-        label_at, align = chosen.project(np.vstack(m.outlines)).max(axis=0), ("left", "bottom")
+        ax.plot(xy[:, 0], xy[:, 1], color=color, lw=1.1 if m.brief else lw, ls=style, alpha=alpha, zorder=z,
+                solid_capstyle="round")
+    if m.brief:  # the rank beside the closing line's midpoint, clear of the dots
+        label_at, align = chosen.project(m.lines[0]).mean(axis=0), ("left", "bottom")
+    else:
+        label_at, align = _draw_arrow(ax, chosen, m, color, alpha, style, z, span)
     for i, dot in enumerate(chosen.project(m.dots)):
         d_alpha, _, d_z = look(seen[i])
         ax.scatter([dot[0]], [dot[1]], s=24 if best else 16, color=color, alpha=d_alpha, edgecolors="white",
@@ -311,6 +329,19 @@ def _draw_marker(ax, chosen, m: Marker, grasp, seen, shown: bool, best: bool, sp
     ax.text(label_at[0], label_at[1], str(rank), ha=align[0], va=align[1], fontsize=9.5 if best else 8,
             fontweight="bold" if best else "normal", color=("#1a1a1a" if shown else "#777777"),
             path_effects=halo, zorder=6 + lift)
+
+
+def _draw_arrow(ax, chosen, m: Marker, color, alpha, style, z, span) -> tuple:
+    """The approach arrow; where the rank label goes and how it is aligned."""
+    from matplotlib.patches import FancyArrowPatch
+
+    tail, head = chosen.project(np.array(m.arrow))
+    if np.linalg.norm(tail - head) > 0.04 * np.linalg.norm(span):
+        ax.add_patch(FancyArrowPatch(tail, head, arrowstyle="-|>", mutation_scale=12, color=color, lw=1.3,
+                                     alpha=alpha, linestyle=style, zorder=z + 0.5, shrinkA=0, shrinkB=2))
+        return tail, ("center", "center")
+    # Approach straight at the camera: the arrow is a point, the label goes beside the outline.
+    return chosen.project(np.vstack(m.outlines or [m.dots])).max(axis=0), ("left", "bottom")
 
 
 def _draw_centre_of_mass(ax, com_xy) -> None:
@@ -324,28 +355,84 @@ def _draw_centre_of_mass(ax, com_xy) -> None:
                    linewidths=0, zorder=7.1)
 
 
-def _panel_title(fig, tool, grasps, n_hidden: int, pose, x0, y0, x1, title_y, title_h, width_px,
-                 height_px) -> None:
+def _text_px(text: str, fontsize: float, bold: bool = False) -> float:
+    """Width of ``text`` in pixels as the PNG draws it (Agg, ``DPI``)."""
+    from matplotlib.backends.backend_agg import RendererAgg
+    from matplotlib.font_manager import FontProperties
+
+    global _MEASURE
+    if _MEASURE is None:
+        _MEASURE = RendererAgg(1, 1, DPI)
+    prop = FontProperties(size=fontsize, weight="bold" if bold else "normal")
+    return _MEASURE.get_text_width_height_descent(text, prop, ismath=False)[0]
+
+
+_MEASURE = None
+
+
+def fit_lines(pieces: list[str], width_px: float, fontsize: float, max_lines: int = 2, bold: bool = False,
+              separator: str = "  \u00b7  ") -> list[str]:
+    """``pieces`` joined by ``separator`` into at most ``max_lines`` lines of at most ``width_px``,
+    broken between pieces; what does not fit is shortened with an ellipsis (a long tool name), so a
+    caption never runs into its neighbour's panel or past the image's edge."""
+    lines = []
+    for piece in pieces:
+        joined = lines[-1] + separator + piece if lines else piece
+        if lines and _text_px(joined, fontsize, bold) <= width_px:
+            lines[-1] = joined
+        else:
+            lines.append(piece)
+    if len(lines) > max_lines:
+        lines = lines[:max_lines - 1] + [separator.join(lines[max_lines - 1:])]
+    return [_shortened(line, width_px, fontsize, bold) for line in lines]
+
+
+def _shortened(text: str, width_px: float, fontsize: float, bold: bool) -> str:
+    if _text_px(text, fontsize, bold) <= width_px:
+        return text
+    low, high = 0, len(text)  # the longest prefix that fits with the ellipsis
+    while low < high:
+        mid = (low + high + 1) // 2
+        if _text_px(text[:mid].rstrip() + "\u2026", fontsize, bold) <= width_px:
+            low = mid
+        else:
+            high = mid - 1
+    return text[:low].rstrip() + "\u2026"
+
+
+def _caption_pieces(tool, grasps, n_hidden: int, pose) -> list[str]:
+    """The panel caption's parts: the tool, how many grasps (reachable, shown, on the far side), the best score."""
+    if not tool.grasps:
+        return [tool.caption, "no grasps"]
+    count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
+             else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
+    if pose is not None:
+        count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
+    hidden = f", {n_hidden} on the far side" if n_hidden else ""
+    best = tool.grasps[0]  # as it lies: the best reachable one first, when there is one
+    return [tool.caption, count + hidden] + ([f"best score {best.score:.3f}"] if best.reachable else [])
+
+
+def _panel_title(fig, tool, grasps, n_hidden: int, pose, box, title_y, width_px, height_px) -> list[str]:
+    """The tool's name and its caption (wrapped to two lines, shortened to fit) above its panel;
+    returns the lines drawn."""
+    x0, y0, x1, _ = box
+    room = x1 - x0 - 8
     if tool is None:
-        fig.text((x0 + x1) / 2 / width_px, 1 - (y0 - title_h + 8) / height_px, "no tools in the grasp file",
+        fig.text((x0 + x1) / 2 / width_px, title_y, "no tools in the grasp file",
                  ha="center", va="top", fontsize=12, fontweight="bold")
-        return
-    fig.text((x0 + 4) / width_px, title_y, tool.name, ha="left", va="top", fontsize=12.5,
-             fontweight="bold", color="#111111")
-    if tool.grasps:
-        count = (f"{len(tool.grasps)} grasps" if len(grasps) == len(tool.grasps)
-                 else f"{len(tool.grasps)} grasps, best {len(grasps)} shown")
-        if pose is not None:
-            count = f"{sum(g.reachable for g in tool.grasps)} of " + count.replace(" grasps", " reachable", 1)
-        hidden = f", {n_hidden} on the far side" if n_hidden else ""
-        line = f"{tool.caption}  \u00b7  {count}{hidden}  \u00b7  best score {tool.grasps[0].score:.3f}"
-    else:
-        line = f"{tool.caption}  \u00b7  no grasps"
-    fig.text((x0 + 4) / width_px, title_y - 20 / height_px, line, ha="left", va="top", fontsize=9.5,
-             color="#444444")
+        return ["no tools in the grasp file"]
+    (name,) = fit_lines([tool.name], room, 12.5, max_lines=1, bold=True)
+    fig.text((x0 + 4) / width_px, title_y, name, ha="left", va="top", fontsize=12.5, fontweight="bold",
+             color="#111111")
+    lines = fit_lines(_caption_pieces(tool, grasps, n_hidden, pose), room, 9.5)
+    for i, line in enumerate(lines):
+        fig.text((x0 + 4) / width_px, title_y - (20 + 15 * i) / height_px, line, ha="left", va="top",
+                 fontsize=9.5, color="#444444")
+    return [name] + lines
 
 
-def _header_and_legend(fig, part, view: str, pose, notes, empty, width_px, height_px) -> None:
+def _header_and_legend(fig, part, view: str, pose, notes, empty, width_px, height_px, brief: bool = False) -> None:
     """Header: what part, which view; footer: the legend and the tools that have nothing to show."""
     import matplotlib
     from matplotlib.lines import Line2D
@@ -370,14 +457,63 @@ def _header_and_legend(fig, part, view: str, pose, notes, empty, width_px, heigh
         Line2D([], [], ls="none", marker="o", markerfacecolor="white", markeredgecolor="black", markersize=9,
                label="centre of mass"),
     ]
+    if brief:
+        handles.insert(2, Line2D([], [], color=MARKER_COLOR, lw=1.1, marker="o", markersize=4,
+                                 markeredgecolor="white", label=f"after the best {FULL_SHAPES}: contacts, closing line"))
     if pose is not None:
         handles.append(Line2D([], [], color=UNREACHABLE_COLOR, lw=1.5, alpha=UNREACHABLE_ALPHA,
                               label="out of reach from above"))
-    fig.legend(handles=handles, loc="lower left", ncol=4 if len(handles) == 4 else 3, frameon=False, fontsize=9,
+    fig.legend(handles=handles, loc="lower left", ncol=len(handles) if len(handles) <= 5 else 3, frameon=False,
+               fontsize=9,
                bbox_to_anchor=(6 / width_px, 4 / height_px), handlelength=2.2, columnspacing=1.6)
     if empty:
         fig.text(1 - 12 / width_px, 12 / height_px, "no grasps: " + ", ".join(empty), ha="right", va="bottom",
                  fontsize=8.5, color="#666666")
+
+
+@dataclass
+class _Canvas:
+    """The image's layout in pixels: a grid of ``cols`` x ``rows`` panels between the header and
+    the footer."""
+
+    cols: int
+    rows: int
+    width: int
+    height: int
+    header: float
+    footer: float
+
+    @property
+    def cell(self) -> tuple[float, float]:
+        return self.width / self.cols, (self.height - self.header - self.footer) / self.rows
+
+    def panel_box(self, i: int) -> tuple[tuple, float]:
+        """Panel i's axes box (x0, y0, x1, y1 from the top-left, px) and its title's top in figure
+        coordinates (0 at the bottom, 1 at the top)."""
+        row, col = divmod(i, self.cols)
+        cell_w, cell_h = self.cell
+        title_h, margin = min(TITLE_PX, 0.22 * cell_h), 10
+        box = (col * cell_w + margin, self.header + row * cell_h + title_h,
+               (col + 1) * cell_w - margin, self.header + (row + 1) * cell_h - margin)
+        return box, 1 - (self.header + row * cell_h + 6) / self.height
+
+
+def _canvas(size, n_panels: int) -> _Canvas:
+    cols, rows, width_px, height_px = _parse_size(size, n_panels)
+    if width_px < 200 or height_px < 200:
+        raise ValueError(f"--size {width_px}x{height_px}: at least 200 x 200 pixels")
+    header = HEADER_PX if size is None else max(24, int(HEADER_PX * height_px / 1000))
+    footer = FOOTER_PX if size is None else max(24, int(FOOTER_PX * height_px / 1000))
+    return _Canvas(cols, rows, width_px, height_px, header, footer)
+
+
+def _support_plane(part, diagonal: float) -> np.ndarray:
+    """(4, 3) corners, mm, of the support under a part as it lies: its footprint grown by a tenth of
+    its diagonal, at z = 0."""
+    (bx0, by0, _), (bx1, by1, _) = part.mesh.bounds
+    grow = 0.1 * diagonal
+    return np.array([(bx0 - grow, by0 - grow, 0), (bx1 + grow, by0 - grow, 0), (bx1 + grow, by1 + grow, 0),
+                     (bx0 - grow, by1 + grow, 0)], dtype=float)
 
 
 def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: int | None = 10,
@@ -389,10 +525,7 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
     import matplotlib
 
     matplotlib.use("Agg", force=True)  # no display on a cell's PC or in CI
-    from matplotlib import patheffects
-    from matplotlib.collections import LineCollection, PolyCollection
     from matplotlib.figure import Figure
-    from matplotlib.patches import Polygon
 
     started = time.perf_counter()
     chosen = VIEWS[view]
@@ -400,69 +533,61 @@ def render(part, sets: list[ToolGrasps], output: str, view: str = "iso", top: in
     arrow_mm = max(8.0, 0.12 * scene.diagonal)
     panels_sets = [s for s in sets if s.grasps] or sets[:1] or [None]
     empty = [s.name for s in sets if not s.grasps and s not in panels_sets]
-    cols, rows, width_px, height_px = _parse_size(size, len(panels_sets))
-    if width_px < 200 or height_px < 200:
-        raise ValueError(f"--size {width_px}x{height_px}: at least 200 x 200 pixels")
-    fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI, facecolor="white")
-    header = HEADER_PX if size is None else max(24, int(HEADER_PX * height_px / 1000))
-    footer = FOOTER_PX if size is None else max(24, int(FOOTER_PX * height_px / 1000))
-    cell_w = width_px / cols
-    cell_h = (height_px - header - footer) / rows
-    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
+    canvas = _canvas(size, len(panels_sets))
+    fig = Figure(figsize=(canvas.width / DPI, canvas.height / DPI), dpi=DPI, facecolor="white")
     com_xy = chosen.project(np.asarray(part.centre_of_mass, dtype=float))
-
-    result = RenderResult(path=output, size=(width_px, height_px), view=chosen, n_triangles=scene.n_triangles)
-    support = None
-    if pose is not None:
-        # The support plane: the part's footprint grown by a tenth of its diagonal, at z = 0.
-        (bx0, by0, _), (bx1, by1, _) = part.mesh.bounds
-        grow = 0.1 * scene.diagonal
-        support = np.array([(bx0 - grow, by0 - grow, 0), (bx1 + grow, by0 - grow, 0), (bx1 + grow, by1 + grow, 0),
-                            (bx0 - grow, by1 + grow, 0)], dtype=float)
+    result = RenderResult(path=output, size=(canvas.width, canvas.height), view=chosen,
+                          n_triangles=scene.n_triangles)
+    support = None if pose is None else _support_plane(part, scene.diagonal)
     prepared, view_centre, view_span = _prepare(scene, chosen, panels_sets, top, arrow_mm, com_xy, support)
     for i, tool in enumerate(panels_sets):
-        row, col = divmod(i, cols)
-        title_h = min(TITLE_PX, 0.2 * cell_h)
-        margin = 10
-        x0 = col * cell_w + margin
-        x1 = (col + 1) * cell_w - margin
-        y0 = header + row * cell_h + title_h
-        y1 = header + (row + 1) * cell_h - margin
-        ax = fig.add_axes((x0 / width_px, 1 - y1 / height_px, (x1 - x0) / width_px, (y1 - y0) / height_px))
-        ax.set_axis_off()
-
-        grasps, markers, seen, shown = prepared[i]
-        centre, span = view_centre, view_span.copy()
-        aspect = (x1 - x0) / (y1 - y0)
-        span = np.array([max(span[0], span[1] * aspect), max(span[1], span[0] / aspect)])
-        xlim = (centre[0] - span[0] / 2, centre[0] + span[0] / 2)
-        ylim = (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-
-        if support is not None:  # under the part: the views look down on it or along it
-            ax.add_patch(Polygon(chosen.project(support), closed=True, facecolor=SUPPORT_COLOR, edgecolor="#8d96a0",
-                                 lw=0.8, alpha=0.6, zorder=0.5))
-        # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
-        ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
-                                         linewidths=1.0, antialiased=True, zorder=1))
-        ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2,
-                                         capstyle="round"))
-        # Far-side pieces are drawn below visible ones (zorder), the best grasp above the others.
-        for k in range(len(markers) - 1, -1, -1):
-            _draw_marker(ax, chosen, markers[k], grasps[k], seen[k], shown[k], k == 0, span, halo)
-        _draw_centre_of_mass(ax, com_xy)
-
-        n_hidden = int((~shown).sum()) if len(shown) else 0
-        _panel_title(fig, tool, grasps, n_hidden, pose, x0, y0, x1, 1 - (header + row * cell_h + 6) / height_px,
-                     title_h, width_px, height_px)
-        result.panels.append(Panel(tool=None if tool is None else tool.name, bbox_px=(x0, y0, x1, y1),
-                                   xlim=xlim, ylim=ylim, n_drawn=len(grasps), n_hidden=n_hidden))
-
-    _header_and_legend(fig, part, view, pose, notes, empty, width_px, height_px)
+        box, title_y = canvas.panel_box(i)
+        panel = _draw_panel(fig, canvas, box, scene, chosen, prepared[i], view_centre, view_span, support, com_xy)
+        panel.tool = None if tool is None else tool.name
+        panel.captions = _panel_title(fig, tool, prepared[i][0], panel.n_hidden, pose, box, title_y, canvas.width,
+                                      canvas.height)
+        result.panels.append(panel)
+    brief = any(p.n_brief for p in result.panels)
+    _header_and_legend(fig, part, view, pose, notes, empty, canvas.width, canvas.height, brief)
     _save_atomic(fig, output)
     result.seconds = time.perf_counter() - started
     return result
+
+
+def _draw_panel(fig, canvas: _Canvas, box, scene, chosen: View, prepared, view_centre, view_span, support,
+                com_xy) -> Panel:
+    """One tool's panel: the support, the shaded part and its edges, the grasps (best on top) and
+    the centre of mass, every panel at the same scale."""
+    from matplotlib import patheffects
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.patches import Polygon
+
+    x0, y0, x1, y1 = box
+    ax = fig.add_axes((x0 / canvas.width, 1 - y1 / canvas.height, (x1 - x0) / canvas.width,
+                       (y1 - y0) / canvas.height))
+    ax.set_axis_off()
+    grasps, markers, seen, shown = prepared
+    aspect = (x1 - x0) / (y1 - y0)
+    span = np.array([max(view_span[0], view_span[1] * aspect), max(view_span[1], view_span[0] / aspect)])
+    xlim = (view_centre[0] - span[0] / 2, view_centre[0] + span[0] / 2)
+    ylim = (view_centre[1] - span[1] / 2, view_centre[1] + span[1] / 2)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    if support is not None:  # under the part: the views look down on it or along it
+        ax.add_patch(Polygon(chosen.project(support), closed=True, facecolor=SUPPORT_COLOR, edgecolor="#8d96a0",
+                             lw=0.8, alpha=0.6, zorder=0.5))
+    # Faces edged in their own colour: antialiasing would otherwise leave light seams between them.
+    ax.add_collection(PolyCollection(scene.polygons, facecolors=scene.colors, edgecolors=scene.colors,
+                                     linewidths=1.0, antialiased=True, zorder=1))
+    ax.add_collection(LineCollection(scene.edges, colors=EDGE_COLOR, linewidths=0.7, zorder=2, capstyle="round"))
+    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
+    # Far-side pieces are drawn below visible ones (zorder), the best grasp above the others.
+    for k in range(len(markers) - 1, -1, -1):
+        _draw_marker(ax, chosen, markers[k], grasps[k], seen[k], shown[k], k == 0, span, halo)
+    _draw_centre_of_mass(ax, com_xy)
+    n_hidden = int((~shown).sum()) if len(shown) else 0
+    return Panel(tool=None, bbox_px=box, xlim=xlim, ylim=ylim, n_drawn=len(grasps), n_hidden=n_hidden,
+                 n_brief=sum(m.brief for m in markers))
 
 
 def _save_atomic(fig, path: str) -> None:
