@@ -25,7 +25,7 @@ import cadgrasp.batch  # noqa: E402,F401 - imported before the children fork, as
 import cadgrasp.cad.handle  # noqa: E402,F401
 import cadgrasp.planning.pipeline  # noqa: E402,F401
 from cadgrasp.core.errors import CadGraspError  # noqa: E402
-from cadgrasp.runtime.isolate import Outcome, run_isolated  # noqa: E402
+from cadgrasp.batch.isolated import Outcome, run_isolated  # noqa: E402
 
 
 def load_arrays(path: str):

@@ -8,8 +8,8 @@ working tree is read as it is) and plans every STEP file of the part folders (de
 ``../shared/cad`` and ``examples/``) with ``cadgrasp plan`` in a process of its own, on its own
 ``src/``. A part that ``plan`` refuses is compared by its exit code and error line.
 
-After its first part a side plans through the warm processes that part left (``cadgrasp.runtime.warm``),
-as a user's later plans do; both sides' warm processes are ended at the end.
+Every plan is a cold one (``CADGRASP_WARM_S=0`` keeps revisions that had warm processes from
+leaving any).
 
 The grasp files must be identical except ``export_time`` and ``meta.run.timings_s``; numbers are
 compared exactly (``--tolerance`` loosens that, for a change meant to move the last bits). Exit 0
@@ -30,16 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PARTS = [ROOT.parent / "shared" / "cad", ROOT / "examples"]
 VOLATILE = (("export_time",), ("meta", "run", "timings_s"))
 
-# Runs inside the exported tree's interpreter: plans one part through the CLI entry point and prints
-# one JSON line {"code", "stderr"}; the grasp file goes to argv[2].
-DRIVER = r"""
-import contextlib, io, json, sys
-from cadgrasp.cli.main import main
-err = io.StringIO()
-with contextlib.redirect_stderr(err):
-    code = main(["plan", sys.argv[1], "-o", sys.argv[2], "--quiet", *sys.argv[3:]])
-print(json.dumps({"code": code, "stderr": err.getvalue().strip()}))
-"""
+#: Set for every plan: revisions before issue 21 left warm processes unless told not to.
+COLD = {"CADGRASP_WARM_S": "0"}
 
 
 def export_tree(revision: str | None, into: Path) -> Path:
@@ -67,26 +59,25 @@ def find_parts(folders: list[Path]) -> list[Path]:
 
 
 def plan_one(src: Path, part: Path, out: Path, plan_args: list[str]) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(src)}
-    run = subprocess.run([sys.executable, "-c", DRIVER, str(part), str(out), *plan_args], env=env,
-                         capture_output=True, text=True)
-    if run.returncode != 0:
-        return {"code": f"crashed ({run.returncode})", "stderr": run.stderr.strip().splitlines()[-1:]}
-    outcome = json.loads(run.stdout.strip().splitlines()[-1])
+    """{"code", "stderr" (its last line), "document" (without the volatile fields)} of one
+    ``cadgrasp plan`` process on ``src``."""
+    env = {**os.environ, **COLD, "PYTHONPATH": str(src)}
+    run = subprocess.run([sys.executable, "-m", "cadgrasp", "plan", str(part), "-o", str(out), "--quiet", *plan_args],
+                         env=env, capture_output=True, text=True)
+    outcome = {"code": run.returncode, "stderr": run.stderr.strip().splitlines()[-1:]}
     if out.exists():
-        document = json.loads(out.read_text())
-        for path in VOLATILE:
-            holder = document
-            for key in path[:-1]:
-                holder = holder.get(key, {})
-            holder.pop(path[-1], None)
-        outcome["document"] = document
+        outcome["document"] = without_volatile(json.loads(out.read_text()))
     return outcome
 
 
-def stop_warm(python: str, env: dict) -> None:
-    """End the warm processes that plans run with ``env`` left (a side without them prints nothing)."""
-    subprocess.run([python, "-c", "from cadgrasp.runtime import warm; warm.stop()"], env=env, capture_output=True)
+def without_volatile(document: dict) -> dict:
+    """``document`` without the fields that differ from run to run (``VOLATILE``)."""
+    for path in VOLATILE:
+        holder = document
+        for key in path[:-1]:
+            holder = holder.get(key, {})
+        holder.pop(path[-1], None)
+    return document
 
 
 def differences(a, b, path: str, tolerance: float, found: list[str], limit: int = 20) -> None:
@@ -141,8 +132,6 @@ def main() -> int:
             outcomes = list(pool.map(
                 lambda job: plan_one(job[1], job[3], tmp / f"{job[0]}_{job[2]}.json", plan_args), jobs))
         by_key = {(side, i): outcome for (side, _, i, _), outcome in zip(jobs, outcomes)}
-        for src in sides.values():
-            stop_warm(sys.executable, {**os.environ, "PYTHONPATH": str(src)})
 
     changed = 0
     for i, part in enumerate(parts):

@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from mutations import KINDS, mutate  # noqa: E402
 
 from cadgrasp.core.errors import InputError  # noqa: E402
-from cadgrasp.runtime.isolate import CRASH_WHILE_READING, ChildCrashed, run_isolated  # noqa: E402
+from cadgrasp.batch.isolated import CRASH_WHILE_READING, ChildCrashed, run_isolated  # noqa: E402
 
 
 def load(path: str) -> str:

@@ -178,13 +178,11 @@ def run_cli(*args, timeout: float = 600) -> subprocess.CompletedProcess:
 
 @pytest.fixture(autouse=True, scope="session")
 def private_cache(tmp_path_factory):
-    """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's, and
-    plans leave no warm processes behind (``tests/test_warm.py`` asks for them); child processes
-    inherit both through the environment."""
+    """Simulation hulls (V-HACD) go to a temporary cache for the session, never the user's; child
+    processes inherit it through the environment."""
     folder = tmp_path_factory.mktemp("cadgrasp-cache")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("CADGRASP_CACHE", os.fspath(folder))
-        patch.setenv("CADGRASP_WARM_S", "0")
         yield folder
 
 

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from cadgrasp.runtime import isolate
+from cadgrasp.batch import isolated
+from cadgrasp.core import stages
 from cadgrasp.core.errors import InputError
+from cadgrasp.runtime import isolate
 
 CORPUS = sorted((Path(__file__).resolve().parent / "data" / "crash_corpus").glob("*.step"))
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "mounting_plate.step"
@@ -36,40 +38,57 @@ def _refuse(path):
 
 
 def _die_while(stage):
-    isolate.mark(stage, "part.step")
+    stages.mark(stage, "part.step")  # the domain's mark: the child's listener passes it on
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
 def _sleep(seconds):
-    isolate.mark("planning grasps", "slow.step")
+    stages.mark("planning grasps", "slow.step")
     time.sleep(seconds)
     return "woke"
 
 
+def _die_marked_by_runtime():
+    isolate.mark("counting", "n.txt")  # the runtime's own report, with no domain listener
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
 def test_result_and_errors_come_back_from_the_child():
-    assert isolate.run_isolated(_square, 7) == 49
+    assert isolated.run_isolated(_square, 7) == 49
     with pytest.raises(InputError) as error:
-        isolate.run_isolated(_refuse, "x.step")
+        isolated.run_isolated(_refuse, "x.step")
     assert str(error.value) == "x.step: is not to my taste"  # the subject survives the trip
 
 
 def test_a_segfault_while_reading_is_the_files_fault():
     with pytest.raises(InputError) as error:
-        isolate.run_isolated(_die_while, isolate.READING, subject="part.step")
+        isolated.run_isolated(_die_while, stages.READING, subject="part.step")
     assert str(error.value) == "part.step: is a corrupt STEP file (the reader crashed on it)"
 
 
 def test_a_segfault_elsewhere_is_reported_as_a_crash_with_its_stage():
-    with pytest.raises(isolate.ChildCrashed, match=r"part.step: the planner crashed \(SIGSEGV while sampling"):
-        isolate.run_isolated(_die_while, "sampling the surface")
+    with pytest.raises(isolated.ChildCrashed, match=r"part.step: the planner crashed \(SIGSEGV while sampling"):
+        isolated.run_isolated(_die_while, "sampling the surface")
+
+
+def test_the_runtime_reports_its_crashes_in_its_own_neutral_words():
+    """runtime.isolate knows no file and no domain: its exceptions carry the stage and the signal."""
+    with pytest.raises(isolate.Crashed) as crash:
+        isolate.run_isolated(_die_marked_by_runtime)
+    assert (crash.value.stage, crash.value.subject, crash.value.exitcode) == ("counting", "n.txt", -signal.SIGKILL)
+    with pytest.raises(isolate.TimedOut) as late:
+        isolate.run_isolated(time.sleep, 60, time_limit_s=0.3)
+    assert late.value.limit_s == 0.3 and late.value.stage is None
+    with pytest.raises(ValueError, match="positive"):
+        isolate.run_isolated(_square, 2, time_limit_s=0)
 
 
 def test_time_limit_stops_the_child_and_says_where():
     t0 = time.perf_counter()
     with pytest.raises(InputError, match=r"slow.step: took longer than --time-limit 0.5 s \(while planning grasps\)"):
-        isolate.run_isolated(_sleep, 60, time_limit_s=0.5, subject="slow.step")
+        isolated.run_isolated(_sleep, 60, time_limit_s=0.5, subject="slow.step")
     assert time.perf_counter() - t0 < 20
-    assert isolate.run_isolated(_sleep, 0.01, time_limit_s=30) == "woke"
+    assert isolated.run_isolated(_sleep, 0.01, time_limit_s=30) == "woke"
 
 
 # ----------------------------------------------------------------------------- the crash corpus

@@ -30,11 +30,12 @@ def test_the_public_api_is_imported_on_first_use():
 
 def test_plan_reaches_its_child_with_the_part_unread_so_the_reader_can_start():
     """What ``cadgrasp plan`` runs before its isolated child (parsing, options) loads none of the
-    heavy libraries: the child then reads the part on the other core (read_ahead) while it imports."""
+    heavy libraries and starts no thread: the child then reads the part on the other core
+    (cli/read_ahead.py) while it imports."""
     loaded = _loaded_after(
         "from cadgrasp.cli import main as cli\nfrom cadgrasp.cli.common import part_kwargs, plan_options\n"
         "args = cli.build_parser().parse_args(['plan', 'part.step', '--density', '2.7'])\n"
-        "plan_options(args), part_kwargs(args)\nfrom cadgrasp.runtime import read_ahead\n"
+        "plan_options(args), part_kwargs(args)\nfrom cadgrasp.cli import read_ahead\n"
         "import sys, os\nassert read_ahead.pays() or len(os.sched_getaffinity(0)) < 2, sorted(sys.modules)")
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
 

@@ -21,18 +21,9 @@ APPLICATION = {"batch", "cli"}
 #: Modules at the package's top level, which belong to no layer.
 TOP = {"__init__", "__main__"}
 
-#: Imports that still cross a line, each to be removed (an empty table is the goal).
-KNOWN = {
-    ("cadgrasp.part.model", "cadgrasp.runtime"),
-    ("cadgrasp.planning.pipeline", "cadgrasp.runtime"),
-    ("cadgrasp.runtime.isolate", "cadgrasp.core.errors"),
-    ("cadgrasp.runtime.isolate", "cadgrasp.families"),
-    ("cadgrasp.runtime.read_ahead", "cadgrasp.cad"),
-    ("cadgrasp.runtime.read_ahead", "cadgrasp.core.errors"),
-    ("cadgrasp.runtime.read_ahead", "cadgrasp.part"),
-    ("cadgrasp.runtime.read_ahead", "cadgrasp.part.model"),
-    ("cadgrasp.runtime.read_ahead", "cadgrasp.part.sampling"),
-}
+#: Imports that still cross a line, each to be removed (an empty table is the goal, and reached:
+#: ``test_the_known_crossings_still_exist`` keeps it from growing back unnoticed).
+KNOWN: set[tuple[str, str]] = set()
 
 
 def _layer(module: str) -> str:

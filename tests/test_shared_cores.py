@@ -1,6 +1,6 @@
-"""Planning a part's tool families in two processes (pipeline.share_cores): the same candidates as
-planning them all here, a crashed second process leaves its families to this one, and no fork
-happens once Embree may have threads."""
+"""Planning a part's tool families in two processes (``plan_part(..., beside=read_ahead.beside)``,
+as ``cadgrasp plan`` does): the same candidates as planning them all here, a crashed second process
+leaves its families to this one, and no fork happens once Embree may have threads."""
 from __future__ import annotations
 
 import json
@@ -34,7 +34,8 @@ def plan_both_ways(patch: str = "", before: str = "") -> str:
 def fresh(script: str) -> dict:
     """Run ``script`` in a new interpreter and return the JSON it prints last."""
     result = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, text=True,
-                            timeout=600, env={**os.environ, "PYTHONPATH": str(TESTS.parent / "src")})
+                            timeout=600, env={**os.environ, "PYTHONPATH": str(TESTS.parent / "src"),
+                                              "OPENBLAS_NUM_THREADS": "1"})
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -42,7 +43,9 @@ def fresh(script: str) -> dict:
 PLAN_BOTH_WAYS = f"""
     import json, os
     import numpy as np
-    from cadgrasp.runtime import forked, read_ahead; from cadgrasp.planning import pipeline
+    from cadgrasp.runtime import forked
+    from cadgrasp.cli import read_ahead
+    from cadgrasp.planning import pipeline
     from cadgrasp.part.model import load_part
     from cadgrasp.tools import load_tools
 
@@ -52,13 +55,13 @@ PLAN_BOTH_WAYS = f"""
     MAIN = os.getpid()
     #PATCH
     tools = load_tools(None)
-    read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)  # as plan does: this process loads no OCP
-    part = load_part({str(EXAMPLE)!r}, density=2.7)
-    pipeline.share_cores()
+    ahead = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)  # as plan does: this process loads no OCP
+    part = ahead.part()
     #BEFORE
     del forks[:]  # the reader's
-    shared = pipeline.plan_part(part, tools)
-    pipeline._share_cores = False
+    from cadgrasp.part.sampling import checked_spacing
+    shared = pipeline.plan_part(part, tools, samples=ahead.samples(checked_spacing(part, None)),
+                                beside=read_ahead.beside)
     alone = pipeline.plan_part(load_part({str(EXAMPLE)!r}, density=2.7), tools)
     same = all(len(a) == len(b) and np.array_equal(a.positions, b.positions) and np.array_equal(a.score, b.score)
                and np.array_equal(a.quaternions, b.quaternions) and a.rejected == b.rejected
@@ -90,8 +93,8 @@ def test_a_second_process_that_dies_leaves_its_families_to_this_one():
 def test_an_error_in_the_second_process_is_raised_here():
     verdict = fresh(f"""
         import json, os
+        from cadgrasp.cli import read_ahead
         from cadgrasp.planning import pipeline
-        from cadgrasp.part.model import load_part
         from cadgrasp.tools import load_tools
         MAIN = os.getpid()
         plan_families = pipeline._plan_families
@@ -100,11 +103,12 @@ def test_an_error_in_the_second_process_is_raised_here():
                 raise ValueError("planned badly over there")
             return plan_families(*args)
         pipeline._plan_families = failing
-        pipeline.share_cores()
-        from cadgrasp.runtime import read_ahead
-        read_ahead.start({str(EXAMPLE)!r}, None)
+        ahead = read_ahead.start({str(EXAMPLE)!r}, None)
         try:
-            pipeline.plan_part(load_part({str(EXAMPLE)!r}), load_tools(None))
+            from cadgrasp.part.sampling import checked_spacing
+            part = ahead.part()
+            pipeline.plan_part(part, load_tools(None), samples=ahead.samples(checked_spacing(part, None)),
+                               beside=read_ahead.beside)
             print(json.dumps(dict(raised=None)))
         except ValueError as error:
             print(json.dumps(dict(raised=str(error))))
@@ -113,8 +117,10 @@ def test_an_error_in_the_second_process_is_raised_here():
 
 
 @needs_two_cores
-def test_no_fork_once_embree_may_have_threads_or_with_one_family():
-    embree_first = "from cadgrasp.geometry.raycast import RayCaster\n    import trimesh\n    RayCaster(trimesh.creation.box())"
+def test_no_fork_once_embree_runs_threads_or_with_one_family():
+    # Embree's worker threads start with the first rays cast: a fork after that could hang in them.
+    embree_first = ("from cadgrasp.geometry.raycast import RayCaster\n    import trimesh\n"
+                    "    RayCaster(trimesh.creation.box()).first_hit(np.zeros((9, 3)), np.array([0.0, 0.0, 1.0]))")
     verdict = fresh(plan_both_ways(before=embree_first))
     assert verdict == {**verdict, "forks": 0, "same": True}
     one_family = plan_both_ways().replace(

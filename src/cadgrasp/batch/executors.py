@@ -56,7 +56,7 @@ def _process_context():
 
 def _ignore_interrupts() -> None:
     """Pool workers leave Ctrl-C to the batch process (no traceback per worker); the per-part child
-    each one forks takes it again (``isolate``), so the part being planned stops and cleans up."""
+    each one forks takes it again (``runtime.isolate``), so the part being planned stops and cleans up."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -32,13 +32,13 @@ def solid_documents_of(part_path, tools, spacing, options, part_kwargs: dict) ->
 def plan_task(task: dict) -> dict:
     """Worker entry point (top level so it pickles for processes and Dask).
 
-    The part is planned in a child of the worker (``isolate.run_isolated``): a native crash or the
+    The part is planned in a child of the worker (``batch.isolated.run_isolated``): a native crash or the
     time limit (``task["time_limit_s"]``, s) ends the child, and the worker goes on with the next part.
     Catches every Exception: a corrupt part, an assembly, a bug tripped by one odd part - each is
     that part's error, not the batch's. Returns ``{"document", "seconds"}`` (``{"documents": [(name,
     document)], "seconds"}`` for ``task["per_solid"]``) or ``{"error", "seconds"}``; seconds of wall time.
     """
-    from cadgrasp.runtime.isolate import run_isolated
+    from cadgrasp.batch.isolated import run_isolated
 
     t0 = time.perf_counter()
     planner, key = (solid_documents_of, "documents") if task.get("per_solid") else (document_of, "document")

@@ -30,28 +30,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def plans_one_part(argv: list[str]) -> bool:
-    """True when ``argv`` asks for ``plan`` of one part (not per solid, not help): the command that
-    reads a part once, whose reader is worth starting before the arguments are parsed."""
-    words = [word for word in argv if not word.startswith("-")]
-    return bool(words) and words[0] == "plan" and not {"-h", "--help", "--per-solid"} & set(argv)
-
-
 def main(argv: list[str] | None = None) -> int:
-    from cadgrasp.runtime import read_ahead
-
     argv = sys.argv[1:] if argv is None else list(argv)
-    if plans_one_part(argv):
-        read_ahead.start_early()  # OpenCASCADE loads on the other core while the arguments are parsed
-    try:
-        return _run(argv)
-    finally:
-        read_ahead.stop_early()
-
-
-def _run(argv: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    return _run(args)
+
+
+def _run(args) -> int:
+    """``args.run(args)``, its errors as one line and an exit code (see the README)."""
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handlers below, not at exit

@@ -25,8 +25,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from cadgrasp.batch.isolated import run_isolated
     from cadgrasp.io.file_names import grasps_path
-    from cadgrasp.runtime.isolate import run_isolated
 
     if args.per_solid:
         return run_per_solid(args)
@@ -43,7 +43,7 @@ def run(args) -> int:
     # tool files (a bad one fails it before any planning) while its reader reads the part.
     document, summary = run_isolated(plan_and_summarise, args.part, args.tools, output, args.spacing,
                                      plan_options(args), part_kwargs(args), _layout(args),
-                                     time_limit_s=args.time_limit, subject=args.part, warm_child=True)
+                                     time_limit_s=args.time_limit, subject=args.part)
     _write(document, output, exports, summary, args)
     sys.stdout.flush()
     return 0
@@ -71,18 +71,45 @@ def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: 
     """The grasp document and the printed summary (text; empty when not ``summarise``, else in its
     layout, see ``_layout``). ``tools``:
     ToolSpecs, a tool file or folder, or None for the built-in catalogue."""
-    from cadgrasp.runtime import read_ahead
+    from cadgrasp.cli import read_ahead
 
     # Before the planners' imports: the part is read on the other core meanwhile.
-    read_ahead.start(part_path, spacing, **part_kwargs)
-    from cadgrasp.planning.pipeline import plan_document, share_cores
-    share_cores()  # the reader will have read the part: the other core is free for planning
-    if summarise:
-        import rich.console  # noqa: F401 - the summary's, imported while the part is read
+    ahead = read_ahead.start(part_path, spacing, **part_kwargs)
+    try:
+        from cadgrasp.planning import pipeline
 
-    result, selection, document = plan_document(part_path, tools, spacing=spacing, options=options,
-                                                **part_kwargs)
+        if summarise:
+            import rich.console  # noqa: F401 - the summary's, imported while the part is read
+        if ahead is None:
+            result, selection, document = pipeline.plan_document(part_path, tools, spacing=spacing,
+                                                                 options=options, **part_kwargs)
+        else:
+            result, selection, document = pipeline.documented(_plan_read_ahead(ahead, tools, spacing, options))
+    finally:
+        if ahead is not None:
+            ahead.stop()
     return document, _summary(result, output, selection, document, summarise) if summarise else ""
+
+
+def _plan_read_ahead(ahead, tools, spacing, options):
+    """The PlanResult of the part ``ahead`` reads: the planners made ready meanwhile, the reader's
+    samples passed in, some families planned on the other core (``read_ahead.beside``)."""
+    import time
+
+    from cadgrasp.cli import read_ahead
+    from cadgrasp.part.sampling import checked_spacing
+    from cadgrasp.planning import pipeline
+
+    t0 = time.perf_counter()
+    tools = pipeline.tool_list(tools)
+    pipeline.prepare(tools)  # while the reader reads: this work no longer waits for it
+    part = ahead.part()
+    load_time = time.perf_counter() - t0
+    step = checked_spacing(part, spacing)
+    result = pipeline.plan_part(part, tools, spacing=step, options=options, samples=lambda: ahead.samples(step),
+                                beside=read_ahead.beside)
+    result.timings = {"load": load_time, **result.timings}
+    return result
 
 
 def _summary(result, output: str, selection: dict, document: dict, layout: str = "auto") -> str:
@@ -103,8 +130,8 @@ def _summary(result, output: str, selection: dict, document: dict, layout: str =
 
 def run_per_solid(args) -> int:
     """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
+    from cadgrasp.batch.isolated import run_isolated
     from cadgrasp.io.file_names import grasps_path, solid_output
-    from cadgrasp.runtime.isolate import run_isolated
     from cadgrasp.tools import load_tools
 
     folder = args.output or os.path.dirname(os.path.abspath(args.part))

@@ -83,7 +83,7 @@ def default_path(grasps: str, suffix: str) -> str:
 
 
 def run(args) -> int:
-    from cadgrasp.runtime.isolate import run_isolated
+    from cadgrasp.batch.isolated import run_isolated
 
     # In a child process: a part that crashes the reader ends the child, and this process reports it.
     return run_isolated(draw, args, subject=args.part)

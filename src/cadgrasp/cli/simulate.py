@@ -129,7 +129,7 @@ def _simulate_pairs(args, pairs: list, folder_mode: bool, started: float) -> _Ou
     """Each part's trials in a child of its own (a crash or --time-limit ends that part); in a folder
     run a part that cannot run is a note, not the end of the run."""
     from cadgrasp.core.errors import InputError
-    from cadgrasp.runtime.isolate import run_isolated
+    from cadgrasp.batch.isolated import run_isolated
 
     outcome = _Outcome()
     with _FirstInterruptWaits():

@@ -20,7 +20,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from cadgrasp.runtime.isolate import run_isolated
+    from cadgrasp.batch.isolated import run_isolated
 
     # In a child process: a part that crashes the reader ends the child, and this process reports it.
     return run_isolated(draw, args, subject=args.part)

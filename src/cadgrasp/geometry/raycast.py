@@ -6,9 +6,6 @@ import numpy as np
 _CHUNK = 2_000_000
 #: Rays that must see the whole part start this far (mm) outside its bounding sphere.
 _OUTSIDE_MM = 1.0
-#: True once this process made an Embree scene: Embree's worker threads may run from then on, and
-#: a process forked after that can hang in them.
-embree_started = False
 
 
 def _floats(values) -> np.ndarray:
@@ -21,7 +18,6 @@ class RayCaster:
     """First-hit and all-hit ray queries on one mesh. Distances in mm, ``inf`` where a ray misses."""
 
     def __init__(self, mesh: "trimesh.Trimesh"):
-        global embree_started
         self.mesh = mesh
         self._scene = None
         self._corner = self._normal = None  # (T, 3) float64 each, made on the first exact query
@@ -32,7 +28,6 @@ class RayCaster:
             self._intersector = RayMeshIntersector(mesh, scale_to_box=False)
             # First hits go to Embree directly: its hit distance is all we need, and skipping
             # trimesh's hit-point reconstruction halves the cost.
-            embree_started = True
             self._scene = rtcore_scene.EmbreeScene()
             mesh_construction.TriangleMesh(scene=self._scene, vertices=mesh.triangles.astype(np.float32))
             self.engine = "embree"

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cadgrasp.core import stages
 from cadgrasp.core.errors import InputError
 
 #: Densities in g/cm^3 for ``--material``.
@@ -40,9 +41,6 @@ class Part:
     brep: object = field(repr=False)  # cad.BRepHandle: opaque outside the cad subpackage
     warnings: list = field(default_factory=list)
     solid: "SolidOrigin | None" = None  # set when the Part is one solid of a multi-solid file
-    #: Surface samples made while reading: SurfaceSamples by spacing (mm), a mapping with ``get``
-    #: (``read_ahead.SamplesAhead`` waits for its reader when first asked).
-    samples_ahead: dict = field(default_factory=dict, repr=False)
 
     @property
     def mass_kg(self) -> float:
@@ -61,7 +59,8 @@ class Part:
 class PartReading:
     """What OpenCASCADE gives of one solid set before the mesh becomes a Part: the tessellation as
     arrays, mass properties per unit density, and the B-rep handle. It needs no mesh library, so a
-    process that only reads (``read_ahead``) never imports one; ``assemble`` makes the Part."""
+    process that only reads never imports one; ``assemble`` makes the Part. Without the B-rep
+    (``brep=None``) it is plain arrays and travels between processes."""
 
     path: str
     vertices: np.ndarray        # (V, 3) mm, as tessellated
@@ -117,20 +116,9 @@ def load_part(path: str | os.PathLike, density: float | None = None, material: s
               unit: str | None = None, allow_assembly: bool = False,
               linear_deflection: float = DEFAULT_LINEAR_DEFLECTION,
               angular_deflection: float = DEFAULT_ANGULAR_DEFLECTION) -> Part:
-    """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable.
-
-    When ``read_ahead.start`` began reading this file with these arguments, its result is used."""
-    from cadgrasp.runtime import read_ahead
-
-    arguments = load_arguments(density=density, material=material, unit=unit, allow_assembly=allow_assembly,
-                               linear_deflection=linear_deflection, angular_deflection=angular_deflection)
-    ahead = read_ahead.claim(os.fspath(path), arguments)
-    if ahead is not None:
-        reading, samples = ahead
-        part = assemble(reading)
-        part.samples_ahead = samples
-        return part
-    return assemble(read_part(path, **arguments))
+    """Read a STEP file into a Part. Raises InputError (naming the file) for anything unusable."""
+    return assemble(read_part(path, density=density, material=material, unit=unit, allow_assembly=allow_assembly,
+                              linear_deflection=linear_deflection, angular_deflection=angular_deflection))
 
 
 def load_arguments(density: float | None = None, material: str | None = None, unit: str | None = None,
@@ -191,11 +179,8 @@ def load_solids(path: str | os.PathLike, density: float | None = None, material:
 
 
 def _reading(path: str) -> None:
-    from cadgrasp.runtime import isolate
-
-    isolate.note_native_work()
     # Everything up to the mesh runs OpenCASCADE on the file: a crash here is the file's.
-    isolate.mark(isolate.READING, path)
+    stages.mark(stages.READING, path)
 
 
 def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
@@ -206,10 +191,8 @@ def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_de
 def read_solid(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
                label: str | None = None) -> PartReading:
     """Mass properties and the tessellation of an opened STEP file (``cad.handle``), as arrays."""
-    from cadgrasp.runtime import isolate
-
     where = path if label is None else f"{path}: {label}"
-    isolate.mark(isolate.READING, path)  # each solid's mesh is OpenCASCADE's work on the file
+    stages.mark(stages.READING, path)  # each solid's mesh is OpenCASCADE's work on the file
     props = handle.mass_properties()
     if props.volume <= 1e-9:
         raise InputError("has solids with no volume", subject=where)
@@ -232,8 +215,6 @@ def assemble(reading: PartReading) -> Part:
     """The Part of a reading: its triangles as a mesh (duplicate vertices merged), masses in g."""
     import trimesh
 
-    from cadgrasp.runtime import isolate
-
     vertices, triangles, triangle_face = reading.vertices, reading.triangles, reading.triangle_face
     mesh = trimesh.Trimesh(vertices, triangles, process=True, validate=False)
     # process=True merges duplicate vertices but keeps triangle order, so face ids still line up.
@@ -241,7 +222,7 @@ def assemble(reading: PartReading) -> Part:
         mesh = trimesh.Trimesh(vertices, triangles, process=False)
     if mesh.volume < 0:  # a solid stored inside out: flip so normals point out of the material
         mesh.invert()
-    isolate.mark("working on the loaded part", reading.path)
+    stages.mark("working on the loaded part", reading.path)
 
     rho_g_per_mm3 = reading.density / 1000.0
     return Part(path=reading.path, mesh=mesh, triangle_face=triangle_face, density=reading.density,

@@ -100,7 +100,7 @@ def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
 
 def face_survey(brep) -> list[tuple]:
     """Per face of a ``cad`` B-rep handle: (its FaceGeometry, its UV extents in mm (u, v)). It
-    depends on no spacing and no mesh: ``read_ahead`` makes it beside the tessellation."""
+    depends on no spacing and no mesh, so it can be made beside the tessellation."""
     evaluator = brep.evaluator
     survey = []
     for index in range(brep.n_faces):
@@ -116,13 +116,9 @@ def face_survey(brep) -> list[tuple]:
 
 def sample_surface(part: "Part | PartReading", spacing: float | None = None,
                    survey: list | None = None) -> SurfaceSamples:
-    """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``); the
-    samples ``read_ahead`` made at that spacing when it read the part. ``survey``: the part's
-    ``face_survey``, when made already."""
+    """Sample every face of the part at ``spacing`` mm (default: see ``default_spacing``).
+    ``survey``: the part's ``face_survey``, when made already."""
     spacing = checked_spacing(part, spacing)
-    ahead = getattr(part, "samples_ahead", {}).get(spacing)
-    if ahead is not None:
-        return ahead
     survey = face_survey(part.brep) if survey is None else survey
     return join_samples(face_samples(part, survey, spacing, range(len(survey))), spacing)
 

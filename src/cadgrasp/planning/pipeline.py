@@ -6,16 +6,14 @@ one definition of what ``cadgrasp plan`` writes. Writing the file is left to the
 """
 from __future__ import annotations
 
-import os
-import sys
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
+from cadgrasp.core import stages
 from cadgrasp.planning import cluster, rank, reach
-from cadgrasp.runtime import forked, isolate, read_ahead
-from cadgrasp.geometry import raycast
 from cadgrasp.io.file_names import solid_file_names
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.families import FOOTPRINT, family
@@ -36,25 +34,38 @@ class PlanResult:
     poses: list[reach.PoseReach] | None = None   # resting poses with their reachable grasps; None: not asked
 
 
+#: ``beside(work)`` starts ``work()`` somewhere else (another process) and returns a function that
+#: waits for what ``work`` returned, or raises what it raised; that function returns None when the
+#: other place ended without an outcome (``work`` is then done here). ``beside`` itself returns
+#: None when there is no such place now.
+Beside = Callable[[Callable[[], dict]], "Callable[[], dict | None] | None"]
+
+
 def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
-              options: PlanOptions | None = None) -> PlanResult:
+              options: PlanOptions | None = None, samples: "SurfaceSamples | Callable[[], SurfaceSamples] | None" = None,
+              beside: Beside | None = None) -> PlanResult:
+    """Plan ``part`` for every tool. ``samples``: the part's surface samples at ``spacing`` when
+    they were made already (``sample_surface`` of the same part and spacing), or a function that
+    gives them (a reader still sampling); None samples the part here. ``beside``: where some tool
+    families may be planned at the same time (``_evaluate``); None plans them all here."""
     options = (options or PlanOptions()).validate()
-    isolate.note_native_work()
     timings = {}
     t0 = time.perf_counter()
     # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
-    # while a reader still samples the part (read_ahead) rather than after, and before a second
-    # planner is forked (``_evaluate``), which then has them too.
+    # while a reader may still sample the part rather than after, and before ``beside`` starts
+    # planning elsewhere, which then has them too.
     _ = part.mesh.bounding_sphere, part.mesh.triangles
     if options.poses != "none":
         _ = part.mesh.convex_hull
-    isolate.mark("sampling the surface", part.path)
-    samples = sample_surface(part, spacing)
+    stages.mark("sampling the surface", part.path)
+    if callable(samples):
+        samples = samples()
+    samples = sample_surface(part, spacing) if samples is None else samples
     timings["sample"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    isolate.mark("planning grasps", part.path)
-    ctx, candidates = _evaluate(part, samples, options, tools)
+    stages.mark("planning grasps", part.path)
+    ctx, candidates = _evaluate(part, samples, options, tools, beside)
     timings["evaluate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -82,47 +93,35 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
                       poses=poses)
 
 
-#: Set by ``share_cores``: plans in this process may put some tool families in a second process.
-_share_cores = False
-
-
-def share_cores() -> None:
-    """Let plans in this process hand some tool families to a second, forked process (the ``plan``
-    command's child calls this: the reader has read the part, and the machine's other core is free)."""
-    global _share_cores
-    _share_cores = True
-
-
-def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec]):
+def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec],
+              beside: Beside | None = None):
     """Stage 3, evaluate per tool: the plan context and every tool's candidate grasps (in tool order).
 
-    Families are planned independently, so with ``share_cores`` and two usable cores the families
-    are split into two shares of about equal ``Family.planning_weight`` and the lighter share goes
-    to a forked process, which returns its GraspSets. The fork happens before this process starts
-    any native thread pool (OpenCASCADE, when the reader read the part; Embree): nothing is forked
-    mid-work. A second process that crashes leaves its families to this one, which meets the
-    same crash (and reports it) or plans them."""
+    Families are planned independently, so with ``beside`` and two or more families the families
+    are split into two shares of about equal ``Family.planning_weight`` and the lighter share is
+    planned by ``beside`` while this process plans the other. ``beside`` is asked before anything
+    here casts a ray. Families that ``beside`` could not finish are planned here, which meets the
+    same failure (and reports it) or plans them."""
     decided = _decided_outright(part, samples, options, tools)
     by_family: dict[str, list[int]] = {}
     for i, tool in enumerate(tools):
         if i not in decided:
             by_family.setdefault(tool.family, []).append(i)
     names = list(by_family)
-    beside, second = [], None
-    if (_share_cores and len(names) >= 2 and sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
-            and "OCP" not in sys.modules and not raycast.embree_started):
-        here, beside = split_by_weight([family(n).planning_weight * len(by_family[n]) for n in names])
-        beside = [names[i] for i in beside]
-        names = [names[i] for i in here]
-        second = forked.fork(lambda: _plan_families(None, part, samples, options, tools, by_family, beside))
+    elsewhere, waiting = [], None
+    if beside is not None and len(names) >= 2:
+        here, there = split_by_weight([family(n).planning_weight * len(by_family[n]) for n in names])
+        elsewhere = [names[i] for i in there]
+        waiting = beside(lambda: _plan_families(None, part, samples, options, tools, by_family, elsewhere))
+        if waiting is not None:
+            names = [names[i] for i in here]
     ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
     candidates = _plan_families(ctx, part, samples, options, tools, by_family, names)
     candidates.update(decided)
-    if second is not None:
-        try:
-            candidates.update(second.outcome())
-        except forked.Crashed:
-            candidates.update(_plan_families(ctx, part, samples, options, tools, by_family, beside))
+    if waiting is not None:
+        planned = waiting()
+        candidates.update(planned if planned is not None
+                          else _plan_families(ctx, part, samples, options, tools, by_family, elsewhere))
     return ctx, [candidates[i] for i in range(len(tools))]
 
 
@@ -182,11 +181,8 @@ def plan(path, tools=None, spacing: float | None = None, options: PlanOptions | 
          **load_options) -> PlanResult:
     """Plan grasps for a STEP file. ``tools``: a list of ToolSpec, a tool file/folder path, or None
     for the built-in catalogue. ``load_options`` go to ``load_part`` (density, material, unit...)."""
-    tools = _tool_list(tools)
+    tools = tool_list(tools)
     t0 = time.perf_counter()
-    if read_ahead.reading(path):
-        prepare(tools)  # while the reader reads: this work no longer waits for it
-        isolate.leave_warm_planner()  # the planners are imported and no native work has started
     part = load_part(path, **load_options)
     load_time = time.perf_counter() - t0
     result = plan_part(part, tools, spacing=spacing, options=options)
@@ -198,7 +194,7 @@ def prepare(tools: list[ToolSpec]) -> None:
     """Import and warm up what the stages after loading need for ``tools``: the mesh library and
     the parts of it that loading and resting poses use (by running them on a tetrahedron), the
     ray caster, the tools' planners, tool selection and the grasp document. A plan does this
-    anyway; ``plan`` does it first while ``read_ahead`` reads the part on the other core."""
+    anyway; a caller that reads the part in another process does it first, meanwhile."""
     import trimesh
 
     from cadgrasp.export import thesis_json  # noqa: F401 - the grasp document, built after planning
@@ -206,7 +202,7 @@ def prepare(tools: list[ToolSpec]) -> None:
 
     tetrahedron = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
                                   [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], process=True, validate=False)
-    # No ray is cast here: Embree's threads would then keep ``_evaluate`` from forking.
+    # No ray is cast here: Embree's threads would then keep ``_evaluate``'s ``beside`` from forking.
     _ = tetrahedron.volume, tetrahedron.bounding_sphere, tetrahedron.convex_hull.volume
     try:
         import embreex.rtcore_scene  # noqa: F401
@@ -220,7 +216,7 @@ def plan_solids(path, tools=None, spacing: float | None = None, options: PlanOpt
                 **load_options) -> list[PlanResult]:
     """``plan`` for each solid of a STEP file as its own part (``load_solids``), in file order; each
     result's load time is its share of reading the file."""
-    tools = _tool_list(tools)
+    tools = tool_list(tools)
     t0 = time.perf_counter()
     parts = load_solids(path, **load_options)
     load_time = (time.perf_counter() - t0) / len(parts)
@@ -232,7 +228,9 @@ def plan_solids(path, tools=None, spacing: float | None = None, options: PlanOpt
     return results
 
 
-def _tool_list(tools) -> list[ToolSpec]:
+def tool_list(tools) -> list[ToolSpec]:
+    """``tools`` as a list of ToolSpec: given so, or read from a tool file or folder, or the
+    built-in catalogue for None."""
     if tools is None or isinstance(tools, (str, bytes)) or hasattr(tools, "__fspath__"):
         tools = load_tools(tools)
     return list(tools)
@@ -245,7 +243,7 @@ def plan_document(part_path, tools, spacing: float | None = None, options: PlanO
     The one definition of "what ``plan`` writes", shared by ``cadgrasp plan`` and the batch
     workers, so a batch file is byte-for-byte what ``plan`` would write (up to the export time).
     """
-    return _documented(plan(part_path, tools, spacing=spacing, options=options, **part_kwargs))
+    return documented(plan(part_path, tools, spacing=spacing, options=options, **part_kwargs))
 
 
 def solid_documents(part_path, tools, spacing: float | None = None, options: PlanOptions | None = None,
@@ -255,10 +253,10 @@ def solid_documents(part_path, tools, spacing: float | None = None, options: Pla
     part_kwargs.pop("allow_assembly", None)  # each solid is a part of its own, never an assembly
     results = plan_solids(part_path, tools, spacing=spacing, options=options, **part_kwargs)
     names = solid_file_names([result.part.solid for result in results])
-    return [(name, *_documented(result)) for name, result in zip(names, results)]
+    return [(name, *documented(result)) for name, result in zip(names, results)]
 
 
-def _documented(result: PlanResult) -> tuple:
+def documented(result: PlanResult) -> tuple:
     """``(result, selection, document)``: the tool selection (overall and per resting pose) and the grasp file."""
     from cadgrasp.export import to_document
     from cadgrasp.planning.selection import select_tools

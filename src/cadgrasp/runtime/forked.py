@@ -1,11 +1,11 @@
 """Work in a forked process that dies with the process that forked it and sends back its outcome.
 
-The part's reader (``read_ahead``) and a plan's second planner (``pipeline``) run this way. The
-forked process asks the kernel to kill it when its parent ends (a killed or timed-out plan leaves
-nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or the
-exception it raised, pickled through a pipe; before that it may send values the parent can use
-early (``tell``). A fork is only safe before the forking process has started native thread pools
-(OpenCASCADE's mesher, Embree): callers fork before those.
+The forked process asks the kernel to kill it when its parent ends (a killed or timed-out parent
+leaves nothing behind), leaves Ctrl-C to its parent, prints no warnings, and sends its result, or
+the exception it raised, pickled through a pipe; before that it may send values the parent can use
+early (``tell``). A fork is only safe while the forking process runs one thread (``safe``): a
+native thread pool (a mesher's, a ray caster's) may hold a lock that the fork would inherit held.
+Callers ask ``safe`` and fork before such pools start.
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import ctypes
 import os
 import pickle
 import signal
+import sys
 import warnings
 from dataclasses import dataclass
 
@@ -22,9 +23,28 @@ _PR_SET_PDEATHSIG = 1
 LENGTH_BYTES = 8
 
 
+def safe() -> bool:
+    """True when this process may fork now: Linux, and no thread but this one (the count of
+    ``/proc/self/task``; a native pool's threads count too)."""
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        return False
+    try:
+        return len(os.listdir("/proc/self/task")) == 1
+    except OSError:
+        return False
+
+
+def usable_cores() -> int:
+    """The CPUs this process may run on (containers, taskset)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
 class Crashed(Exception):
-    """The forked process ended without an outcome. ``status``: its wait status, None when it is
-    not this process's child (a sibling cannot see it)."""
+    """The forked process ended without an outcome. ``status``: its wait status (None when it
+    could not be had)."""
 
     def __init__(self, status: int | None):
         super().__init__("the forked process ended without an outcome"
@@ -38,13 +58,10 @@ class Crashed(Exception):
 
 @dataclass
 class Forked:
-    """A forked process at work: its pid (None for a warm reader's fork, which its own parent ends
-    when the connection closes), the read end of its outcome pipe (or socket), and whether this
-    process forked it (and so reaps it)."""
+    """A forked process at work: its pid and the read end of its outcome pipe."""
 
-    pid: int | None
+    pid: int
     read_end: int
-    ours: bool = True
 
     def __post_init__(self):
         self._final = None  # the outcome's frame, when ``told`` met it
@@ -73,11 +90,10 @@ class Forked:
             os.close(self.read_end)
         except OSError:
             pass
-        if self.ours:
-            try:
-                _, status = os.waitpid(self.pid, 0)
-            except ChildProcessError:
-                pass
+        try:
+            _, status = os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
         kind, value = frame
         if kind == "crashed":
             raise Crashed(status)
@@ -90,13 +106,12 @@ class Forked:
         return receive(self.read_end)
 
     def stop(self) -> None:
-        """Kill the process unheard (and reap it when it is this process's child)."""
+        """Kill the process unheard and reap it."""
         try:
             os.close(self.read_end)
         except OSError:
             pass
-        if self.pid is not None:
-            kill(self.pid)
+        kill(self.pid)
 
 
 def fork(work, tells: bool = False, ends: tuple = ()) -> Forked:
@@ -153,10 +168,9 @@ def framed(value) -> bytes:
     return len(data).to_bytes(LENGTH_BYTES, "little") + data
 
 
-def receive(fd: int, header: bytes = b""):
-    """The next value ``send`` wrote to the pipe, or None when the pipe ended first. ``header``:
-    the frame's first bytes when they were read already."""
-    header += read_exactly(fd, LENGTH_BYTES - len(header))
+def receive(fd: int):
+    """The next value ``send`` wrote to the pipe, or None when the pipe ended first."""
+    header = read_exactly(fd, LENGTH_BYTES)
     size = int.from_bytes(header, "little") if len(header) == LENGTH_BYTES else 0
     data = read_exactly(fd, size) if size else b""
     if not size or len(data) < size:

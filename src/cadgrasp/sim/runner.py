@@ -161,7 +161,7 @@ class Runner:
                 context.set_forkserver_preload(["cadgrasp.sim.runner", "cadgrasp.geometry.raycast", *adapters])
             me = multiprocessing.current_process()
             if me.daemon:
-                # A part's isolated child (isolate.run_isolated) is daemonic, which multiprocessing takes
+                # A part's isolated child (batch.isolated.run_isolated) is daemonic, which multiprocessing takes
                 # to mean "no children"; its pool is its own and ends with it (``close``; on Ctrl-C
                 # the workers are terminated).
                 me._config["daemon"] = False

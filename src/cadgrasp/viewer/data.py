@@ -44,9 +44,7 @@ def as_it_lies(part, sets: list[ToolGrasps], pose: dict):
     rotation, shift = transform[:3, :3], transform[:3, 3]
     mesh = part.mesh.copy()
     mesh.apply_transform(transform)
-    # Samples made in the file's frame (read_ahead) do not describe the moved part.
-    moved_part = dataclasses.replace(part, mesh=mesh, centre_of_mass=rotation @ part.centre_of_mass + shift,
-                                     samples_ahead={})
+    moved_part = dataclasses.replace(part, mesh=mesh, centre_of_mass=rotation @ part.centre_of_mass + shift)
 
     def move(value):
         point = rotation @ np.array([value[k] for k in "xyz"], dtype=float) + shift
