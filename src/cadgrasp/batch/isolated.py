@@ -24,6 +24,10 @@ class ChildCrashed(CadGraspError):
     """The child died from a signal outside the reader: a bug of ours or of a native library."""
 
 
+class TimeLimitExceeded(InputError):
+    """The child ran past its time limit and was stopped (the input's, like any bad input)."""
+
+
 def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | None = None,
                  outcome: Outcome | None = None, **kwargs):
     """``fn(*args, **kwargs)`` in a child process (``isolate.run_isolated``); its return value, or
@@ -36,15 +40,16 @@ def run_isolated(fn, *args, time_limit_s: float | None = None, subject: str | No
     try:
         return isolate.run_isolated(_listening, fn, args, kwargs, time_limit_s=time_limit_s, outcome=outcome)
     except isolate.TimedOut as late:
-        raise InputError(f"took longer than --time-limit {late.limit_s:g} s"
+        raise TimeLimitExceeded(f"took longer than --time-limit {late.limit_s:g} s"
                          + (f" (while {late.stage})" if late.stage else "") + "; stopped", subject=subject) from None
     except isolate.Crashed as crash:
         raise crash_error(crash, subject) from None
 
 
 def crash_error(crash: isolate.Crashed, subject: str | None = None) -> CadGraspError:
-    """The domain's error for a child that died: the file's while it was being read, else ours."""
-    subject = crash.subject or subject
+    """The domain's error for a child that died: the file's while it was being read, else ours.
+    ``subject`` (the caller's name for the part) comes before the one the child marked."""
+    subject = subject or crash.subject
     if crash.stage == stages.READING:
         return InputError(CRASH_WHILE_READING, subject=subject)
     where = f" while {crash.stage}" if crash.stage else ""

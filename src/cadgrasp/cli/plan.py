@@ -19,6 +19,9 @@ def register(subparsers) -> None:
                                                             f"they fit 80)")
     parser.add_argument("--export", help="also write these robot formats beside the JSON, comma-separated: "
                                          "csv, ros2-yaml, ros2-bag (see cadgrasp export)")
+    parser.add_argument("--server", metavar="URL", help="plan through a grasp service (cadgrasp serve) at "
+                                                      "unix:/path/to/socket or http://127.0.0.1:PORT; the same files "
+                                                      "are written")
     add_time_limit(parser)
     add_plan_options(parser)
     parser.set_defaults(run=run)
@@ -38,6 +41,11 @@ def run(args) -> int:
     if args.export is not None:
         exports = {fmt: export.default_output(output, fmt) for fmt in export.parse_formats(args.export)}
         export.check_outputs(exports, "mcap")
+    if args.server is not None:
+        document, summary = _served(args, output)
+        _write(document, output, exports, summary, args)
+        sys.stdout.flush()
+        return 0
     # The part is planned in a child process (a crash or --time-limit ends it, not us); this
     # process writes the file, so an interrupted or failed run leaves none. The child reads the
     # tool files (a bad one fails it before any planning) while its reader reads the part.
@@ -53,6 +61,33 @@ def _layout(args) -> str | None:
     """What the summary prints: nothing (``--quiet``), every column (``--wide``) or as wide as the
     terminal is (``auto``)."""
     return None if args.quiet else "wide" if args.wide else "auto"
+
+
+def _served(args, output: str) -> tuple[dict, str]:
+    """The grasp document planned by the service at ``args.server``, and the summary to print:
+    the tool selection and the file written (the service sends the grasp file only)."""
+    import io
+    import json
+    import time
+
+    from rich.console import Console
+
+    from cadgrasp.cli.serve.client import plan_remote
+    from cadgrasp.cli.summary import print_selection
+
+    t0 = time.perf_counter()
+    document = json.loads(plan_remote(args.server, args))
+    if args.quiet:
+        return document, ""
+    buffer = io.StringIO()
+    console = Console(file=buffer, highlight=False, width=Console(file=sys.stdout).width,
+                      force_terminal=sys.stdout.isatty())
+    for warning in document["meta"]["warnings"]:
+        console.print(f"warning: {warning}")
+    if document.get("tool_selection") is not None:
+        print_selection(console, document["tool_selection"], wide=args.wide or console.width >= WIDE_COLUMNS)
+    console.print(f"wrote {output} (planned by {args.server} in {time.perf_counter() - t0:.2f} s)")
+    return document, buffer.getvalue()
 
 
 def _write(document: dict, output: str, exports: dict, summary: str, args) -> None:
@@ -130,6 +165,8 @@ def _summary(result, output: str, selection: dict, document: dict, layout: str =
 
 def run_per_solid(args) -> int:
     """One grasp file per solid: ``<folder>/<part stem>_<solid name>_grasps.json``."""
+    if args.server is not None:
+        raise ValueError("--per-solid is planned here, not by a server: leave out --server")
     from cadgrasp.batch.isolated import run_isolated
     from cadgrasp.io.file_names import grasps_path, solid_output
     from cadgrasp.tools import load_tools

@@ -22,12 +22,17 @@ def load_schema() -> dict:
     return json.loads((resources.files("cadgrasp.io") / "grasps.schema.json").read_text(encoding="utf-8"))
 
 
+def grasp_json(document: dict) -> str:
+    """A grasp document as the text of its file: JSON, one space of indent, no NaN, a final newline."""
+    return json.dumps(document, indent=1, allow_nan=False) + "\n"
+
+
 def write_grasp_file(document: dict, path: str) -> str:
-    """Write a grasp document as JSON (one space of indent, no NaN) atomically: the file is there
+    """Write a grasp document as its file's text (``grasp_json``) atomically: the file is there
     whole or not at all (``atomic.write_text_atomic``). Returns the path."""
     from cadgrasp.io.atomic import write_text_atomic
 
-    return write_text_atomic(path, json.dumps(document, indent=1, allow_nan=False) + "\n", suffix=".json")
+    return write_text_atomic(path, grasp_json(document), suffix=".json")
 
 
 #: Longest schema message quoted in an error, characters (a failing value can be a whole point set).

@@ -34,6 +34,8 @@ _channel = None
 #: Modules the fork server imports when it starts (``preload``).
 _preload: list[str] = []
 _fork_server = None
+#: True in a process whose children all come from the fork server (``use_fork_server``).
+_only_fork_server = False
 #: Seconds an interrupted child gets to clean up before it is killed.
 _INTERRUPT_GRACE_S = 2.0
 
@@ -77,6 +79,17 @@ def preload(modules: list[str]) -> None:
     """Modules the fork server imports once when it starts (its children then have them); set
     before the first child that needs the fork server."""
     _preload[:] = list(dict.fromkeys(_preload + list(modules)))
+
+
+def use_fork_server() -> None:
+    """From now on this process's children come from the fork server, which starts now (with the
+    ``preload`` modules): for a process that is about to run threads of its own (a web server)."""
+    global _only_fork_server
+    _only_fork_server = True
+    if _context() is not None:
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
 
 
 def inside_child() -> bool:
@@ -204,7 +217,7 @@ def _context():
     global _fork_server
     if "fork" not in multiprocessing.get_all_start_methods():
         return None
-    if forked.safe():
+    if forked.safe() and not _only_fork_server:
         return multiprocessing.get_context("fork")
     if _fork_server is None:
         _fork_server = multiprocessing.get_context("forkserver")

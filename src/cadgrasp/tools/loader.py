@@ -127,14 +127,19 @@ def parse_tools(data, source: str) -> list[ToolSpec]:
 
 
 def _read_json(path: str):
+    with open(path, "rb") as handle:
+        return json_of(handle.read(), path)
+
+
+def json_of(content: bytes, source: str):
+    """The JSON value of a tool file's ``content``; InputError naming ``source`` when it is none."""
     try:
-        with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
+        return json.loads(content.decode("utf-8"))
     except json.JSONDecodeError as error:
         raise InputError(f"is not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})",
-                         subject=path) from None
+                         subject=source) from None
     except UnicodeDecodeError:
-        raise InputError("is not a UTF-8 JSON text file", subject=path) from None
+        raise InputError("is not a UTF-8 JSON text file", subject=source) from None
 
 
 def builtin_catalogue() -> list[ToolSpec]:
@@ -167,26 +172,52 @@ def load_tools(path: str | os.PathLike | None = None, warn=_warn) -> list[ToolSp
             files = sorted(f for f in os.listdir(path) if f.lower().endswith(".json"))
             if not files:
                 raise InputError("is a folder with no .json tool files", subject=path)
-            tools, problems = [], []
-            for name in files:
-                file = os.path.join(path, name)
-                try:
-                    data = _read_json(file)
-                    if is_description_template(data):
-                        warn(f"{file}: skipped: {TEMPLATE_ITSELF}")
-                        continue
-                    tools.extend(parse_tools(data, file))
-                except InputError as error:
-                    problems.append(str(error))
-            if problems:
-                raise InputError("; ".join(problems))
-            if not tools:
-                raise InputError("is a folder with no tools (only the tool-file template)", subject=path)
+            tools = _folder_tools([(os.path.join(path, name), _read_json) for name in files], path, warn)
         else:
             tools = parse_tools(_read_json(path), path)
+    return unique_names(tools, path)
+
+
+def tools_of_files(files: list[tuple[str, bytes]], folder: str | None = None, warn=_warn) -> list[ToolSpec]:
+    """``load_tools`` of tool files given by content: ``[(source, content)]``, the sources as
+    ``load_tools`` would name them; with ``folder``, they are the ``.json`` files of that folder
+    (in order), else one file."""
+    if folder is None:
+        if len(files) != 1:
+            raise InputError(f"expected one tool file, got {len(files)}")
+        source, content = files[0]
+        return unique_names(parse_tools(json_of(content, source), source), source)
+    if not files:
+        raise InputError("is a folder with no .json tool files", subject=folder)
+    contents = dict(files)
+    return unique_names(_folder_tools([(source, lambda file: json_of(contents[file], file)) for source, _ in files],
+                                      folder, warn), folder)
+
+
+def _folder_tools(files: list, folder: str, warn) -> list[ToolSpec]:
+    """The tools of a folder's files, ``[(file, read)]`` with ``read(file)`` its JSON value: a
+    description template skipped with ``warn``, every file's problems reported at once."""
+    tools, problems = [], []
+    for file, read in files:
+        try:
+            data = read(file)
+            if is_description_template(data):
+                warn(f"{file}: skipped: {TEMPLATE_ITSELF}")
+                continue
+            tools.extend(parse_tools(data, file))
+        except InputError as error:
+            problems.append(str(error))
+    if problems:
+        raise InputError("; ".join(problems))
+    if not tools:
+        raise InputError("is a folder with no tools (only the tool-file template)", subject=folder)
+    return tools
+
+
+def unique_names(tools: list[ToolSpec], source: str | None) -> list[ToolSpec]:
+    """``tools``, checked to have unique names (InputError naming ``source`` otherwise)."""
     names = [t.name for t in tools]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise InputError(f"tool names must be unique; repeated: {', '.join(duplicates)}",
-                         subject=None if path is None else os.fspath(path))
+        raise InputError(f"tool names must be unique; repeated: {', '.join(duplicates)}", subject=source)
     return tools

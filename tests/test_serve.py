@@ -1,0 +1,200 @@
+"""The grasp service (``cadgrasp serve``): the same grasp file as ``plan``, bad input answered
+with the command's one-line message, crashes and runaway parts contained, many requests at once,
+a private socket, and a clean stop on SIGTERM.
+
+Each server is a real ``cadgrasp serve`` process; the tests wait for its ready line, never for a
+fixed time."""
+from __future__ import annotations
+
+import json
+import os
+import selectors
+import signal
+import stat
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+httpx = pytest.importorskip("httpx")
+pytest.importorskip("fastapi")
+pytest.importorskip("uvicorn")
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "mounting_plate.step"
+CUPS = ROOT / "src" / "cadgrasp" / "tools" / "catalogue" / "suction_cups.json"
+CRASHES = sorted((ROOT / "tests" / "data" / "crash_corpus").glob("*.step"))[0]
+READY_S = 300  # a loaded machine imports slowly
+VOLATILE = ("export_time",)
+
+
+class Server:
+    """A ``cadgrasp serve`` process and an HTTP client on its socket."""
+
+    def __init__(self, *args, env: dict | None = None):
+        self.process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "serve", *map(str, args)],
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                        env={**os.environ, "PYTHONPATH": str(ROOT / "src"), **(env or {})})
+        self.ready = self.line(READY_S)
+        assert self.ready.startswith("cadgrasp serve: listening on unix:"), (self.ready, self.process.stderr.read())
+        self.socket = self.ready.split("listening on unix:", 1)[1].split(" ", 1)[0]
+        self.client = httpx.Client(transport=httpx.HTTPTransport(uds=self.socket), base_url="http://cadgrasp",
+                                   timeout=600)
+
+    def line(self, timeout: float) -> str:
+        """The server's next line of output, waiting at most ``timeout`` seconds."""
+        with selectors.DefaultSelector() as selector:
+            selector.register(self.process.stdout, selectors.EVENT_READ)
+            if not selector.select(timeout):
+                raise AssertionError(f"no line from the server within {timeout} s")
+        return self.process.stdout.readline().strip()
+
+    def plan(self, part: Path = EXAMPLE, name: str | None = None, tools: Path | None = CUPS, **options):
+        files = [("part", (name or str(part), part.read_bytes()))]
+        if tools is not None:
+            files.append(("tool_file", (str(tools), tools.read_bytes())))
+        return self.client.post("/plan", files=files, data={"options": json.dumps(options)})
+
+    def stop(self) -> int:
+        self.client.close()
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+        return self.process.wait(60)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("serve")
+    running = Server("--socket", folder / "cadgrasp.sock", "--jobs", "2", "--queue", "32")
+    yield running
+    assert running.stop() == 0
+
+
+def cli_plan(tmp_path, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cadgrasp", "plan", *map(str, args)], capture_output=True,
+                          text=True, timeout=600, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT / "src")})
+
+
+def without_volatile(text: str) -> dict:
+    document = json.loads(text)
+    for key in VOLATILE:
+        document.pop(key)
+    document["meta"]["run"].pop("timings_s")
+    return document
+
+
+def test_the_socket_is_private_and_the_service_describes_itself(server):
+    assert stat.S_IMODE(os.stat(server.socket).st_mode) == 0o700
+    health = server.client.get("/health").json()
+    assert health["status"] == "ok" and health["workers"] == 2 and health["queue"] == 32
+    listed = subprocess.run([sys.executable, "-m", "cadgrasp", "tools", "--json"], capture_output=True, text=True,
+                            env={**os.environ, "PYTHONPATH": str(ROOT / "src")}, check=True).stdout
+    assert server.client.get("/tools").json() == json.loads(listed)
+    assert "/plan" in server.client.get("/openapi.json").json()["paths"]
+
+
+def test_a_plan_is_the_grasp_file_plan_writes_and_the_second_comes_from_the_cache(server, tmp_path):
+    local = cli_plan(tmp_path, EXAMPLE, "-o", tmp_path / "local.json", "--tools", CUPS, "--material", "aluminium",
+                     "--quiet")
+    assert local.returncode == 0, local.stderr
+    expected = without_volatile((tmp_path / "local.json").read_text())
+    first = server.plan(material="aluminium")
+    assert first.status_code == 200, first.text
+    assert without_volatile(first.text) == expected
+    cached_before = server.client.get("/health").json()["cached_parts"]
+    again = server.plan(material="aluminium")
+    assert again.status_code == 200 and without_volatile(again.text) == expected
+    assert server.client.get("/health").json()["cached_parts"] == cached_before >= 1
+    # The text is the file's, byte for byte once the timings and the time stamp are set aside.
+    for text in (first.text, (tmp_path / "local.json").read_text()):
+        assert text.endswith("}\n") and text.startswith('{\n "schema_version"')
+
+
+def test_plan_through_the_server_writes_the_same_files(server, tmp_path):
+    args = [EXAMPLE, "--tools", CUPS, "--density", "2.7", "--export", "csv", "--quiet"]
+    local = cli_plan(tmp_path, *args, "-o", tmp_path / "local.json")
+    served = cli_plan(tmp_path, *args, "-o", tmp_path / "served.json", "--server", f"unix:{server.socket}")
+    assert local.returncode == served.returncode == 0, served.stderr
+    assert without_volatile((tmp_path / "served.json").read_text()) == \
+        without_volatile((tmp_path / "local.json").read_text())
+    assert (tmp_path / "served.csv").read_text() == (tmp_path / "local.csv").read_text()
+
+
+def test_bad_input_is_answered_with_the_commands_one_line_message(server, tmp_path):
+    corrupt = tmp_path / "corrupt.step"
+    corrupt.write_text("ISO-10303-21;\nHEADER;\nthis is no STEP file\n")
+    local = cli_plan(tmp_path, corrupt, "-o", tmp_path / "g.json", "--tools", CUPS)
+    assert local.returncode == 2
+    answer = server.plan(corrupt)
+    assert answer.status_code == 400
+    assert "cadgrasp: error: " + answer.json()["detail"] == local.stderr.strip()
+    bad_option = server.plan(poses="sideways")
+    assert bad_option.status_code == 400 and "--poses" in bad_option.json()["detail"]
+    bad_tool = server.client.post("/plan", files=[("part", ("p.step", EXAMPLE.read_bytes()))],
+                                  data={"tool": ["No Such Cup"]})
+    assert bad_tool.status_code == 400 and "No Such Cup" in bad_tool.json()["detail"]
+    served = cli_plan(tmp_path, corrupt, "-o", tmp_path / "g.json", "--tools", CUPS, "--server",
+                      f"unix:{server.socket}")
+    assert served.returncode == 2 and served.stderr == local.stderr and not (tmp_path / "g.json").exists()
+
+
+def test_a_reader_crash_is_the_files_and_the_server_keeps_serving(server):
+    answer = server.plan(CRASHES, name="crash.step")
+    assert answer.status_code == 400
+    assert answer.json() == {"detail": "crash.step: is a corrupt STEP file (the reader crashed on it)"}
+    assert server.client.get("/health").json()["status"] == "ok"
+    assert server.plan().status_code == 200
+
+
+def test_a_plan_over_its_time_limit_is_stopped_with_504(server):
+    answer = server.plan(time_limit=0.05)
+    assert answer.status_code == 504
+    assert answer.json()["detail"].startswith(f"{EXAMPLE}: took longer than --time-limit 0.05 s")
+    assert server.plan().status_code == 200
+
+
+def test_twenty_requests_at_once_are_all_answered(server):
+    assert server.plan().status_code == 200  # the part is cached: the test is of the service, not the planner
+    with ThreadPoolExecutor(max_workers=20) as pool:
+        answers = list(pool.map(lambda _: server.plan(), range(20)))
+    assert [a.status_code for a in answers] == [200] * 20
+    assert len({json.dumps(without_volatile(a.text)) for a in answers}) == 1
+
+
+def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(tmp_path):
+    """A server with one worker and no queue, its socket in $XDG_RUNTIME_DIR by default: a second
+    request while one runs is refused with 503; SIGTERM then stops the server once the first is
+    answered, and it removes its socket."""
+    runtime = tmp_path / "run"
+    runtime.mkdir(mode=0o700)
+    server = Server("--jobs", "1", "--queue", "0", env={"XDG_RUNTIME_DIR": str(runtime)})
+    assert server.socket == str(runtime / "cadgrasp.sock")
+    in_flight = {}
+    thread = threading.Thread(target=lambda: in_flight.update(answer=server.plan(tools=None)))
+    thread.start()
+    deadline = time.monotonic() + READY_S
+    while server.client.get("/health").json()["running"] < 1:
+        assert time.monotonic() < deadline and thread.is_alive()
+        time.sleep(0.01)
+    busy = server.plan()
+    assert busy.status_code == 503 and busy.json()["detail"].startswith("busy: 1 plans running")
+    server.process.send_signal(signal.SIGTERM)
+    thread.join(600)
+    assert in_flight["answer"].status_code == 200
+    assert server.stop() == 0
+    assert server.line(10) == "cadgrasp serve: stopped by SIGTERM"
+    assert not (runtime / "cadgrasp.sock").exists()
+
+
+def test_the_documented_defaults_are_the_commands():
+    from cadgrasp.cli import serve
+
+    text = (ROOT / "docs" / "service.md").read_text()
+    for option, value in (("--queue N", serve.DEFAULT_QUEUE), ("--time-limit S", serve.DEFAULT_TIME_LIMIT_S),
+                          ("--max-upload-mb MB", serve.DEFAULT_MAX_UPLOAD_MB),
+                          ("--cache-parts N", serve.DEFAULT_CACHE_PARTS)):
+        assert f"| `{option}` | {value:g} |" in text, option
