@@ -171,7 +171,9 @@ def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(tmp
     answered, and it removes its socket."""
     runtime = tmp_path / "run"
     runtime.mkdir(mode=0o700)
-    server = Server("--jobs", "1", "--queue", "0", env={"XDG_RUNTIME_DIR": str(runtime)})
+    marker = f"CADGRASP_SERVE_TEST={os.getpid()}-{time.monotonic_ns()}"
+    server = Server("--jobs", "1", "--queue", "0",
+                    env={"XDG_RUNTIME_DIR": str(runtime), marker.split("=")[0]: marker.split("=")[1]})
     assert server.socket == str(runtime / "cadgrasp.sock")
     in_flight = {}
     thread = threading.Thread(target=lambda: in_flight.update(answer=server.plan(tools=None)))
@@ -188,6 +190,23 @@ def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(tmp
     assert server.stop() == 0
     assert server.line(10) == "cadgrasp serve: stopped by SIGTERM"
     assert not (runtime / "cadgrasp.sock").exists()
+    deadline = time.monotonic() + 10  # its fork server notices the end of the service
+    while (left := processes_with(marker.encode())) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert left == []
+
+
+def processes_with(marker: bytes) -> list[str]:
+    """Pids of the processes with ``marker`` (NAME=VALUE) in their environment."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            if marker in Path("/proc", pid, "environ").read_bytes().split(b"\0") and \
+                    Path("/proc", pid, "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                found.append(pid)
+        except OSError:
+            continue
+    return found
 
 
 def test_the_documented_defaults_are_the_commands():
