@@ -15,7 +15,6 @@ LIMIT = 60
 #: "path under src/cadgrasp:qualified name" of the functions still over the limit.
 KNOWN = {
     "export/thesis_json.py:to_document",
-    "runtime/isolate.py:run_isolated",
     "sim/vacuum.py:run_trial",
     "viewer/render.py:render",
 }

@@ -8,8 +8,6 @@ multiprocessing starts end when the command does; the check waits for that, brie
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -43,32 +41,31 @@ def leftovers(session: int, marker: bytes) -> list[str]:
     return found
 
 
-def run_alone(*args, cwd: Path) -> None:
+def run_alone(cli, *args, cwd: Path) -> None:
     """``cadgrasp ARGS`` in a new session; asserts it succeeded and left nothing running."""
     tag = uuid.uuid4().hex
-    env = {**os.environ, "CADGRASP_PROCESS_TEST": tag, "PYTHONPATH": str(ROOT / "src")}
-    process = subprocess.Popen([sys.executable, "-m", "cadgrasp", *map(str, args)], cwd=cwd, env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    out, err = process.communicate(timeout=600)
-    assert process.returncode == 0, (args, err)
+    running = cli.start(*args, cwd=cwd, env={"CADGRASP_PROCESS_TEST": tag})
+    done = running.finish(600)
+    assert done.returncode == 0, (args, done.stderr)
     marker = f"CADGRASP_PROCESS_TEST={tag}".encode()
     deadline = time.monotonic() + GONE_WITHIN_S
-    while (left := leftovers(process.pid, marker)) and time.monotonic() < deadline:
+    while (left := leftovers(running.pid, marker)) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert left == [], (args[0], left)
 
 
-def test_no_command_leaves_a_process_behind(tmp_path):
+@pytest.mark.slow
+def test_no_command_leaves_a_process_behind(cli, tmp_path):
     grasps = tmp_path / "plate_grasps.json"
-    run_alone("plan", EXAMPLE, "-o", grasps, "--tools", CUPS, "--quiet", cwd=tmp_path)
-    run_alone("plan", EXAMPLE, "-o", tmp_path / "all.json", "--quiet", cwd=tmp_path)  # every family: planned beside
+    run_alone(cli, "plan", EXAMPLE, "-o", grasps, "--tools", CUPS, "--quiet", cwd=tmp_path)
+    run_alone(cli, "plan", EXAMPLE, "-o", tmp_path / "all.json", "--quiet", cwd=tmp_path)  # every family: planned beside
     folder = tmp_path / "parts"
     folder.mkdir()
     (folder / "plate.step").symlink_to(EXAMPLE)
-    run_alone("batch", folder, "-o", tmp_path / "batch", "--tools", CUPS, "--jobs", "2", "--quiet", cwd=tmp_path)
-    run_alone("simulate", EXAMPLE, grasps, "-o", tmp_path / "sim", "--random", "0", "--max-grasps", "1",
+    run_alone(cli, "batch", folder, "-o", tmp_path / "batch", "--tools", CUPS, "--jobs", "2", "--quiet", cwd=tmp_path)
+    run_alone(cli, "simulate", EXAMPLE, grasps, "-o", tmp_path / "sim", "--random", "0", "--max-grasps", "1",
               "--jobs", "2", "--quiet", cwd=tmp_path)
-    run_alone("render", EXAMPLE, grasps, "-o", tmp_path / "plate.png", "--quiet", cwd=tmp_path)
-    run_alone("view", EXAMPLE, grasps, "-o", tmp_path / "plate.html", "--quiet", cwd=tmp_path)
-    run_alone("export", grasps, "-f", "csv", "-o", tmp_path / "plate.csv", "--quiet", cwd=tmp_path)
+    run_alone(cli, "render", EXAMPLE, grasps, "-o", tmp_path / "plate.png", "--quiet", cwd=tmp_path)
+    run_alone(cli, "view", EXAMPLE, grasps, "-o", tmp_path / "plate.html", "--quiet", cwd=tmp_path)
+    run_alone(cli, "export", grasps, "-f", "csv", "-o", tmp_path / "plate.csv", "--quiet", cwd=tmp_path)
     assert (tmp_path / "batch" / "summary.json").exists() and (tmp_path / "plate.html").exists()

@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import json
 import os
-import selectors
 import signal
 import stat
-import subprocess
-import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -33,25 +30,15 @@ VOLATILE = ("export_time",)
 
 
 class Server:
-    """A ``cadgrasp serve`` process and an HTTP client on its socket."""
+    """A ``cadgrasp serve`` process (started by the ``cli`` fixture) and an HTTP client on its socket."""
 
-    def __init__(self, *args, env: dict | None = None):
-        self.process = subprocess.Popen([sys.executable, "-m", "cadgrasp", "serve", *map(str, args)],
-                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                        env={**os.environ, "PYTHONPATH": str(ROOT / "src"), **(env or {})})
-        self.ready = self.line(READY_S)
-        assert self.ready.startswith("cadgrasp serve: listening on unix:"), (self.ready, self.process.stderr.read())
+    def __init__(self, cli, *args, env: dict | None = None):
+        self.running = cli.start("serve", *args, env=env)
+        self.process = self.running.process
+        self.ready = self.running.wait_for(r"^cadgrasp serve: listening on unix:", timeout=READY_S)
         self.socket = self.ready.split("listening on unix:", 1)[1].split(" ", 1)[0]
         self.client = httpx.Client(transport=httpx.HTTPTransport(uds=self.socket), base_url="http://cadgrasp",
                                    timeout=600)
-
-    def line(self, timeout: float) -> str:
-        """The server's next line of output, waiting at most ``timeout`` seconds."""
-        with selectors.DefaultSelector() as selector:
-            selector.register(self.process.stdout, selectors.EVENT_READ)
-            if not selector.select(timeout):
-                raise AssertionError(f"no line from the server within {timeout} s")
-        return self.process.stdout.readline().strip()
 
     def plan(self, part: Path = EXAMPLE, name: str | None = None, tools: Path | None = CUPS, **options):
         files = [("part", (name or str(part), part.read_bytes()))]
@@ -59,24 +46,26 @@ class Server:
             files.append(("tool_file", (str(tools), tools.read_bytes())))
         return self.client.post("/plan", files=files, data={"options": json.dumps(options)})
 
+    def terminate(self) -> None:
+        """SIGTERM to the server alone (not its group: its plans' children are its to end)."""
+        self.process.send_signal(signal.SIGTERM)
+        self.terminated = True
+
     def stop(self) -> int:
+        """The server stopped (by SIGTERM, unless it was sent already: a second one while it stops
+        ends it at once); its exit code."""
         self.client.close()
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-        return self.process.wait(60)
+        if not getattr(self, "terminated", False):
+            self.terminate()
+        return self.running.finish(60).returncode
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
+def server(cli, tmp_path_factory):
     folder = tmp_path_factory.mktemp("serve")
-    running = Server("--socket", folder / "cadgrasp.sock", "--jobs", "2", "--queue", "32")
+    running = Server(cli, "--socket", folder / "cadgrasp.sock", "--jobs", "2", "--queue", "32")
     yield running
     assert running.stop() == 0
-
-
-def cli_plan(tmp_path, *args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cadgrasp", "plan", *map(str, args)], capture_output=True,
-                          text=True, timeout=600, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT / "src")})
 
 
 def without_volatile(text: str) -> dict:
@@ -87,19 +76,16 @@ def without_volatile(text: str) -> dict:
     return document
 
 
-def test_the_socket_is_private_and_the_service_describes_itself(server):
+def test_the_socket_is_private_and_the_service_describes_itself(server, cli):
     assert stat.S_IMODE(os.stat(server.socket).st_mode) == 0o700
     health = server.client.get("/health").json()
     assert health["status"] == "ok" and health["workers"] == 2 and health["queue"] == 32
-    listed = subprocess.run([sys.executable, "-m", "cadgrasp", "tools", "--json"], capture_output=True, text=True,
-                            env={**os.environ, "PYTHONPATH": str(ROOT / "src")}, check=True).stdout
-    assert server.client.get("/tools").json() == json.loads(listed)
+    assert server.client.get("/tools").json() == json.loads(cli.inline("tools", "--json").stdout)
     assert "/plan" in server.client.get("/openapi.json").json()["paths"]
 
 
-def test_a_plan_is_the_grasp_file_plan_writes_and_the_second_comes_from_the_cache(server, tmp_path):
-    local = cli_plan(tmp_path, EXAMPLE, "-o", tmp_path / "local.json", "--tools", CUPS, "--material", "aluminium",
-                     "--quiet")
+def test_a_plan_is_the_grasp_file_plan_writes_and_the_second_comes_from_the_cache(server, cli, tmp_path):
+    local = cli("plan", EXAMPLE, "-o", tmp_path / "local.json", "--tools", CUPS, "--material", "aluminium", "--quiet")
     assert local.returncode == 0, local.stderr
     expected = without_volatile((tmp_path / "local.json").read_text())
     first = server.plan(material="aluminium")
@@ -114,20 +100,20 @@ def test_a_plan_is_the_grasp_file_plan_writes_and_the_second_comes_from_the_cach
         assert text.endswith("}\n") and text.startswith('{\n "schema_version"')
 
 
-def test_plan_through_the_server_writes_the_same_files(server, tmp_path):
-    args = [EXAMPLE, "--tools", CUPS, "--density", "2.7", "--export", "csv", "--quiet"]
-    local = cli_plan(tmp_path, *args, "-o", tmp_path / "local.json")
-    served = cli_plan(tmp_path, *args, "-o", tmp_path / "served.json", "--server", f"unix:{server.socket}")
+def test_plan_through_the_server_writes_the_same_files(server, cli, tmp_path):
+    args = ["plan", EXAMPLE, "--tools", CUPS, "--density", "2.7", "--export", "csv", "--quiet"]
+    local = cli(*args, "-o", tmp_path / "local.json")
+    served = cli(*args, "-o", tmp_path / "served.json", "--server", f"unix:{server.socket}")
     assert local.returncode == served.returncode == 0, served.stderr
     assert without_volatile((tmp_path / "served.json").read_text()) == \
         without_volatile((tmp_path / "local.json").read_text())
     assert (tmp_path / "served.csv").read_text() == (tmp_path / "local.csv").read_text()
 
 
-def test_bad_input_is_answered_with_the_commands_one_line_message(server, tmp_path):
+def test_bad_input_is_answered_with_the_commands_one_line_message(server, cli, tmp_path):
     corrupt = tmp_path / "corrupt.step"
     corrupt.write_text("ISO-10303-21;\nHEADER;\nthis is no STEP file\n")
-    local = cli_plan(tmp_path, corrupt, "-o", tmp_path / "g.json", "--tools", CUPS)
+    local = cli("plan", corrupt, "-o", tmp_path / "g.json", "--tools", CUPS)
     assert local.returncode == 2
     answer = server.plan(corrupt)
     assert answer.status_code == 400
@@ -137,8 +123,7 @@ def test_bad_input_is_answered_with_the_commands_one_line_message(server, tmp_pa
     bad_tool = server.client.post("/plan", files=[("part", ("p.step", EXAMPLE.read_bytes()))],
                                   data={"tool": ["No Such Cup"]})
     assert bad_tool.status_code == 400 and "No Such Cup" in bad_tool.json()["detail"]
-    served = cli_plan(tmp_path, corrupt, "-o", tmp_path / "g.json", "--tools", CUPS, "--server",
-                      f"unix:{server.socket}")
+    served = cli("plan", corrupt, "-o", tmp_path / "g.json", "--tools", CUPS, "--server", f"unix:{server.socket}")
     assert served.returncode == 2 and served.stderr == local.stderr and not (tmp_path / "g.json").exists()
 
 
@@ -157,6 +142,7 @@ def test_a_plan_over_its_time_limit_is_stopped_with_504(server):
     assert server.plan().status_code == 200
 
 
+@pytest.mark.slow
 def test_twenty_requests_at_once_are_all_answered(server):
     assert server.plan().status_code == 200  # the part is cached: the test is of the service, not the planner
     with ThreadPoolExecutor(max_workers=20) as pool:
@@ -165,14 +151,15 @@ def test_twenty_requests_at_once_are_all_answered(server):
     assert len({json.dumps(without_volatile(a.text)) for a in answers}) == 1
 
 
-def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(tmp_path):
+@pytest.mark.slow
+def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(cli, tmp_path):
     """A server with one worker and no queue, its socket in $XDG_RUNTIME_DIR by default: a second
     request while one runs is refused with 503; SIGTERM then stops the server once the first is
     answered, and it removes its socket."""
     runtime = tmp_path / "run"
     runtime.mkdir(mode=0o700)
     marker = f"CADGRASP_SERVE_TEST={os.getpid()}-{time.monotonic_ns()}"
-    server = Server("--jobs", "1", "--queue", "0",
+    server = Server(cli, "--jobs", "1", "--queue", "0",
                     env={"XDG_RUNTIME_DIR": str(runtime), marker.split("=")[0]: marker.split("=")[1]})
     assert server.socket == str(runtime / "cadgrasp.sock")
     in_flight = {}
@@ -184,11 +171,11 @@ def test_sigterm_lets_the_plan_in_flight_finish_and_a_full_queue_answers_503(tmp
         time.sleep(0.01)
     busy = server.plan()
     assert busy.status_code == 503 and busy.json()["detail"].startswith("busy: 1 plans running")
-    server.process.send_signal(signal.SIGTERM)
+    server.terminate()
     thread.join(600)
     assert in_flight["answer"].status_code == 200
     assert server.stop() == 0
-    assert server.line(10) == "cadgrasp serve: stopped by SIGTERM"
+    assert server.running.wait_for("^cadgrasp serve: stopped", timeout=10).strip() == "cadgrasp serve: stopped by SIGTERM"
     assert not (runtime / "cadgrasp.sock").exists()
     deadline = time.monotonic() + 10  # its fork server notices the end of the service
     while (left := processes_with(marker.encode())) and time.monotonic() < deadline:
