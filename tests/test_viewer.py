@@ -1,5 +1,6 @@
 """The viewers: the PNG shows each grasp where it projects, the HTML page carries the data, bad files exit 2."""
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -97,7 +98,9 @@ def test_view_embeds_mesh_and_grasps(planned, tmp_path, cli):
     result = cli("view", part_path, grasps, "-o", out)
     assert result.returncode == 0, result.stderr
     html = out.read_text(encoding="utf-8")
-    assert "http://" not in html and "https://" not in html and "<script src" not in html  # offline
+    # Offline: nothing is loaded from anywhere (the only URL, three.js's XHTML namespace, is a name).
+    assert "<script src" not in html and "<link" not in html
+    assert set(re.findall(r"https?://[^\"' )]*", html)) <= {"http://www.w3.org/1999/xhtml"}
     data = read_page_data(html)
     vertices, faces = decode_mesh(data)
     part = load_part(part_path)
@@ -211,3 +214,33 @@ def test_fit_lines_breaks_between_pieces_and_shortens_what_cannot_fit():
                                      330, 9.5)
     assert narrow == ["gripper, stroke 0-140 mm", "123 grasps, best 10 shown  \u00b7  best score 0.970"]
     assert render_module.fit_lines(["x" * 400], 200, 9.5)[0].endswith("\u2026")
+
+
+def test_view_page_draws_the_part_and_markers_in_chromium_and_a_click_shows_details(planned, tmp_path, cli):
+    """The page in headless Chromium (skipped without one): three.js draws the lit part and the
+    grasp markers; clicking a marker selects it and its details show its robot targets."""
+    from browser import chromium_page, colour_share, hex_rgb
+
+    _, part_path, grasps = planned
+    page_path = tmp_path / "box.html"
+    assert cli("view", part_path, grasps, "-o", page_path, "--quiet").returncode == 0
+    with chromium_page(page_path.as_uri()) as page:
+        page.wait_for("window.cadgraspView !== undefined")
+        if not page.evaluate("window.cadgraspView.ready"):
+            pytest.skip("this chromium gives pages no WebGL")
+        assert page.evaluate("window.cadgraspView.revision") == "187"
+        shot = tmp_path / "page.png"
+        page.screenshot(shot)
+        assert colour_share(shot, (156, 168, 184), tolerance=45) > 0.02   # the part, lit grey-blue
+        assert colour_share(shot, hex_rgb(render_module.MARKER_COLOR), tolerance=30) > 2e-5  # a marker
+        document = json.loads(grasps.read_text())
+        top = next(k for k, p in document["point_sets"]["tool_0"]["points"].items() if p["normal"]["z"] > 0.99)
+        x, y, _ = page.evaluate(f"window.cadgraspView.screenOf('tool_0.{top}')")
+        page.click(x, y)
+        assert page.evaluate("window.cadgraspView.selected()") == f"tool_0.{top}"
+        details = page.evaluate("document.getElementById('details').innerText")
+        tcp = document["point_sets"]["tool_0"]["points"][top]["tcp"]["position"]
+        assert f"tcp mm\t{tcp['x']:g}, {tcp['y']:g}, {tcp['z']:g}" in details
+        assert "pre_grasp mm" in details and "retreat mm" in details and "\u2013, \u2013" not in details
+        page.click(5, 400)  # nothing there: the selection is cleared
+        assert page.evaluate("window.cadgraspView.selected()") is None

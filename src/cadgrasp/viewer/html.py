@@ -1,15 +1,16 @@
 """``cadgrasp view``: one self-contained HTML file with the part and its grasps, viewable offline.
 
-The page's viewer is ``template.html`` (plain 2-D canvas, no third-party code); this module fills in
-its data: the mesh cut to at most ``MESH_BUDGET`` triangles as little-endian float32 / uint32 base64
-(a quarter of the size of JSON numbers), and the grasp document exactly as read, so the page shows
-the numbers a robot cell would load.
+The page's viewer is ``template.html``, drawn with three.js (``vendor/three.min.js``, MIT, inlined:
+the page needs no network); this module fills in its data: the mesh cut to at most ``MESH_BUDGET``
+triangles as little-endian float32 / uint32 base64 (a quarter of the size of JSON numbers), and the
+grasp document exactly as read, so the page shows the numbers a robot cell would load.
 """
 from __future__ import annotations
 
 import base64
 import json
 import os
+import re
 from importlib import resources
 
 import numpy as np
@@ -18,7 +19,7 @@ from cadgrasp.io.atomic import write_text_atomic
 from cadgrasp.export.views import tool_grasps
 from cadgrasp.viewer.data import decimate
 
-#: Triangles embedded at most: ~1.2 MB of base64 and still smooth to rotate on a 2-D canvas.
+#: Triangles embedded at most: ~1.2 MB of base64, drawn at once by WebGL.
 MESH_BUDGET = 50_000
 DATA_ID = "cadgrasp-data"
 
@@ -52,13 +53,23 @@ def page_data(part, document: dict, tools: list[str], top: int | None, grasp_fil
     }
 
 
+#: Where the template takes the page's title, its data and three.js.
+_SLOTS = re.compile(r"__TITLE__|__DATA__|/\*CADGRASP_THREE\*/")
+
+
 def build_html(data: dict) -> str:
-    template = (resources.files("cadgrasp.viewer") / "template.html").read_text(encoding="utf-8")
+    folder = resources.files("cadgrasp.viewer")
+    template = (folder / "template.html").read_text(encoding="utf-8")
     # "</" inside a <script> block would end it early; "<\/" is the same JSON string.
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     title = f"{data['part']['name']} grasps \u2013 cadgrasp"
     title = title.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-    return template.replace("__TITLE__", title, 1).replace("__DATA__", payload, 1)
+    # Only "</script" could end the inlined library's block early; in its strings "<\/" reads the same.
+    three = re.sub(r"</(script)", r"<\\/\1", (folder / "vendor" / "three.min.js").read_text(encoding="utf-8"),
+                   flags=re.IGNORECASE)
+    slots = {"__TITLE__": title, "__DATA__": payload, "/*CADGRASP_THREE*/": three}
+    # One pass: text put into one slot (a tool's name, three.js itself) is never read as another.
+    return _SLOTS.sub(lambda match: slots[match.group(0)], template)
 
 
 def read_page_data(html: str) -> dict:
