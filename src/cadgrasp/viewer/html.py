@@ -15,6 +15,7 @@ from importlib import resources
 
 import numpy as np
 
+from cadgrasp.core.numbers import clean, clean_list
 from cadgrasp.io.atomic import write_text_atomic
 from cadgrasp.export.views import tool_grasps
 from cadgrasp.viewer.data import decimate
@@ -37,9 +38,9 @@ def page_data(part, document: dict, tools: list[str], top: int | None, grasp_fil
     low, high = mesh.bounds
     return {
         "format": "cadgrasp-view-1",
-        "part": {"name": os.path.basename(part.path), "extent": [float(v) for v in high - low],
-                 "bounds": [[float(v) for v in low], [float(v) for v in high]],
-                 "centre_of_mass": [float(v) for v in part.centre_of_mass], "mass": float(part.mass)},
+        "part": {"name": os.path.basename(part.path), "extent": clean_list(high - low),
+                 "bounds": [clean_list(low), clean_list(high)],
+                 "centre_of_mass": clean_list(part.centre_of_mass), "mass": clean(part.mass)},
         "mesh": {"n_vertices": int(len(vertices)), "n_triangles": int(len(faces)),
                  "closed": bool(mesh.is_watertight),
                  "positions": _b64(vertices, "<f4"), "indices": _b64(faces, "<u4")},
