@@ -7,6 +7,7 @@ import pytest
 from cadgrasp.core.errors import InputError
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.tools import builtin_catalogue, load_tools
+from cadgrasp.tools.loader import parse_tool
 
 from conftest import SHARED_CAD
 
@@ -215,3 +216,11 @@ def test_free_text_must_be_text(tmp_path):
     entry = {**THESIS_CUP, "part_number": {"vendor": 1}}
     with pytest.raises(InputError, match=r"\$\.part_number: Input should be a valid string"):
         load_tools(write(tmp_path, entry))
+
+
+def test_a_typo_in_specification_is_named_against_the_template_keys():
+    """A thesis entry whose ``specification`` is misspelt is still read as a template entry, so the
+    suggestion is the template key, not a native free-text key such as ``description``."""
+    with pytest.raises(ValueError) as error:
+        parse_tool({"name": "cup", "type": "suction", "specipication": {"end_effector": {}}})
+    assert "$.specipication: unknown field; did you mean `specification`?" in str(error.value)

@@ -69,7 +69,7 @@ def parse_tool(entry, prefix: str = "$") -> ToolSpec:
         known = ", ".join(sorted(FAMILIES))
         raise ValueError(f"{prefix}.type: unknown tool type {kind!r} (known: {known})")
     family = FAMILIES[kind]
-    if "specification" in entry:
+    if _is_template_entry(entry):
         try:
             TemplateTool.model_validate(entry)
             fields = {**family.from_template(entry),
@@ -84,6 +84,13 @@ def parse_tool(entry, prefix: str = "$") -> ToolSpec:
         return family.model_validate(fields)
     except ValidationError as error:
         raise ValueError("; ".join(_problems(error, prefix, family))) from None
+
+
+def _is_template_entry(entry: dict) -> bool:
+    """True for an entry in the thesis's layout: it has ``specification``, or an object under a key a
+    typo away from it (so the error names the typo against the template's keys, not the native ones)."""
+    objects = [key for key, value in entry.items() if isinstance(value, dict)]
+    return "specification" in entry or bool(difflib.get_close_matches("specification", objects, n=1, cutoff=0.8))
 
 
 def _leaves(value):
