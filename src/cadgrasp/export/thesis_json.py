@@ -33,6 +33,18 @@ def _number(value):
     return clean(value)
 
 
+def _value(value):
+    """One grasp's extra as JSON: a point {x, y, z}, a number (null for NaN), a flag, or a list of
+    records (a structured array's row: one object per record, e.g. a suction array's cups)."""
+    if isinstance(value, np.ndarray) and value.dtype.names:
+        return [{name: _value(record[name]) for name in value.dtype.names} for record in value]
+    if np.ndim(value) == 1 and len(value) == 3:
+        return _xyz(value)
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    return _number(value)
+
+
 def _point(grasp_set, k: int, rank: int, targets: robot.RobotTargets) -> dict:
     point = {
         "position": _xyz(grasp_set.positions[k]),
@@ -45,8 +57,7 @@ def _point(grasp_set, k: int, rank: int, targets: robot.RobotTargets) -> dict:
         "face_id": int(grasp_set.face[k]),
     }
     for name, values in sorted(grasp_set.extras.items()):
-        value = values[k]
-        point[name] = _xyz(value) if np.ndim(value) == 1 and len(value) == 3 else _number(value)
+        point[name] = _value(values[k])
     point.update(robot.point_fields(targets, k))
     return point
 

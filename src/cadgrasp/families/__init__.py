@@ -16,6 +16,7 @@ BUILT_IN = {
     "suction": "cadgrasp.families.suction",
     "sponge": "cadgrasp.families.sponge",
     "gripper": "cadgrasp.families.gripper",
+    "suction_array": "cadgrasp.families.suction_array",
 }
 
 _registered: dict[str, Family] = {}

@@ -15,12 +15,16 @@ A shape is JSON-ready, lengths in mm::
 
 ``U``, ``V`` and ``F`` (the side a piece is seen from) are tool axes: "x", "y", "z", "-x", ...
 Anchors: "position" (the grasp point), "contact_a", "contact_b" (a gripper's contacts; a point
-without them has them half the jaw width either side of the position along x) and "contacts"
-(their midpoint).
+without them has them half the jaw width either side of the position along x), "contacts"
+(their midpoint) and "NAME[i]": the ``position`` of record i of a list the point carries (a suction
+array's ``cups``); a piece with such an anchor gives ``offset`` [u, v] (tool x, y from the position),
+where it is drawn when the point has no such record. A piece with ``solid_if`` "NAME[i].KEY" is
+drawn solid (its outline as its pad) where that record's KEY is true (a sealed cup).
 """
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -34,6 +38,20 @@ def disk(radius_mm: float) -> dict:
     outline = np.column_stack([np.cos(t), np.sin(t)]) * radius_mm
     return {"pieces": [_piece("position", ["x", "y"], outline, None, "z")], "line": None,
             "arrow": ["position", 0.0], "fill": True, "brief": None}
+
+
+def frame_of_cups(outline_xy: np.ndarray, offsets_xy: np.ndarray, radii_mm: np.ndarray, records: str) -> dict:
+    """A frame's outline (m, 2) in the tool's x-y plane, open, and a circle per cup at ``offsets_xy``
+    (n, 2) of ``radii_mm`` (n,), each anchored where the point's record ``records[i]`` puts that cup
+    and drawn solid where the record says it is sealed."""
+    t = 2.0 * math.pi * np.arange(CIRCLE_POINTS) / CIRCLE_POINTS
+    unit = np.column_stack([np.cos(t), np.sin(t)])
+    pieces = [_piece("position", ["x", "y"], outline_xy, None, "z")]
+    for i, (offset, radius) in enumerate(zip(np.asarray(offsets_xy, float), np.asarray(radii_mm, float))):
+        piece = _piece(f"{records}[{i}]", ["x", "y"], unit * radius, None, "z")
+        piece.update(offset=offset.tolist(), solid_if=f"{records}[{i}].sealed")
+        pieces.append(piece)
+    return {"pieces": pieces, "line": None, "arrow": ["position", 0.0], "fill": False}
 
 
 def rectangle(width_mm: float, height_mm: float) -> dict:
@@ -80,7 +98,34 @@ def anchors(position: np.ndarray, rotation: np.ndarray, point: dict) -> dict:
     half_jaw = float(point.get("jaw_width") or 0.0) / 2.0
     a = _point(point.get("contact_a"), position - rotation[:, 0] * half_jaw)
     b = _point(point.get("contact_b"), position + rotation[:, 0] * half_jaw)
-    return {"position": position, "contact_a": a, "contact_b": b, "contacts": (a + b) / 2}
+    at = {"position": position, "contact_a": a, "contact_b": b, "contacts": (a + b) / 2}
+    for name, value in point.items():
+        if isinstance(value, list):
+            for i, item in enumerate(value):
+                if isinstance(item, dict) and isinstance(item.get("position"), dict):
+                    at[f"{name}[{i}]"] = _point(item["position"], position)
+    return at
+
+
+def _origin(at: dict, piece: dict, rotation: np.ndarray) -> np.ndarray:
+    """A piece's anchor point; a record the point lacks puts it at the piece's ``offset``."""
+    if piece["anchor"] in at:
+        return at[piece["anchor"]]
+    u, v = piece.get("offset") or (0.0, 0.0)
+    return at["position"] + u * rotation[:, 0] + v * rotation[:, 1]
+
+
+_RECORD_KEY = re.compile(r"^(\w+)\[(\d+)\]\.(\w+)$")
+
+
+def _flag(point: dict, path: str | None) -> bool:
+    """True where ``path`` ("NAME[i].KEY") names a true value of the point's records."""
+    match = _RECORD_KEY.match(path or "")
+    if not match:
+        return False
+    records, i, key = match.group(1), int(match.group(2)), match.group(3)
+    items = point.get(records)
+    return isinstance(items, list) and i < len(items) and isinstance(items[i], dict) and items[i].get(key) is True
 
 
 def place(shape: dict, position: np.ndarray, rotation: np.ndarray, point: dict) -> dict:
@@ -91,13 +136,14 @@ def place(shape: dict, position: np.ndarray, rotation: np.ndarray, point: dict) 
     z = rotation[:, 2]
     pieces = []
     for piece in shape["pieces"]:
-        origin, (u, v) = at[piece["anchor"]], (_axis(rotation, a) for a in piece["plane"])
+        origin, (u, v) = _origin(at, piece, rotation), (_axis(rotation, a) for a in piece["plane"])
 
         def put(uv):
             uv = np.asarray(uv, float)
             return origin + uv[:, :1] * u + uv[:, 1:2] * v
 
-        pieces.append({"outline": put(piece["outline"]), "pad": None if piece["pad"] is None else put(piece["pad"]),
+        pad = piece["outline"] if _flag(point, piece.get("solid_if")) else piece["pad"]
+        pieces.append({"outline": put(piece["outline"]), "pad": None if pad is None else put(pad),
                        "anchor": origin, "facing": _axis(rotation, piece["facing"])})
     line = None if shape["line"] is None else np.array([at[a] + z * dz for a, dz in shape["line"]])
     anchor, dz = shape["arrow"]

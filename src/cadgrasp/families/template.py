@@ -51,6 +51,8 @@ class Specification(_Strict):
     max_load: MaxLoad = MaxLoad()
     max_distances: MaxDistances = MaxDistances()
     min_coverage: float | None = Field(default=None, ge=0, le=1)
+    #: cadgrasp's extension for a frame of cups: its layout and circuit (the family reads its keys).
+    array: dict | None = None
 
 
 class TemplateTool(_Strict):

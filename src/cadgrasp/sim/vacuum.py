@@ -232,7 +232,7 @@ def limits(tool: VacuumTool, seal: Seal) -> tuple[float, float]:
     return force, torque
 
 
-def _worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+def worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """The horizontal direction (across world ``up``) of the lateral push that peels the grasp
     (about the tool axis, world z) hardest (unit vector)."""
     up = np.asarray(up, dtype=float)
@@ -274,7 +274,7 @@ def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -
     p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
     r_com = world.com_world() - anchor
     lateral_n = options.perturb_factor * weight
-    push = _worst_lateral(r_com, weight, lateral_n, world.lift_axis) * lateral_n
+    push = worst_lateral(r_com, weight, lateral_n, world.lift_axis) * lateral_n
     twist_arm = 2.0 / 3.0 * tool.inner_radius_mm * M_PER_MM
     peaks = {"pull_n": 0.0, "shear_n": 0.0, "peel_nm": 0.0, "twist_nm": 0.0}
 

@@ -1,0 +1,44 @@
+"""Suction arrays: several cups on one rigid frame, each sealing or not, holding together."""
+from __future__ import annotations
+
+from cadgrasp.families import drawing
+from cadgrasp.families.base import DBSCAN, Family, mm_text
+from cadgrasp.families.suction_array.spec import SHARED, SuctionArray
+
+
+class SuctionArrayFamily(Family):
+    name = "suction_array"
+    planner = "cadgrasp.families.suction_array.planner"
+    spec = SuctionArray
+    thinning = DBSCAN
+    verifies = True  # the frame's clearance over the part is re-tested on the representatives
+    planning_weight = 4.0  # every turn of the frame tests every cup
+
+    def no_geometry_reason(self, tool, part) -> str:
+        cups = _cups_text(tool)
+        if tool.circuit == SHARED or tool.needed == tool.n_cups:
+            where = f"all {tool.n_cups} of its {cups} seal"
+        else:
+            where = f"{tool.needed} of its {tool.n_cups} {cups} seal"
+        return f"no placement where {where} (plunger stroke {mm_text(tool.stroke_mm)} mm)"
+
+    def caption(self, tool) -> str:
+        layout = tool.layout
+        shape = f"{layout.rows} x {layout.cols}" if layout.rows is not None else f"{tool.n_cups} cups"
+        return f"suction array {shape}, {_cups_text(tool)}"
+
+    def drawing(self, tool) -> dict:
+        return drawing.frame_of_cups(tool.outline(), tool.offsets_mm, tool.radii_mm, "cups")
+
+    def simulation(self, tool):
+        from cadgrasp.families.suction_array.simulation import ArraySimulation, ArrayTool
+
+        return ArraySimulation(ArrayTool.of(tool))
+
+
+def _cups_text(tool) -> str:
+    diameters = sorted({2 * r for r in tool.radii_mm})
+    return "cups " + "/".join(f"\u00d8{mm_text(d)}" for d in diameters) + " mm"
+
+
+FAMILY = SuctionArrayFamily()

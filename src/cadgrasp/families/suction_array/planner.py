@@ -1,0 +1,325 @@
+"""Suction arrays: where a frame of cups holds the part, with which cups sealed.
+
+Placements and the heights under each cup centre: ``placements``.
+
+Each cup, at its own centre, is tested with the suction family's height-map test
+(``suction.planner``: the distance to the nearest cell lying more than d_p from the cup's plane,
+less the lattice allowance and the cup's radius, is its positional margin), along the array's
+approach:
+
+* plungers: the frame comes down until the highest cup has used its whole ``stroke_mm``, so a cup
+  whose surface lies lower than that by e hangs e above it. Its lip, compressed by up to d_p,
+  still reaches when e <= d_p: it is tested with d_p - e (rounded down to quarters of d_p), which
+  keeps its whole disk within the band the lip can reach; beyond, it does not seal;
+* a cup on the plane of its placement's map is tested on the map, any other on a local map of its
+  own cast down the approach at its centre (``suction.planner.local_bad_distance``).
+
+A cup seals when its margin is at least ``min_margin_mm`` on a plane map (as a single cup's), or
+positive on a local map. The holding set is the sealed cups (``valve_per_cup``: at least
+``min_sealed``) or every cup (``shared``: one leak loses the vacuum of all).
+
+Loads (``statics``): the pull m (g + a) at the centre of mass along the approach, shared among the
+holding cups as a rigid frame on elastic lips shares it; each cup's pull times S within its holding
+force, its own peel moment within its rated torque, no cup pushed.
+
+Score: the family score (``core.scoring``) with the torque ratio the tilting moment of the load
+about the holding cups' centroid over what they can resist about it (the cups' forces / S at their
+levers plus their torques: for one cup, its peel torque over its rating), the force safety factor
+of the most loaded cup, the smallest margin of the holding cups; times 0.5 + 0.5 x the share of
+cups sealed. Per sample the best placement (turn and anchor) is kept; clustering is the cups'.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from cadgrasp.core import physics, scoring
+from cadgrasp.core.frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices
+from cadgrasp.core.grasps import GraspSet
+from cadgrasp.families import loads
+from cadgrasp.families.planning import PlanContext
+from cadgrasp.families.suction.planner import edge_slack, local_bad_distance, plane_bad_distance
+from cadgrasp.families.suction_array import placements, statics
+from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
+from cadgrasp.families.suction_array.spec import SuctionArray
+from cadgrasp.geometry.heightmap import disk_offsets, local_heights
+
+#: A cup hanging e above its surface is tested with d_p - e rounded down to these steps of d_p.
+_LIP_STEPS = 4
+#: The frame's underside keeps this far (mm) above the part at the grasp.
+FRAME_CLEARANCE_MM = 1.0
+#: Rays per grasp (at most) for the frame's clearance; finer than this, the lattice step decides.
+_CLEARANCE_RAYS = 20_000
+#: The record each grasp keeps per cup, in layout order (``extras["cups"]``).
+CUP_RECORD = np.dtype([("position", "f8", (3,)), ("sealed", "?"), ("load_n", "f8")])
+
+
+def plan(ctx: PlanContext, tools: list[SuctionArray]) -> list[GraspSet]:
+    """Candidate grasps (before clustering) of every array in ``tools``."""
+    return [_plan_tool(ctx, tool) for tool in tools]
+
+
+def _plan_tool(ctx: PlanContext, tool: SuctionArray) -> GraspSet:
+    samples = ctx.samples
+    if len(samples) == 0:
+        return GraspSet.empty(tool, {"no_samples": 0})
+    early = _cannot_hold_anywhere(ctx, tool)
+    if early is not None:
+        return GraspSet.empty(tool, loads.rejection_counts(early[0], early[1], len(samples)), len(samples))
+    stages = np.zeros((len(samples), 3), dtype=bool)   # per sample: some placement fits, ... holds
+    chosen = []
+    for batch, pmap in placements.batches(ctx, tool):
+        best, passed = _evaluate(ctx, tool, batch, pmap)
+        np.logical_or.at(stages, batch.sample, passed)
+        if best is not None:
+            chosen.append(best)
+    return _grasp_set(ctx, tool, chosen, stages)
+
+
+def _cannot_hold_anywhere(ctx: PlanContext, tool: SuctionArray):
+    """(rejection counts, payload ok) when no placement can hold the part whatever the geometry:
+    too heavy, the strongest ``needed`` cups together too weak, or the part smaller than the
+    closest two cups that must both seal on it. None otherwise."""
+    part, opts = ctx.part, ctx.options
+    if tool.max_payload_kg is not None and part.mass_kg > tool.max_payload_kg:
+        return {"no_flat_area": 0, "torque": 0, "force": 0}, False
+    hold = tool.hold_n()
+    if not np.isnan(hold).any():
+        strongest = np.sort(hold)[::-1][:tool.needed].sum()
+        if strongest < physics.required_force_n(part.mass, opts.acceleration, opts.safety_factor):
+            return {"no_flat_area": 0, "torque": 0, "force": len(ctx.samples)}, True
+    if tool.needed >= 2:
+        offsets = tool.offsets_mm
+        gaps = np.hypot(*(offsets[:, None] - offsets[None]).transpose(2, 0, 1))
+        closest = gaps[~np.eye(len(offsets), dtype=bool)].min()
+        if closest > 2.0 * ctx.caster.bounding_radius:
+            return {"no_flat_area": len(ctx.samples), "torque": 0, "force": 0}, True
+    return None
+
+
+# --- the cups -----------------------------------------------------------------------------------
+
+def _levels(tool: SuctionArray, heights: np.ndarray):
+    """Where the plungers put each lip: (M, n) how far e (mm) it hangs above its surface (inf where
+    it misses the part), whether it reaches (e <= d_p), the d_p left to test it with, and (M,) the
+    frame's rest level (mm)."""
+    rest = heights.max(axis=1) - tool.stroke_mm
+    with np.errstate(invalid="ignore"):
+        hang = np.maximum(rest[:, None] - heights, 0.0)      # NaN where no cup touches at all
+    hang[hang <= LEVEL_TOL_MM] = 0.0
+    dp = tool.penetrations_mm
+    reaches = hang <= dp
+    left = np.where(reaches, np.floor((1.0 - hang / dp) * _LIP_STEPS + 1e-9) / _LIP_STEPS * dp, 0.0)
+    return hang, reaches & (left > 0), left, rest
+
+
+def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, reaches, dp_left, hang):
+    """(M, n) positional margins (mm; -inf where not tested: the cups that do not reach) and (M, n)
+    bool: tested on the plane map (True) or on a local map."""
+    opts = ctx.options
+    h = opts.resolution_mm
+    radii = tool.radii_mm
+    reach = placements.cup_reach(tool, opts)
+    margin = np.full(batch.heights.shape, -np.inf)
+    test = reaches
+    on_map = np.zeros(test.shape, dtype=bool)
+    if pmap is not None:
+        on_map = test & (np.abs(batch.heights) <= LEVEL_TOL_MM) & (hang == 0.0)
+    for dp in np.unique(tool.penetrations_mm):
+        rows, cols = np.nonzero(on_map & (tool.penetrations_mm[None, :] == dp))
+        if len(rows):
+            margin[rows, cols] = plane_bad_distance(pmap, batch.ab[rows, cols], dp, reach) - radii[cols]
+    rows, cols = np.nonzero(test & ~on_map)
+    if len(rows):
+        placed, slot = np.unique(rows, return_inverse=True)
+        centres = batch.cups(tool.offsets_mm, placed)[slot.ravel(), cols]
+        landing = centres + batch.heights[rows, cols, None] * batch.z[rows]
+        levels = sorted(set(dp_left[rows, cols].tolist()))
+        distance = local_bad_distance(ctx, landing, batch.z[rows], reach, levels, float(radii.min()))
+        stacked = np.stack([distance[v] for v in levels])
+        margin[rows, cols] = stacked[np.searchsorted(levels, dp_left[rows, cols]), np.arange(len(rows))] - radii[cols]
+    return margin - edge_slack(h), on_map
+
+
+# --- loads and score ----------------------------------------------------------------------------
+
+def _lips_level(heights, rest, sealed):
+    """(M,) the level (mm, along the approach from the frame centre's plane) of the lowest sealed
+    lip: where the grasp's position lies."""
+    lips = np.maximum(heights, rest[:, None])
+    return np.where(sealed, lips, np.inf).min(axis=1)
+
+
+def _statics(ctx: PlanContext, tool: SuctionArray, batch: Placements, position, sealed):
+    """Per placement: cup pulls (M, n) N, cup peel moments (M, n) N*m, and the checks."""
+    part, opts = ctx.part, ctx.options
+    weight = physics.lift_load_n(part.mass, opts.acceleration)
+    y = np.cross(batch.z, batch.x)
+    rel = part.centre_of_mass - position
+    com = np.column_stack([np.einsum("kj,kj->k", rel, batch.x),
+                           np.einsum("kj,kj->k", rel, y), np.einsum("kj,kj->k", rel, batch.z)])
+    down = np.broadcast_to(np.array([0.0, 0.0, -1.0]), (len(batch), 1, 3))
+    force, moment = statics.lift_wrench(weight, com, down)
+    cup = statics.share(force, moment, tool.offsets_mm, tool.radii_mm, sealed, lateral=False)
+    pull, peel = cup.pull_n[:, 0], cup.bending_nm[:, 0]
+    hold, torque = tool.hold_n(), tool.torque_nm()
+    s = opts.safety_factor
+    force_ok = ~(sealed & ~np.isnan(hold) & (s * pull > hold + 1e-9)).any(axis=1)
+    torque_ok = ~(sealed & ~np.isnan(torque) & (peel > torque + 1e-12)).any(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factors = np.where(sealed & (pull > 1e-9) & ~np.isnan(hold), hold / pull, np.inf)
+    force_sf = factors.min(axis=1) if not np.isnan(hold).all() else np.full(len(batch), np.nan)
+    ratio = _tilt_ratio(ctx, tool, com[:, :2], sealed, weight)
+    return pull, peel, {"force_ok": force_ok, "torque_ok": torque_ok, "force_safety_factor": force_sf,
+                        "torque_ratio": ratio}
+
+
+def _tilt_ratio(ctx: PlanContext, tool: SuctionArray, com_xy, sealed, weight):
+    """(M,) the load's moment about the holding cups' centroid over what they resist about it: the
+    cups' forces / S at their levers plus their rated torques (a cup without a torque rating: its
+    force times its radius). Without force ratings: the lever over the part's radius."""
+    offsets, w = tool.offsets_mm, tool.radii_mm ** 2
+    cw = sealed * w
+    centroid = (cw @ offsets) / cw.sum(axis=1, keepdims=True)
+    lever = com_xy - centroid
+    distance = np.hypot(*lever.T)
+    hold = tool.hold_n()
+    if np.isnan(hold).any():
+        return distance / max(ctx.caster.bounding_radius, 1e-9)
+    unit = lever / np.maximum(distance, 1e-12)[:, None]
+    arms = np.abs(np.einsum("knj,kj->kn", offsets[None] - centroid[:, None], unit)) / 1000.0
+    torque = np.where(np.isnan(tool.torque_nm()), hold * tool.radii_mm / 1000.0, tool.torque_nm())
+    capacity = (sealed * (hold / ctx.options.safety_factor * arms + torque)).sum(axis=1)
+    return weight * distance / 1000.0 / capacity
+
+
+def _evaluate(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap):
+    """The best placement per sample of one batch (a dict of arrays, or None) and (M, 3) stages
+    passed per placement: geometry, + torque, + force."""
+    passed = np.zeros((len(batch), 3), dtype=bool)
+    keep, sealed, margin, rest = _geometry(ctx, tool, batch, pmap)
+    passed[keep, 0] = True
+    if len(keep) == 0:
+        return None, passed
+    batch = batch.take(keep)
+    level = _lips_level(batch.heights, rest, sealed)
+    position = batch.origin + level[:, None] * batch.z
+    pull, peel, checks = _statics(ctx, tool, batch, position, sealed)
+    passed[keep, 1] = checks["torque_ok"]
+    passed[keep, 2] = checks["torque_ok"] & checks["force_ok"]
+    good = np.flatnonzero(passed[keep, 2])
+    if len(good) == 0:
+        return None, passed
+    opts = ctx.options
+    cup_margin = np.where(sealed, np.minimum(margin, opts.margin_cap_mm), np.inf).min(axis=1)
+    share = sealed.sum(axis=1) / tool.n_cups
+    score = scoring.combine(checks["torque_ratio"], cup_margin, checks["force_safety_factor"],
+                            opts.margin_cap_mm, opts.safety_factor) * (0.5 + 0.5 * share)
+    pick = good[_best_per_sample(batch.sample[good], score[good], np.arange(len(good)))]
+    return {"sample": batch.sample[pick], "position": position[pick], "x": batch.x[pick], "z": batch.z[pick],
+            "turn": batch.turn_deg[pick], "score": score[pick], "torque": peel[pick].max(axis=1),
+            "torque_ratio": checks["torque_ratio"][pick], "force_sf": checks["force_safety_factor"][pick],
+            "margin": cup_margin[pick], "sealed_share": share[pick],
+            "cups": _cup_records(tool, batch.take(pick), level[pick], sealed[pick], pull[pick])}, passed
+
+
+def _geometry(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap):
+    """The placements whose holding set is enough (index (m,)), and for them (m, n) which cups
+    seal, (m, n) their margins (mm) and (m,) the frame's rest level (mm)."""
+    hang, reaches, dp_left, rest = _levels(tool, batch.heights)
+    worth = np.flatnonzero(reaches.sum(axis=1) >= tool.needed)
+    sub = batch.take(worth)
+    margin, on_map = _cup_margins(ctx, tool, sub, pmap, reaches[worth], dp_left[worth], hang[worth])
+    sealed = np.where(on_map, margin >= ctx.options.min_margin_mm, margin > 0)
+    fits = np.flatnonzero(sealed.sum(axis=1) >= tool.needed)
+    return worth[fits], sealed[fits], margin[fits], rest[worth[fits]]
+
+
+def _cup_records(tool: SuctionArray, batch: Placements, level, sealed, pull) -> np.ndarray:
+    """(M, n) ``CUP_RECORD``: where each lip centre lands (a cup off the part: on the lowest lips'
+    level), whether it seals, its share of the pull (N)."""
+    heights = np.where(np.isfinite(batch.heights), batch.heights, level[:, None])
+    cups = np.zeros(sealed.shape, dtype=CUP_RECORD)
+    cups["position"] = batch.cups(tool.offsets_mm) + heights[..., None] * batch.z[:, None, :]
+    cups["sealed"] = sealed
+    cups["load_n"] = np.where(sealed, pull, 0.0)
+    return cups
+
+
+def _best_per_sample(sample, score, order):
+    """Index of the best-scoring entry per sample (ties: the first), in sample order."""
+    ranked = np.lexsort((order, -np.round(score, 9), sample))
+    first = np.r_[True, sample[ranked][1:] != sample[ranked][:-1]]
+    return ranked[first]
+
+
+def _grasp_set(ctx: PlanContext, tool: SuctionArray, chosen: list, stages) -> GraspSet:
+    samples = ctx.samples
+    rejected = loads.rejection_counts({"no_flat_area": int((~stages[:, 0]).sum()),
+                                       "torque": int((stages[:, 0] & ~stages[:, 1]).sum()),
+                                       "force": int((stages[:, 1] & ~stages[:, 2]).sum())}, True, len(samples))
+    if not chosen:
+        return GraspSet.empty(tool, rejected, len(samples))
+    joined = {key: np.concatenate([c[key] for c in chosen]) for key in chosen[0]}
+    order = np.argsort(joined["sample"], kind="stable")
+    g = {key: value[order] for key, value in joined.items()}
+    quaternions = quaternions_from_matrices(matrices_from_axes(g["x"], g["z"]))
+    return GraspSet(tool=tool, positions=g["position"], approach=g["z"], quaternions=quaternions,
+                    torque_nm=g["torque"], score=g["score"], face=samples.face[g["sample"]],
+                    score_parts={"torque_ratio": g["torque_ratio"], "force_safety_factor": g["force_sf"],
+                                 "margin_mm": g["margin"], "sealed_share": g["sealed_share"]},
+                    extras={"cups": g["cups"], "rotation_deg": g["turn"]}, rejected=rejected,
+                    n_samples=len(samples))
+
+
+# --- the exact re-test of cluster representatives ---------------------------------------------------
+
+def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
+    """(K,) bool: the frame fits as planned. The plan's heights are the cups' centres; here every
+    cup that does not seal pushes its plunger with the highest point under its whole lip, and the
+    frame comes down no farther than that leaves every sealed cup reached; and nothing under the
+    frame's outline stands higher than its underside (each cup's ``body_length_mm`` behind the
+    lips, less the press of the grasp and ``FRAME_CLEARANCE_MM``)."""
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    tool = grasps.tool
+    frames = matrices_from_quaternions(grasps.quaternions)
+    x, z = frames[:, :, 0], frames[:, :, 2]
+    return _plungers_reach(ctx, tool, grasps, x, z) & _frame_clears(ctx, tool, grasps.positions, x, z)
+
+
+def _plungers_reach(ctx: PlanContext, tool: SuctionArray, grasps: GraspSet, x, z) -> np.ndarray:
+    cups = grasps.extras["cups"]
+    position = grasps.positions
+    level = np.einsum("knj,kj->kn", cups["position"] - position[:, None, :], z)
+    push = np.where(cups["sealed"], level, -np.inf)
+    y = np.cross(z, x)
+    for i, (offset, radius, dp) in enumerate(zip(tool.offsets_mm, tool.radii_mm, tool.penetrations_mm)):
+        rows = np.flatnonzero(~cups["sealed"][:, i])
+        if len(rows) == 0:
+            continue
+        centre = position[rows] + offset[0] * x[rows] + offset[1] * y[rows]
+        lattice = disk_offsets(radius, max(ctx.options.resolution_mm, radius / 4.0))
+        heights = local_heights(ctx.caster, centre, z[rows], lattice, x_axes=x[rows])
+        push[rows, i] = heights.max(axis=1) - dp
+    return push.max(axis=1) - tool.stroke_mm <= LEVEL_TOL_MM
+
+
+def _frame_clears(ctx: PlanContext, tool: SuctionArray, positions, x, z) -> np.ndarray:
+    import shapely
+
+    outline = tool.outline()
+    region = shapely.Polygon(outline)
+    step = max(ctx.options.resolution_mm, float(np.sqrt(region.area / _CLEARANCE_RAYS)))
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    u, v = np.meshgrid(np.arange(lo[0], hi[0] + step / 2, step), np.arange(lo[1], hi[1] + step / 2, step),
+                       indexing="ij")
+    grid = np.column_stack([u.ravel(), v.ravel()])
+    grid = grid[shapely.contains_xy(region.buffer(1e-9), grid[:, 0], grid[:, 1])]
+    underside = min(c.body_length_mm for c in tool.cup_specs) - tool.tcp_press_mm() - FRAME_CLEARANCE_MM
+    ok = np.ones(len(positions), dtype=bool)
+    per = max(1, 2_000_000 // max(len(grid), 1))
+    for start in range(0, len(positions), per):
+        rows = slice(start, start + per)
+        heights = local_heights(ctx.caster, positions[rows], z[rows], grid, x_axes=x[rows])
+        ok[rows] = heights.max(axis=1) <= underside
+    return ok

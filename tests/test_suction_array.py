@@ -1,0 +1,263 @@
+"""Suction arrays (several cups on one frame) on parts whose right answer is known by hand."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cadgrasp import PlanOptions, load_part, plan_part
+from cadgrasp.cad import shapes
+from cadgrasp.core.physics import lift_load_n
+from cadgrasp.families.suction_array import statics
+from cadgrasp.families.suction_array.spec import SuctionArray
+from cadgrasp.tools import builtin_catalogue, parse_tool
+
+#: The catalogue's S-50 (tools/catalogue/suction_cups.json) as an array's cup.
+S50 = next(t for t in builtin_catalogue() if t.name == "Piab piGRIP S-50")
+S50_CUP = {k: v for k, v in S50.model_dump().items() if k not in ("name", "type")}
+STEEL, ALUMINIUM = 7.85, 2.7
+FAST = {"resolution_mm": 2.0, "poses": "none"}
+
+
+def frame(name="Frame 2x2", cup=None, rows=2, cols=2, pitch=(200.0, 150.0), **fields) -> SuctionArray:
+    return parse_tool({"name": name, "type": "suction_array", "cup": cup or S50_CUP,
+                       "layout": {"rows": rows, "cols": cols, "pitch_mm": list(pitch)}, **fields})
+
+
+def planned(path, tools, density, spacing=10.0, **options):
+    part = load_part(path, density=density)
+    result = plan_part(part, tools, spacing=spacing, options=PlanOptions(**{**FAST, **options}))
+    return part, result.grasp_sets
+
+
+def candidates(path, tools, density, spacing=10.0, **options):
+    """Every tool's grasps before clustering (the family's planner alone)."""
+    from cadgrasp.families import family
+    from cadgrasp.families.planning import PlanContext
+    from cadgrasp.geometry.raycast import RayCaster
+    from cadgrasp.part.sampling import sample_surface
+
+    part = load_part(path, density=density)
+    ctx = PlanContext(part, sample_surface(part, spacing), RayCaster(part.mesh), PlanOptions(**{**FAST, **options}))
+    return part, family(tools[0].family).plan(ctx, tools)
+
+
+def sheet(hole=None):
+    """600 x 400 x 2 mm, top face at z = 2, centre of mass over the origin; ``hole`` (x, y, r)."""
+    plate = shapes.box(600, 400, 2, -300, -200, 0)
+    if hole is not None:
+        x, y, r = hole
+        plate = shapes.cut(plate, shapes.cylinder(r, 10, (x, y, -1)))
+    return plate
+
+
+def top_side(grasps):
+    return np.flatnonzero(grasps.approach[:, 2] > 0.99)
+
+
+def at_com(grasps, part):
+    """The top-side grasps whose frame centre is the sample over the centre of mass (every plane
+    face has one: ``part.sampling``)."""
+    top = top_side(grasps)
+    return top[np.hypot(*(grasps.positions[top, :2] - part.centre_of_mass[:2]).T) < 1e-6]
+
+
+# --- the tool ----------------------------------------------------------------------------------------
+
+def test_grid_layout_rows_along_x_and_symmetry_period():
+    tool = frame(cols=3, rows=2, pitch=(100.0, 60.0))
+    np.testing.assert_allclose(tool.offsets_mm, [[-100, -30], [0, -30], [100, -30], [-100, 30], [0, 30], [100, 30]])
+    np.testing.assert_allclose(tool.rotations_deg(), np.arange(0, 180, 15))  # a rectangle looks the same turned 180
+    square = frame(pitch=(100.0, 100.0), rotation_step_deg=30)
+    np.testing.assert_allclose(square.rotations_deg(), [0, 30, 60])
+    odd = parse_tool({"name": "L", "type": "suction_array", "cup": S50_CUP,
+                      "layout": {"positions_mm": [[0, 0], [100, 0], [0, 80]]}, "rotation_step_deg": 90})
+    np.testing.assert_allclose(odd.rotations_deg(), [0, 90, 180, 270])
+    # Default outline: the cups' bounding rectangle grown by one radius.
+    np.testing.assert_allclose(tool.outline().min(axis=0), [-150, -80])
+
+
+def test_bad_array_files_name_the_problem():
+    with pytest.raises(ValueError, match="overlap"):
+        frame(pitch=(40.0, 150.0))
+    with pytest.raises(ValueError, match="shared circuit needs every cup"):
+        frame(circuit="shared", min_sealed=3)
+    with pytest.raises(ValueError, match="either cup"):
+        parse_tool({"name": "x", "type": "suction_array", "layout": {"rows": 1, "cols": 2, "pitch_mm": [100, 0]}})
+    with pytest.raises(ValueError, match="min_sealed"):
+        frame(circuit="valve_per_cup", min_sealed=5)
+
+
+def test_template_form_gives_the_native_array():
+    entry = {"name": "Frame T", "type": "suction_array", "source": "test",
+             "specification": {"end_effector": {"type": "circular", "dimensions": {"diameter": 50, "z": 120}},
+                               "max_load": {"max_force": 94.2, "max_torque": 1.793, "max_payload": 20},
+                               "max_distances": {"max_height_diff": 0.5, "max_stroke": 10},
+                               "array": {"rows": 2, "cols": 2, "pitch": [200, 150], "circuit": "valve_per_cup",
+                                         "min_sealed": 3}}}
+    tool = parse_tool(entry)
+    assert tool.stroke_mm == 10 and tool.needed == 3 and tool.max_payload_kg == 20 and tool.body_length_mm == 120
+    assert tool.cup.rated_force_n == 94.2 and tool.cup.penetration_mm == 0.5
+    entry["specification"]["array"]["pich"] = [1, 2]
+    with pytest.raises(ValueError, match=r"specification\.array\.pich: unknown field"):
+        parse_tool(entry)
+
+
+# --- statics -----------------------------------------------------------------------------------------
+
+def test_off_centre_load_is_shared_as_hand_statics_say():
+    """A 2 x 2 frame, centre of mass at (50, 20) mm: the pile-group formula p_i = W (1/4 + x_c x_i /
+    sum x^2 + y_c y_i / sum y^2), the lips' own rings adding r^2 / 2 to each sum of squares."""
+    offsets = np.array([[-100, -75], [100, -75], [-100, 75], [100, 75]], dtype=float)
+    radii = np.full(4, 25.0)
+    weight = 50.0
+    force, moment = statics.lift_wrench(weight, np.array([[50.0, 20.0, -1.0]]), np.array([[[0, 0, -1.0]]]))
+    cups = statics.share(force, moment, offsets, radii, np.ones((1, 4), dtype=bool))
+    ring = 4 * 25.0 ** 2 / 2
+    hand = weight * (0.25 + 50 * offsets[:, 0] / (4 * 100 ** 2 + ring) + 20 * offsets[:, 1] / (4 * 75 ** 2 + ring))
+    np.testing.assert_allclose(cups.pull_n[0, 0], hand, rtol=1e-9)
+    assert np.argmax(cups.pull_n[0, 0]) == 3  # the cup nearest the centre of mass's side
+    np.testing.assert_allclose(cups.pull_n.sum(), weight)
+    # Moments balance: the pulls' and the rings' together give the load's moment about the centre.
+    tilt = cups.bending_nm[0, 0] * 1000
+    assert tilt.max() > 0 and np.allclose(tilt, tilt[0])
+
+
+def test_one_cup_carries_everything_as_its_peel_torque():
+    force, moment = statics.lift_wrench(30.0, np.array([[12.0, -5.0, 0.0]]), np.array([[[0, 0, -1.0]]]))
+    cups = statics.share(force, moment, np.zeros((1, 2)), np.array([20.0]), np.ones((1, 1), dtype=bool))
+    np.testing.assert_allclose(cups.pull_n[0, 0], [30.0])
+    np.testing.assert_allclose(cups.bending_nm[0, 0], [30.0 * 13.0 / 1000])  # m (g + a) x lever
+
+
+def test_a_cup_the_frame_would_push_carries_nothing():
+    """Centre of mass beyond the line of two cups: the far cup would be pushed, so it lets go and the
+    near cup takes the pull and the moment alone."""
+    offsets = np.array([[-50.0, 0.0], [50.0, 0.0]])
+    force, moment = statics.lift_wrench(10.0, np.array([[70.0, 0.0, 0.0]]), np.array([[[0, 0, -1.0]]]))
+    cups = statics.share(force, moment, offsets, np.full(2, 10.0), np.ones((1, 2), dtype=bool))
+    np.testing.assert_allclose(cups.pull_n[0, 0], [0.0, 10.0])
+    np.testing.assert_allclose(cups.bending_nm[0, 0], [0.0, 10.0 * 20.0 / 1000])
+
+
+# --- planning, known answers --------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def steel_sheet(tmp_path_factory):
+    return shapes.write_step(sheet(), str(tmp_path_factory.mktemp("sheet") / "sheet.step"))
+
+
+def test_sheet_one_cup_cannot_hold_a_2x2_of_the_same_cups_can(steel_sheet):
+    array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
+    part, (single, grid) = planned(steel_sheet, [S50, array], STEEL)
+    assert part.mass_kg == pytest.approx(3.768, rel=1e-3)
+    assert len(single) == 0 and single.rejected["payload"] == 0  # 94.2 N < m (g + a) S = 111.6 N
+    assert len(grid) > 0
+    best = grid.take([0])
+    cups = best.extras["cups"][0]
+    assert cups["sealed"].all()
+    # All four near the centre of mass, sharing the pull m (g + a) equally.
+    np.testing.assert_allclose(best.positions[0, :2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(cups["load_n"], lift_load_n(part.mass) / 4, rtol=1e-6)
+    assert best.score_parts["force_safety_factor"][0] == pytest.approx(94.2 / (lift_load_n(part.mass) / 4))
+    assert best.score_parts["sealed_share"][0] == 1.0
+
+
+def test_sheet_with_a_hole_under_one_cup(write_part):
+    path = write_part(sheet(hole=(100.0, 75.0, 30.0)))
+    valve = frame("valve", stroke_mm=10, circuit="valve_per_cup", min_sealed=3, rotation_step_deg=90)
+    strict = frame("valve 4", stroke_mm=10, circuit="valve_per_cup", min_sealed=4, rotation_step_deg=90)
+    shared = frame("shared", stroke_mm=10, circuit="shared", rotation_step_deg=90)
+    part, (v, s4, sh) = candidates(path, [valve, strict, shared], STEEL)
+    (k,) = at_com(v, part)
+    cups = v.extras["cups"][k]
+    # The cup over the hole does not seal; the other three carry the whole pull within their rating.
+    over_hole = np.hypot(cups["position"][:, 0] - 100, cups["position"][:, 1] - 75) < 30 + 25
+    assert over_hole.sum() == 1 and not cups["sealed"][over_hole].any() and cups["sealed"][~over_hole].all()
+    assert cups["load_n"].sum() == pytest.approx(lift_load_n(part.mass))
+    assert (cups["load_n"] * 2 <= 94.2).all() and cups["load_n"][over_hole] == 0
+    # Needing all four, the frame is refused there, whether the circuit is shared or not.
+    assert len(at_com(s4, part)) == 0 and len(at_com(sh, part)) == 0
+    assert len(sh) > 0 and all(g["sealed"].all() for g in sh.extras["cups"])
+
+
+def test_narrow_plate_holds_with_a_one_by_two_subset(write_part):
+    """A 100 mm wide plate under a 200 x 150 mm frame of 50 mm cups: no turn puts every cup on it.
+    Turned by right angles only (at other turns a diagonal pair may lie along the plate), two cups
+    of one row or one column seal, the frame's centre beside the plate."""
+    path = write_part(shapes.box(400, 100, 3, -200, -50, 0))
+    every = frame("every cup", stroke_mm=10, circuit="valve_per_cup", rotation_step_deg=45)
+    two = frame("two cups", stroke_mm=10, circuit="valve_per_cup", min_sealed=2, rotation_step_deg=90)
+    _, (all_four, subset) = planned(path, [every, two], ALUMINIUM)
+    assert len(all_four) == 0 and all_four.rejected["no_flat_area"] == all_four.n_samples
+    assert len(subset) > 0
+    offsets = two.offsets_mm
+    for cups, position in zip(subset.extras["cups"], subset.positions):
+        sealed = np.flatnonzero(cups["sealed"])
+        assert len(sealed) == 2
+        gap = np.hypot(*(offsets[sealed[0]] - offsets[sealed[1]]))
+        assert gap in (150.0, 200.0)  # two neighbours of one row or one column: a 1 x 2 subset
+        assert abs(position[1]) > 50  # the frame's centre lies off the plate
+        assert (np.abs(cups["position"][sealed, 1]) <= 50 - 25).all()
+
+
+@pytest.fixture(scope="module")
+def panel(tmp_path_factory):
+    """A cylinder section, radius 1500 mm (outside), 2 mm thick, axis along y, 160 mm long, crown at
+    z = 1500 and 490 mm of arc."""
+    tube = shapes.tube(1500.0, 1498.0, 160.0, base=(0.0, -80.0, 0.0), axis=(0.0, 1.0, 0.0))
+    section = shapes.cut(tube, shapes.box(4000, 400, 2980, -2000, -200, -1500))
+    return shapes.write_step(section, str(tmp_path_factory.mktemp("panel") / "panel.step"))
+
+
+BELLOWS = {"diameter_mm": 30, "penetration_mm": 2.0, "rated_force_n": 25.0, "rated_torque_nm": 0.3}
+
+
+def _across(grasps):
+    """Grasps whose rows lie across the cylinder's axis (frame x within 20 deg of x), on the outside."""
+    from cadgrasp.core.frames import matrices_from_quaternions
+
+    x = matrices_from_quaternions(grasps.quaternions)[:, :, 0]
+    return np.flatnonzero((np.abs(x[:, 0]) > np.cos(np.radians(20))) & (grasps.approach[:, 2] > 0.9))
+
+
+def test_curved_panel_cups_reach_within_the_stroke(panel):
+    """Across the curvature the outer cups of a 1 x 3 row (pitch 150 mm) land 150^2 / 3000 = 7.5 mm
+    below the middle one: within a 10 mm stroke they seal, on a rigid frame (stroke 0) they hang
+    7.5 mm above the surface, more than the lip's 2 mm, and do not."""
+    kw = {"cup": BELLOWS, "rows": 1, "cols": 3, "pitch": (150.0, 0.0), "rotation_step_deg": 45}
+    sprung = frame("sprung", stroke_mm=10, circuit="shared", **kw)
+    rigid = frame("rigid", stroke_mm=0, circuit="shared", **kw)
+    loose = frame("rigid valves", stroke_mm=0, circuit="valve_per_cup", min_sealed=1, **kw)
+    part, (s, r, lv) = planned(panel, [sprung, rigid, loose], ALUMINIUM, spacing=12.0)
+    across = _across(s)
+    assert len(across) > 0 and all(s.extras["cups"][k]["sealed"].all() for k in across)
+    levels = [s.extras["cups"][k]["position"][:, 2] for k in across]
+    assert all(np.ptp(z) > 2.0 for z in levels)  # the plungers took up more than a lip can
+    assert len(_across(r)) == 0
+    across = _across(lv)
+    assert len(across) > 0
+    for k in across:
+        cups = lv.extras["cups"][k]
+        assert cups["sealed"][1] and not cups["sealed"][[0, 2]].any()
+
+
+# --- the grasp file --------------------------------------------------------------------------------
+
+def test_grasp_file_records_every_cup(steel_sheet):
+    import jsonschema
+
+    from cadgrasp.export import load_schema, to_document
+    from cadgrasp.planning.pipeline import plan
+
+    array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
+    result = plan(steel_sheet, [array], spacing=10.0, density=STEEL, options=PlanOptions(resolution_mm=2.0))
+    document = json.loads(json.dumps(to_document(result)))
+    jsonschema.validate(document, load_schema())
+    point = document["point_sets"]["tool_0"]["points"]["point_0"]
+    assert len(point["cups"]) == 4 and {"position", "sealed", "load_n"} <= set(point["cups"][0])
+    assert point["score_parts"]["margin_mm"] > 0 and "rotation_deg" in point
+    # The TCP lies at the frame's centre, pressed in by the cups' lip compression.
+    assert point["tcp"]["position"]["z"] == pytest.approx(point["position"]["z"] - 0.5 * np.sign(point["normal"]["z"]))
+    assert parse_tool(document["point_sets"]["tool_0"]["tool"]) == array
