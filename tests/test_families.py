@@ -166,8 +166,13 @@ def test_the_page_script_places_shapes_as_the_png_does():
     quaternion = {"x": 0.2, "y": -0.4, "z": 0.1, "w": 0.9}
     points = [{"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion},
               {"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion, "jaw_width": 30,
-               "contact_a": {"x": -14, "y": 2, "z": 3.5}}]
-    shapes_ = [drawing.disk(7.5), drawing.rectangle(60, 40), drawing.two_fingers(20, 10, 40, 20)]
+               "contact_a": {"x": -14, "y": 2, "z": 3.5}},
+              {"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion,
+               "cups": [{"position": {"x": -40, "y": 2, "z": 4}, "sealed": True, "load_n": 2.0},
+                        {"position": {"x": 41, "y": 3, "z": 2}, "sealed": False, "load_n": 0.0}]}]
+    frame = drawing.frame_of_cups(np.array([[-60, -20], [60, -20], [60, 20], [-60, 20]]),
+                                  np.array([[-40, 0], [40, 0]]), np.array([10.0, 10.0]), "cups")
+    shapes_ = [drawing.disk(7.5), drawing.rectangle(60, 40), drawing.two_fingers(20, 10, 40, 20), frame]
     cases = [[s, p] for s in shapes_ for p in points]
     code = (f"const arrowMM = 10;\n{functions}\nconst cases = {json.dumps(cases)};\n"
             "console.log(JSON.stringify(cases.map(([s, p]) => marker(s, p))));")

@@ -261,3 +261,99 @@ def test_grasp_file_records_every_cup(steel_sheet):
     # The TCP lies at the frame's centre, pressed in by the cups' lip compression.
     assert point["tcp"]["position"]["z"] == pytest.approx(point["position"]["z"] - 0.5 * np.sign(point["normal"]["z"]))
     assert parse_tool(document["point_sets"]["tool_0"]["tool"]) == array
+
+
+# --- simulation --------------------------------------------------------------------------------------
+
+def _trial(part, tool, position, quaternion):
+    """One simulated lift of ``tool`` at a grasp pose (the part's own convex hull for collisions:
+    the vacuum trials touch nothing else)."""
+    pytest.importorskip("pybullet")
+    from cadgrasp.core.frames import matrices_from_quaternions
+    from cadgrasp.families import family
+    from cadgrasp.geometry.raycast import RayCaster
+    from cadgrasp.sim.world import M_PER_MM, PartWorld
+
+    frame_axes = matrices_from_quaternions(np.asarray(quaternion)[None])[0]
+    simulation = family(tool.family).simulation(tool)
+    with PartWorld(part, hulls=[np.asarray(part.mesh.vertices) * M_PER_MM]) as world:
+        (trial,) = simulation.run_trials(world, RayCaster(part.mesh), np.asarray(position)[None],
+                                         frame_axes[None, :, 2], frame_axes[None, :, 0])
+    return trial
+
+
+def test_simulation_agrees_with_the_planner_on_the_sheets(write_part):
+    pytest.importorskip("pybullet")
+    # The 2 x 2 frame's best grasp on the sheet lifts; the frame of S-15 cups the planner refuses
+    # (4 x 8.5 N < m g) drops.
+    path = write_part(sheet())
+    array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
+    weak = frame("S-15 frame", cup={"diameter_mm": 15, "penetration_mm": 0.5, "rated_force_n": 8.5,
+                                    "rated_torque_nm": 0.0637})
+    part, (grid, too_weak) = planned(path, [array, weak], STEEL)
+    assert len(too_weak) == 0
+    assert _trial(part, array, grid.positions[0], grid.quaternions[0]).code == "success"
+    assert _trial(part, weak, grid.positions[0], grid.quaternions[0]).code == "insufficient_vacuum"
+    # Off in a corner the planner finds no grasp for a frame of S-25 cups; lifted there, a cup lets go.
+    light = frame("S-25 frame", cup={"diameter_mm": 25, "penetration_mm": 0.5, "rated_force_n": 23.5,
+                                     "rated_torque_nm": 0.235})
+    _, (corner,) = candidates(path, [light], STEEL)
+    assert not (np.abs(corner.positions[:, 0]) > 150).any()
+    trial = _trial(part, light, [-180.0, -100.0, 2.0], [0.0, 0.0, 0.0, 1.0])
+    assert trial.code in ("torque_exceeded_lift", "lost_during_lift") and trial.detail["first_cup"] is not None
+
+
+def test_simulation_agrees_on_the_hole_and_the_stroke(write_part, panel):
+    pytest.importorskip("pybullet")
+    path = write_part(sheet(hole=(100.0, 75.0, 30.0)))
+    valve = frame("valve", stroke_mm=10, circuit="valve_per_cup", min_sealed=3, rotation_step_deg=90)
+    shared = frame("shared", stroke_mm=10, circuit="shared", rotation_step_deg=90)
+    part, (v,) = candidates(path, [valve], STEEL)
+    (k,) = at_com(v, part)
+    held = _trial(part, valve, v.positions[k], v.quaternions[k])
+    assert held.code == "success" and held.detail["sealed_cups"] == 3
+    assert _trial(part, shared, v.positions[k], v.quaternions[k]).code == "insufficient_vacuum"
+    kw = {"cup": BELLOWS, "rows": 1, "cols": 3, "pitch": (150.0, 0.0), "rotation_step_deg": 45}
+    sprung = frame("sprung", stroke_mm=10, circuit="shared", **kw)
+    rigid = frame("rigid", stroke_mm=0, circuit="shared", **kw)
+    curved, (s,) = planned(panel, [sprung], ALUMINIUM, spacing=12.0)
+    k = _across(s)[0]
+    assert _trial(curved, sprung, s.positions[k], s.quaternions[k]).code == "success"
+    refused = _trial(curved, rigid, s.positions[k], s.quaternions[k])
+    assert refused.code == "insufficient_vacuum" and refused.detail["seal"].count("out of stroke") == 2
+
+
+# --- drawing and selection ----------------------------------------------------------------------------
+
+def test_png_and_page_draw_the_frame_and_every_cup(steel_sheet, tmp_path):
+    from cadgrasp.export import to_document
+    from cadgrasp.export.views import tool_grasps
+    from cadgrasp.planning.pipeline import plan
+    from cadgrasp.viewer.render import grasp_marker
+
+    narrow = shapes.write_step(shapes.box(400, 100, 3, -200, -50, 0), str(tmp_path / "narrow.step"))
+    two = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=2, rotation_step_deg=90)
+    result = plan(narrow, [two], spacing=10.0, density=ALUMINIUM, options=PlanOptions(**FAST))
+    (drawn,) = tool_grasps(json.loads(json.dumps(to_document(result))))
+    assert drawn.caption == "suction array 2 x 2, cups \u00d850 mm"
+    some = next(g for g in drawn.grasps if not all(c["sealed"] for c in g.raw["cups"]))
+    marker = grasp_marker(drawn, some, arrow_mm=20.0)
+    assert len(marker.outlines) == 5                       # the frame and four cups
+    assert len(marker.pads) == sum(c["sealed"] for c in some.raw["cups"])  # sealed cups drawn solid
+    for outline, cup in zip(marker.outlines[1:], some.raw["cups"]):
+        centre = np.array([cup["position"][k] for k in "xyz"])
+        np.testing.assert_allclose(np.linalg.norm(outline - centre, axis=1), 25.0, atol=1e-9)
+
+
+def test_selection_compares_the_frame_with_single_cups(steel_sheet):
+    from cadgrasp.planning.pipeline import plan
+    from cadgrasp.planning.selection import select_tools
+
+    array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
+    result = plan(steel_sheet, [S50, array], spacing=10.0, density=STEEL, options=PlanOptions(resolution_mm=2.0))
+    selection = select_tools(result)
+    assert selection["recommended"] == "Frame 2x2"
+    single = next(row for row in selection["tools"] if row["tool"] == S50.name)
+    assert single["verdict"] == "rejected" and single["reason"].startswith("force: holds 94.2 N, needs 111.")
+    # As the sheet lies flat on a table its top face is reached from above: the frame picks it there.
+    assert result.poses and any(len(entry.order[1]) for entry in result.poses)

@@ -51,7 +51,7 @@ def frame_of_cups(outline_xy: np.ndarray, offsets_xy: np.ndarray, radii_mm: np.n
         piece = _piece(f"{records}[{i}]", ["x", "y"], unit * radius, None, "z")
         piece.update(offset=offset.tolist(), solid_if=f"{records}[{i}].sealed")
         pieces.append(piece)
-    return {"pieces": pieces, "line": None, "arrow": ["position", 0.0], "fill": False}
+    return {"pieces": pieces, "line": None, "arrow": ["position", 0.0], "fill": False, "brief": None}
 
 
 def rectangle(width_mm: float, height_mm: float) -> dict:

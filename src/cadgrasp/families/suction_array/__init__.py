@@ -14,13 +14,19 @@ class SuctionArrayFamily(Family):
     verifies = True  # the frame's clearance over the part is re-tested on the representatives
     planning_weight = 4.0  # every turn of the frame tests every cup
 
+    def verify(self, ctx, grasps):
+        from cadgrasp.families.suction_array import clearance
+
+        return clearance.verify(ctx, grasps)
+
     def no_geometry_reason(self, tool, part) -> str:
         cups = _cups_text(tool)
         if tool.circuit == SHARED or tool.needed == tool.n_cups:
             where = f"all {tool.n_cups} of its {cups} seal"
         else:
             where = f"{tool.needed} of its {tool.n_cups} {cups} seal"
-        return f"no placement where {where} (plunger stroke {mm_text(tool.stroke_mm)} mm)"
+        return (f"no placement where {where} (plunger stroke {mm_text(tool.stroke_mm)} mm) "
+                f"and the frame clears the part")
 
     def caption(self, tool) -> str:
         layout = tool.layout

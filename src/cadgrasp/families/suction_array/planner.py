@@ -31,24 +31,20 @@ cups sealed. Per sample the best placement (turn and anchor) is kept; clustering
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from cadgrasp.core import physics, scoring
-from cadgrasp.core.frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices
+from cadgrasp.core.frames import matrices_from_axes, quaternions_from_matrices
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.families import loads
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction.planner import edge_slack, local_bad_distance, plane_bad_distance
-from cadgrasp.families.suction_array import placements, statics
+from cadgrasp.families.suction_array import clearance, placements, statics
 from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
 from cadgrasp.families.suction_array.spec import SuctionArray
-from cadgrasp.geometry.heightmap import disk_offsets, local_heights
 
 #: A cup hanging e above its surface is tested with d_p - e rounded down to these steps of d_p.
 _LIP_STEPS = 4
-#: The frame's underside keeps this far (mm) above the part at the grasp.
-FRAME_CLEARANCE_MM = 1.0
-#: Rays per grasp (at most) for the frame's clearance; finer than this, the lattice step decides.
-_CLEARANCE_RAYS = 20_000
 #: The record each grasp keeps per cup, in layout order (``extras["cups"]``).
 CUP_RECORD = np.dtype([("position", "f8", (3,)), ("sealed", "?"), ("load_n", "f8")])
 
@@ -127,7 +123,8 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
     for dp in np.unique(tool.penetrations_mm):
         rows, cols = np.nonzero(on_map & (tool.penetrations_mm[None, :] == dp))
         if len(rows):
-            margin[rows, cols] = plane_bad_distance(pmap, batch.ab[rows, cols], dp, reach) - radii[cols]
+            margin[rows, cols] = _map_distance(pmap, batch.ab[rows, cols], dp, reach, radii[cols] + opts.margin_cap_mm
+                                               + edge_slack(h)) - radii[cols]
     rows, cols = np.nonzero(test & ~on_map)
     if len(rows):
         placed, slot = np.unique(rows, return_inverse=True)
@@ -138,6 +135,23 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
         stacked = np.stack([distance[v] for v in levels])
         margin[rows, cols] = stacked[np.searchsorted(levels, dp_left[rows, cols]), np.arange(len(rows))] - radii[cols]
     return margin - edge_slack(h), on_map
+
+
+def _map_distance(pmap, ab: np.ndarray, dp: float, reach: float, enough: np.ndarray) -> np.ndarray:
+    """The suction family's plane-map distance (``plane_bad_distance``) at points ``ab`` (m, 2),
+    asked only where it can matter: a point whose cell lies farther than ``enough`` (m,) mm plus
+    half a cell's diagonal from every bad cell (the map's own distance transform says so) has a
+    margin beyond the cap whatever the exact distance, and gets inf."""
+    bad = ~(np.abs(pmap.heights) <= dp)
+    near = np.ones(len(ab), dtype=bool)
+    if bad.any():
+        edt = ndimage.distance_transform_edt(~bad) * pmap.h
+        cells = pmap.cell_of(ab)
+        near = edt[cells[:, 0], cells[:, 1]] - pmap.h * np.sqrt(0.5) < enough
+    out = np.full(len(ab), np.inf)
+    if near.any():
+        out[near] = plane_bad_distance(pmap, ab[near], dp, reach)
+    return out
 
 
 # --- loads and score ----------------------------------------------------------------------------
@@ -197,11 +211,15 @@ def _evaluate(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap):
     passed per placement: geometry, + torque, + force."""
     passed = np.zeros((len(batch), 3), dtype=bool)
     keep, sealed, margin, rest = _geometry(ctx, tool, batch, pmap)
+    level = _lips_level(batch.heights[keep], rest, sealed)
+    if pmap is not None and len(keep):
+        origin_ab = np.column_stack([batch.origin[keep] @ pmap.e1, batch.origin[keep] @ pmap.e2])
+        clear = np.flatnonzero(clearance.plane_clears(pmap, tool, origin_ab, batch.turn_deg[keep], level))
+        keep, sealed, margin, level = keep[clear], sealed[clear], margin[clear], level[clear]
     passed[keep, 0] = True
     if len(keep) == 0:
         return None, passed
     batch = batch.take(keep)
-    level = _lips_level(batch.heights, rest, sealed)
     position = batch.origin + level[:, None] * batch.z
     pull, peel, checks = _statics(ctx, tool, batch, position, sealed)
     passed[keep, 1] = checks["torque_ok"]
@@ -270,56 +288,3 @@ def _grasp_set(ctx: PlanContext, tool: SuctionArray, chosen: list, stages) -> Gr
                     extras={"cups": g["cups"], "rotation_deg": g["turn"]}, rejected=rejected,
                     n_samples=len(samples))
 
-
-# --- the exact re-test of cluster representatives ---------------------------------------------------
-
-def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
-    """(K,) bool: the frame fits as planned. The plan's heights are the cups' centres; here every
-    cup that does not seal pushes its plunger with the highest point under its whole lip, and the
-    frame comes down no farther than that leaves every sealed cup reached; and nothing under the
-    frame's outline stands higher than its underside (each cup's ``body_length_mm`` behind the
-    lips, less the press of the grasp and ``FRAME_CLEARANCE_MM``)."""
-    if len(grasps) == 0:
-        return np.zeros(0, dtype=bool)
-    tool = grasps.tool
-    frames = matrices_from_quaternions(grasps.quaternions)
-    x, z = frames[:, :, 0], frames[:, :, 2]
-    return _plungers_reach(ctx, tool, grasps, x, z) & _frame_clears(ctx, tool, grasps.positions, x, z)
-
-
-def _plungers_reach(ctx: PlanContext, tool: SuctionArray, grasps: GraspSet, x, z) -> np.ndarray:
-    cups = grasps.extras["cups"]
-    position = grasps.positions
-    level = np.einsum("knj,kj->kn", cups["position"] - position[:, None, :], z)
-    push = np.where(cups["sealed"], level, -np.inf)
-    y = np.cross(z, x)
-    for i, (offset, radius, dp) in enumerate(zip(tool.offsets_mm, tool.radii_mm, tool.penetrations_mm)):
-        rows = np.flatnonzero(~cups["sealed"][:, i])
-        if len(rows) == 0:
-            continue
-        centre = position[rows] + offset[0] * x[rows] + offset[1] * y[rows]
-        lattice = disk_offsets(radius, max(ctx.options.resolution_mm, radius / 4.0))
-        heights = local_heights(ctx.caster, centre, z[rows], lattice, x_axes=x[rows])
-        push[rows, i] = heights.max(axis=1) - dp
-    return push.max(axis=1) - tool.stroke_mm <= LEVEL_TOL_MM
-
-
-def _frame_clears(ctx: PlanContext, tool: SuctionArray, positions, x, z) -> np.ndarray:
-    import shapely
-
-    outline = tool.outline()
-    region = shapely.Polygon(outline)
-    step = max(ctx.options.resolution_mm, float(np.sqrt(region.area / _CLEARANCE_RAYS)))
-    lo, hi = outline.min(axis=0), outline.max(axis=0)
-    u, v = np.meshgrid(np.arange(lo[0], hi[0] + step / 2, step), np.arange(lo[1], hi[1] + step / 2, step),
-                       indexing="ij")
-    grid = np.column_stack([u.ravel(), v.ravel()])
-    grid = grid[shapely.contains_xy(region.buffer(1e-9), grid[:, 0], grid[:, 1])]
-    underside = min(c.body_length_mm for c in tool.cup_specs) - tool.tcp_press_mm() - FRAME_CLEARANCE_MM
-    ok = np.ones(len(positions), dtype=bool)
-    per = max(1, 2_000_000 // max(len(grid), 1))
-    for start in range(0, len(positions), per):
-        rows = slice(start, start + per)
-        heights = local_heights(ctx.caster, positions[rows], z[rows], grid, x_axes=x[rows])
-        ok[rows] = heights.max(axis=1) <= underside
-    return ok

@@ -1,0 +1,96 @@
+"""Suction-array benchmark: planning a frame of 4 and of 8 cups against planning its single cup, on
+the same part and samples, per part of ../shared/cad (the issue's targets: 4 cups at most 3x, 8 at
+most 5x, medians over the parts).
+
+    python bench/bench_suction_array.py [--parts DIR] [--only NAME_SUBSTRING] [--cup NAME] [--repeat N]
+
+Each part is read and sampled once; then the single cup, a 2 x 2 and a 2 x 4 frame of it are each
+planned alone (the family's evaluation, clustering and exact re-test: ``plan_part`` without
+resting poses), the best of ``--repeat`` runs in CPU seconds of this process (the machine is
+shared; CPU time moves less than wall time). The frames' pitch is set by each part, so that they fit
+on it: along each of the part's two largest extents, the larger of 1.5 cup diameters and 30 % of
+the extent (a frame of catalogue size finds nothing on a part smaller than itself and costs next to
+nothing there, which would flatter the ratio). Light parts (ABS, 1.05 g/cm^3), a valve per cup and
+``min_sealed`` 2, a 10 mm stroke: every placement is tested through to the loads.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cadgrasp import PlanOptions, load_part, plan_part
+from cadgrasp.part.sampling import sample_surface
+from cadgrasp.tools import builtin_catalogue, parse_tool
+
+ROOT = Path(__file__).resolve().parents[1]
+ABS = 1.05
+
+
+def frames(cup, part) -> list:
+    """The 2 x 2 and 2 x 4 frames of ``cup`` sized to ``part``."""
+    fields = {k: v for k, v in cup.model_dump().items() if k not in ("name", "type")}
+    extent = np.sort(part.extent)[::-1]
+    pitch = [max(1.5 * cup.diameter_mm, 0.3 * extent[0]), max(1.5 * cup.diameter_mm, 0.3 * extent[1])]
+    out = []
+    for rows, cols in ((2, 2), (2, 4)):
+        spread = [max(1.2 * cup.diameter_mm, pitch[0] / 2), pitch[1]] if cols > 2 else pitch
+        out.append(parse_tool({"name": f"{rows}x{cols}", "type": "suction_array", "cup": fields,
+                               "layout": {"rows": rows, "cols": cols, "pitch_mm": spread}, "stroke_mm": 10,
+                               "circuit": "valve_per_cup", "min_sealed": 2}))
+    return out
+
+
+def cpu_seconds(part, tool, samples, repeat: int) -> tuple[float, int]:
+    """The least CPU time (s) of ``repeat`` plans of ``tool`` alone, and its grasps."""
+    best, grasps = np.inf, 0
+    for _ in range(repeat):
+        part.samples_ahead = {samples.spacing: samples}
+        t0 = time.process_time()
+        result = plan_part(part, [tool], spacing=samples.spacing, options=PlanOptions(poses="none"))
+        best = min(best, time.process_time() - t0)
+        grasps = len(result.grasp_sets[0])
+    return best, grasps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--parts", default=str(ROOT.parent / "shared" / "cad"))
+    parser.add_argument("--only", default="")
+    parser.add_argument("--cup", default="Piab piGRIP S-15", help="the catalogue cup the frames carry")
+    parser.add_argument("--repeat", type=int, default=2)
+    args = parser.parse_args()
+    cup = next(t for t in builtin_catalogue() if t.name == args.cup)
+    files = sorted(p for p in Path(args.parts).iterdir() if p.suffix.lower() in (".stp", ".step"))
+    print(f"cup: {cup.name} (diameter {cup.diameter_mm:g} mm); CPU s, best of {args.repeat}")
+    print(f"{'part':36s} {'samples':>7s} {'cup s':>7s} {'2x2 s':>7s} {'2x4 s':>7s} {'x4':>5s} {'x8':>5s}  grasps")
+    ratios = []
+    for path in files:
+        if args.only not in path.name:
+            continue
+        try:
+            part = load_part(path, allow_assembly=True, density=ABS)
+        except Exception as error:  # noqa: BLE001 - a bench reports and moves on
+            print(f"{path.name:36s} skipped: {str(error)[:60]}")
+            continue
+        samples = sample_surface(part)
+        single, grasps = cpu_seconds(part, cup, samples, args.repeat)
+        times, counts = [], [grasps]
+        for tool in frames(cup, part):
+            seconds, found = cpu_seconds(part, tool, samples, args.repeat)
+            times.append(seconds)
+            counts.append(found)
+        ratio = [t / max(single, 1e-3) for t in times]
+        ratios.append(ratio)
+        print(f"{path.name:36s} {len(samples):7d} {single:7.2f} {times[0]:7.2f} {times[1]:7.2f} "
+              f"{ratio[0]:5.2f} {ratio[1]:5.2f}  {counts}")
+    if ratios:
+        median = np.median(np.array(ratios), axis=0)
+        print(f"median over {len(ratios)} parts: 4 cups {median[0]:.2f}x the single cup (target <= 3), "
+              f"8 cups {median[1]:.2f}x (target <= 5)")
+
+
+if __name__ == "__main__":
+    main()
