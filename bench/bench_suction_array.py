@@ -16,6 +16,9 @@ nothing there, which would flatter the ratio). Light parts (ABS, 1.05 g/cm^3), a
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -55,37 +58,50 @@ def cpu_seconds(part, tool, samples, repeat: int) -> tuple[float, int]:
     return best, grasps
 
 
+def measure(path: Path, cup, repeat: int) -> dict:
+    """One part's row: samples, the cup's and the two frames' CPU seconds and grasps."""
+    part = load_part(path, allow_assembly=True, density=ABS)
+    samples = sample_surface(part)
+    single, grasps = cpu_seconds(part, cup, samples, repeat)
+    row = {"samples": len(samples), "cup": single, "grasps": [grasps]}
+    for tool in frames(cup, part):
+        row[tool.name], found = cpu_seconds(part, tool, samples, repeat)
+        row["grasps"].append(found)
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--parts", default=str(ROOT.parent / "shared" / "cad"))
     parser.add_argument("--only", default="")
     parser.add_argument("--cup", default="Piab piGRIP S-15", help="the catalogue cup the frames carry")
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--one", help=argparse.SUPPRESS)  # measure one part in this process
     args = parser.parse_args()
     cup = next(t for t in builtin_catalogue() if t.name == args.cup)
+    if args.one:
+        print(json.dumps(measure(Path(args.one), cup, args.repeat)))
+        return
     files = sorted(p for p in Path(args.parts).iterdir() if p.suffix.lower() in (".stp", ".step"))
-    print(f"cup: {cup.name} (diameter {cup.diameter_mm:g} mm); CPU s, best of {args.repeat}")
-    print(f"{'part':36s} {'samples':>7s} {'cup s':>7s} {'2x2 s':>7s} {'2x4 s':>7s} {'x4':>5s} {'x8':>5s}  grasps")
+    print(f"cup: {cup.name} (diameter {cup.diameter_mm:g} mm); CPU s, best of {args.repeat}", flush=True)
+    print(f"{'part':36s} {'samples':>7s} {'cup s':>7s} {'2x2 s':>7s} {'2x4 s':>7s} {'x4':>5s} {'x8':>5s}  grasps",
+          flush=True)
     ratios = []
     for path in files:
         if args.only not in path.name:
             continue
-        try:
-            part = load_part(path, allow_assembly=True, density=ABS)
-        except Exception as error:  # noqa: BLE001 - a bench reports and moves on
-            print(f"{path.name:36s} skipped: {str(error)[:60]}")
+        # Each part in a process of its own: a STEP file that crashes the reader ends only its row.
+        done = subprocess.run([sys.executable, __file__, "--one", str(path), "--cup", args.cup,
+                               "--repeat", str(args.repeat)], capture_output=True, text=True)
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or [f"exit {done.returncode}"])[-1]
+            print(f"{path.name:36s} skipped: {last[:60]}", flush=True)
             continue
-        samples = sample_surface(part)
-        single, grasps = cpu_seconds(part, cup, samples, args.repeat)
-        times, counts = [], [grasps]
-        for tool in frames(cup, part):
-            seconds, found = cpu_seconds(part, tool, samples, args.repeat)
-            times.append(seconds)
-            counts.append(found)
-        ratio = [t / max(single, 1e-3) for t in times]
+        row = json.loads(done.stdout.strip().splitlines()[-1])
+        ratio = [row["2x2"] / max(row["cup"], 1e-3), row["2x4"] / max(row["cup"], 1e-3)]
         ratios.append(ratio)
-        print(f"{path.name:36s} {len(samples):7d} {single:7.2f} {times[0]:7.2f} {times[1]:7.2f} "
-              f"{ratio[0]:5.2f} {ratio[1]:5.2f}  {counts}")
+        print(f"{path.name:36s} {row['samples']:7d} {row['cup']:7.2f} {row['2x2']:7.2f} {row['2x4']:7.2f} "
+              f"{ratio[0]:5.2f} {ratio[1]:5.2f}  {row['grasps']}", flush=True)
     if ratios:
         median = np.median(np.array(ratios), axis=0)
         print(f"median over {len(ratios)} parts: 4 cups {median[0]:.2f}x the single cup (target <= 3), "

@@ -152,7 +152,7 @@ def test_sheet_one_cup_cannot_hold_a_2x2_of_the_same_cups_can(steel_sheet):
     array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
     part, (single, grid) = planned(steel_sheet, [S50, array], STEEL)
     assert part.mass_kg == pytest.approx(3.768, rel=1e-3)
-    assert len(single) == 0 and single.rejected["payload"] == 0  # 94.2 N < m (g + a) S = 111.6 N
+    assert len(single) == 0 and single.rejected["force"] == single.n_samples  # 94.2 N < m (g + a) S = 111.6 N
     assert len(grid) > 0
     best = grid.take([0])
     cups = best.extras["cups"][0]
@@ -357,3 +357,31 @@ def test_selection_compares_the_frame_with_single_cups(steel_sheet):
     assert single["verdict"] == "rejected" and single["reason"].startswith("force: holds 94.2 N, needs 111.")
     # As the sheet lies flat on a table its top face is reached from above: the frame picks it there.
     assert result.poses and any(len(entry.order[1]) for entry in result.poses)
+
+
+def test_holding_as_it_lies_checks_every_cup_as_a_lip():
+    """A 2 x 2 frame of 94.2 N cups with the centre of mass at its centre, in the lips' plane. Hung
+    from it (gravity along -z) each cup pulls W / 4; on a vertical face (gravity across the axis)
+    each carries W / 4 of shear, which its friction mu F holds while S W / 4 <= 0.5 x 94.2 N."""
+    from types import SimpleNamespace
+
+    from cadgrasp.core import statics as lips
+    from cadgrasp.core.grasps import GraspSet
+    from cadgrasp.families.suction_array.planner import CUP_RECORD
+
+    array = frame(stroke_mm=10, circuit="valve_per_cup", min_sealed=3)
+    cups = np.zeros((1, 4), dtype=CUP_RECORD)
+    cups["sealed"] = True
+    grasps = GraspSet(tool=array, positions=np.zeros((1, 3)), approach=np.array([[0, 0, 1.0]]),
+                      quaternions=np.array([[0, 0, 0, 1.0]]), torque_nm=np.zeros(1), score=np.ones(1),
+                      face=np.zeros(1, dtype=np.int64), extras={"cups": cups})
+    options = PlanOptions()
+    limit = 4 * 0.5 * 94.2 / options.safety_factor / (9.80665 + options.acceleration)  # kg, by friction
+    for mass_kg, holds in ((0.95 * limit, True), (1.05 * limit, False)):
+        part = SimpleNamespace(mass=mass_kg * 1000, centre_of_mass=np.zeros(3))
+        verdict = statics.frame_holding(part, grasps, np.array([[0, 0, -1.0], [-1.0, 0, 0]]), options)
+        assert verdict.ok[0, 0]  # hanging: 4 x 94.2 N hold far more than S m (g + a)
+        assert verdict.ok[0, 1] == holds
+        if not holds:
+            assert verdict.limit[0, 1] == lips.SHEAR
+            assert verdict.need[0, 1] == pytest.approx(options.safety_factor * mass_kg * (9.80665 + 5.0) / 4)

@@ -1,6 +1,8 @@
 """Suction arrays: several cups on one rigid frame, each sealing or not, holding together."""
 from __future__ import annotations
 
+import numpy as np
+
 from cadgrasp.families import drawing
 from cadgrasp.families.base import DBSCAN, Family, mm_text
 from cadgrasp.families.suction_array.spec import SHARED, SuctionArray
@@ -13,6 +15,31 @@ class SuctionArrayFamily(Family):
     thinning = DBSCAN
     verifies = True  # the frame's clearance over the part is re-tested on the representatives
     planning_weight = 4.0  # every turn of the frame tests every cup
+
+    def most_force_n(self, tool) -> float | None:
+        hold = tool.hold_n()
+        return None if np.isnan(hold).any() else float(hold.sum())
+
+    def outgrows(self, tool, part, options) -> str | None:
+        # Each sealed cup's whole disk lies on the part, so the part spans at least the smallest
+        # cup's diameter across a plane (a single cup's bound: the hypotenuse of the box's two
+        # shortest sides), and two sealed cups span their distance apart plus a radius each.
+        shortest = float(np.hypot(*np.sort(part.extent)[:2]))
+        radii = tool.radii_mm
+        if 2 * radii.min() > shortest:
+            return "no_flat_area"
+        if tool.needed >= 2:
+            offsets = tool.offsets_mm
+            gaps = np.hypot(*(offsets[:, None] - offsets[None]).transpose(2, 0, 1)) + radii[:, None] + radii[None]
+            if gaps[~np.eye(len(offsets), dtype=bool)].min() > float(np.linalg.norm(part.extent)):
+                return "no_flat_area"
+        return None
+
+    def holding(self, part, grasps, downs, options):
+        """Each sealed cup as a lip of its own, under its share of the load (``statics.frame_holding``)."""
+        from cadgrasp.families.suction_array.statics import frame_holding
+
+        return frame_holding(part, grasps, downs, options)
 
     def verify(self, ctx, grasps):
         from cadgrasp.families.suction_array import clearance

@@ -141,7 +141,8 @@ def frame_clears(ctx: PlanContext, tool: SuctionArray, positions, x, z) -> np.nd
     per = max(1, _LOOKUPS // max(len(grid), 1))
     for start in range(0, len(rows), per):
         chunk = rows[start:start + per]
-        ok[chunk] = local_heights(ctx.caster, positions[chunk], z[chunk], grid, x_axes=x[chunk]).max(axis=1) <= underside
+        tops = local_heights(ctx.caster, positions[chunk], z[chunk], grid, x_axes=x[chunk]).max(axis=1)
+        ok[chunk] = tops <= underside
     return ok
 
 

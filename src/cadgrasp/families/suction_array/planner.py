@@ -30,6 +30,8 @@ cups sealed. Per sample the best placement (turn and anchor) is kept; clustering
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy import ndimage
 
@@ -43,6 +45,8 @@ from cadgrasp.families.suction_array import clearance, placements, statics
 from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
 from cadgrasp.families.suction_array.spec import SuctionArray
 
+#: Cups at one level of a plane map, at least, for that level to be tested on the map.
+_MAP_LEVEL_CUPS = 32
 #: A cup hanging e above its surface is tested with d_p - e rounded down to these steps of d_p.
 _LIP_STEPS = 4
 #: The record each grasp keeps per cup, in layout order (``extras["cups"]``).
@@ -58,9 +62,9 @@ def _plan_tool(ctx: PlanContext, tool: SuctionArray) -> GraspSet:
     samples = ctx.samples
     if len(samples) == 0:
         return GraspSet.empty(tool, {"no_samples": 0})
-    early = _cannot_hold_anywhere(ctx, tool)
-    if early is not None:
-        return GraspSet.empty(tool, loads.rejection_counts(early[0], early[1], len(samples)), len(samples))
+    if tool.max_payload_kg is not None and ctx.part.mass_kg > tool.max_payload_kg:
+        counts = {"no_flat_area": 0, "torque": 0, "force": 0}
+        return GraspSet.empty(tool, loads.rejection_counts(counts, False, len(samples)), len(samples))
     stages = np.zeros((len(samples), 3), dtype=bool)   # per sample: some placement fits, ... holds
     chosen = []
     for batch, pmap in placements.batches(ctx, tool):
@@ -69,27 +73,6 @@ def _plan_tool(ctx: PlanContext, tool: SuctionArray) -> GraspSet:
         if best is not None:
             chosen.append(best)
     return _grasp_set(ctx, tool, chosen, stages)
-
-
-def _cannot_hold_anywhere(ctx: PlanContext, tool: SuctionArray):
-    """(rejection counts, payload ok) when no placement can hold the part whatever the geometry:
-    too heavy, the strongest ``needed`` cups together too weak, or the part smaller than the
-    closest two cups that must both seal on it. None otherwise."""
-    part, opts = ctx.part, ctx.options
-    if tool.max_payload_kg is not None and part.mass_kg > tool.max_payload_kg:
-        return {"no_flat_area": 0, "torque": 0, "force": 0}, False
-    hold = tool.hold_n()
-    if not np.isnan(hold).any():
-        strongest = np.sort(hold)[::-1][:tool.needed].sum()
-        if strongest < physics.required_force_n(part.mass, opts.acceleration, opts.safety_factor):
-            return {"no_flat_area": 0, "torque": 0, "force": len(ctx.samples)}, True
-    if tool.needed >= 2:
-        offsets = tool.offsets_mm
-        gaps = np.hypot(*(offsets[:, None] - offsets[None]).transpose(2, 0, 1))
-        closest = gaps[~np.eye(len(offsets), dtype=bool)].min()
-        if closest > 2.0 * ctx.caster.bounding_radius:
-            return {"no_flat_area": len(ctx.samples), "torque": 0, "force": 0}, True
-    return None
 
 
 # --- the cups -----------------------------------------------------------------------------------
@@ -110,22 +93,29 @@ def _levels(tool: SuctionArray, heights: np.ndarray):
 
 def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, reaches, dp_left, hang):
     """(M, n) positional margins (mm; -inf where not tested: the cups that do not reach) and (M, n)
-    bool: tested on the plane map (True) or on a local map."""
+    bool: tested on the plane map (True) or on a local map.
+
+    On a plane map every cup is tested on the map at the level its surface lies (a parallel face
+    above or below is one level; the map is cast along the approach, so the test is the cup's own
+    wherever it lands), one level and d_p at a time; levels held by fewer than ``_MAP_LEVEL_CUPS``
+    cups (a sloped or curved landing: every cup its own level) and every cup of a curved face's
+    placement get local maps."""
     opts = ctx.options
     h = opts.resolution_mm
     radii = tool.radii_mm
     reach = placements.cup_reach(tool, opts)
     margin = np.full(batch.heights.shape, -np.inf)
-    test = reaches
-    on_map = np.zeros(test.shape, dtype=bool)
+    on_map = np.zeros(reaches.shape, dtype=bool)
     if pmap is not None:
-        on_map = test & (np.abs(batch.heights) <= LEVEL_TOL_MM) & (hang == 0.0)
-    for dp in np.unique(tool.penetrations_mm):
-        rows, cols = np.nonzero(on_map & (tool.penetrations_mm[None, :] == dp))
-        if len(rows):
-            margin[rows, cols] = _map_distance(pmap, batch.ab[rows, cols], dp, reach, radii[cols] + opts.margin_cap_mm
-                                               + edge_slack(h)) - radii[cols]
-    rows, cols = np.nonzero(test & ~on_map)
+        rows, cols = np.nonzero(reaches)
+        for members, level, dp in _levels_on_map(batch.heights[rows, cols], dp_left[rows, cols]):
+            r, c = rows[members], cols[members]
+            shifted = pmap if level == 0 else dataclasses.replace(pmap, heights=pmap.heights - level)
+            needs = radii[c] + edge_slack(h)
+            margin[r, c] = _map_distance(shifted, batch.ab[r, c], dp, reach, needs + opts.min_margin_mm,
+                                         needs + opts.margin_cap_mm) - radii[c]
+            on_map[r, c] = True
+    rows, cols = np.nonzero(reaches & ~on_map)
     if len(rows):
         placed, slot = np.unique(rows, return_inverse=True)
         centres = batch.cups(tool.offsets_mm, placed)[slot.ravel(), cols]
@@ -137,20 +127,43 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
     return margin - edge_slack(h), on_map
 
 
-def _map_distance(pmap, ab: np.ndarray, dp: float, reach: float, enough: np.ndarray) -> np.ndarray:
-    """The suction family's plane-map distance (``plane_bad_distance``) at points ``ab`` (m, 2),
-    asked only where it can matter: a point whose cell lies farther than ``enough`` (m,) mm plus
-    half a cell's diagonal from every bad cell (the map's own distance transform says so) has a
-    margin beyond the cap whatever the exact distance, and gets inf."""
+def _levels_on_map(heights: np.ndarray, dp: np.ndarray):
+    """[(members, level mm, d_p mm), ...]: the cups (indices into ``heights`` (m,)) that share a
+    level (to 1e-3 mm) and a d_p, for the groups of at least ``_MAP_LEVEL_CUPS``."""
+    level = np.round(heights, 3)
+    steps = np.unique(dp)
+    code = np.rint(level * 1000).astype(np.int64) * len(steps) + np.searchsorted(steps, dp)
+    order = np.argsort(code, kind="stable")
+    sorted_code = code[order]
+    starts = np.flatnonzero(np.r_[True, sorted_code[1:] != sorted_code[:-1]])
+    ends = np.r_[starts[1:], len(code)]
+    return [(order[a:b], float(level[order[a]]), float(dp[order[a]]))
+            for a, b in zip(starts, ends) if b - a >= _MAP_LEVEL_CUPS]
+
+
+def _map_distance(pmap, ab: np.ndarray, dp: float, reach: float, seals: np.ndarray, enough: np.ndarray):
+    """Distances (m,) mm from points ``ab`` (m, 2) to the nearest bad cell of one plane map: the
+    suction family's test (``plane_bad_distance``) where its answer decides whether the cup seals,
+    elsewhere the bound the map's distance transform gives.
+
+    The transform gives each cell's distance to the nearest bad cell; a point a distance e from
+    its nearest cell lies within e of that, above or below. Where even the upper bound is less than
+    ``seals`` (m,) mm the cup fails, and where the lower bound reaches it, it seals: the exact test
+    is asked only in between. A sealed cup's distance is the lower bound (within half a cell's
+    diagonal of the exact one, on the safe side), inf where that exceeds ``enough`` (m,) mm (its
+    margin is beyond the cap)."""
     bad = ~(np.abs(pmap.heights) <= dp)
-    near = np.ones(len(ab), dtype=bool)
-    if bad.any():
-        edt = ndimage.distance_transform_edt(~bad) * pmap.h
-        cells = pmap.cell_of(ab)
-        near = edt[cells[:, 0], cells[:, 1]] - pmap.h * np.sqrt(0.5) < enough
-    out = np.full(len(ab), np.inf)
-    if near.any():
-        out[near] = plane_bad_distance(pmap, ab[near], dp, reach)
+    if not bad.any():
+        return np.full(len(ab), np.inf)
+    edt = ndimage.distance_transform_edt(~bad) * pmap.h
+    cells = pmap.cell_of(ab)
+    off = np.hypot(*(ab - pmap.cell_centres(cells)).T)
+    at = edt[cells[:, 0], cells[:, 1]]
+    low, high = at - off, at + off
+    out = np.where(low >= enough, np.inf, low)
+    unsure = np.flatnonzero((low < seals) & (high >= seals))
+    if len(unsure):
+        out[unsure] = plane_bad_distance(pmap, ab[unsure], dp, reach)
     return out
 
 

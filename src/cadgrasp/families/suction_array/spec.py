@@ -160,16 +160,8 @@ class SuctionArray(ToolSpec):
         return self.n_cups if self.circuit == SHARED or self.min_sealed is None else self.min_sealed
 
     def hold_n(self) -> np.ndarray:
-        """(n,) N: each cup's holding force, its rating or else vacuum x lip area; NaN: not rated."""
-        out = []
-        for c in self.cup_specs:
-            if c.rated_force_n is not None:
-                out.append(c.rated_force_n)
-            elif c.vacuum_kpa is not None:
-                out.append(c.vacuum_kpa * math.pi * c.radius_mm ** 2 * 1e-3)
-            else:
-                out.append(math.nan)
-        return np.array(out)
+        """(n,) N: each cup's holding force (``SuctionCup.holding_force_n``); NaN: not rated."""
+        return np.array([math.nan if c.holding_force_n() is None else c.holding_force_n() for c in self.cup_specs])
 
     def torque_nm(self) -> np.ndarray:
         """(n,) N*m: each cup's rated peel torque; NaN: not rated."""

@@ -31,6 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cadgrasp.core import statics as lips
+from cadgrasp.core.frames import matrices_from_quaternions
+from cadgrasp.core.physics import lift_load_n
+
 _TINY = 1e-12
 
 
@@ -154,3 +158,43 @@ def lift_wrench(weight_n: float, com_tool_mm: np.ndarray, downs_tool: np.ndarray
     force = -load
     moment = -np.cross(np.asarray(com_tool_mm, dtype=float)[:, None, :], load)
     return force, moment
+
+
+def frame_holding(part, grasps, downs: np.ndarray, options) -> lips.Holding:
+    """``Family.holding`` of a suction array: whether each of the K grasps of ``grasps`` holds the
+    part lifted with gravity along each of ``downs`` ((P, 3) or (K, P, 3) unit vectors, part frame).
+    The frame shares the load among its sealed cups (``share``, shear and twist too), and each cup
+    is checked as a single lip (``core.statics.vacuum_holds``: pull, shear and twist against its
+    friction, peel) with its own holding force, friction and torque rating; a grasp holds when
+    every sealed cup does, and its verdict is its most loaded cup's."""
+    tool = grasps.tool
+    rotation = matrices_from_quaternions(grasps.quaternions)                   # (K, 3, 3)
+    com = np.einsum("kji,kj->ki", rotation, part.centre_of_mass - grasps.positions)
+    downs = np.asarray(downs, dtype=float)
+    downs = np.broadcast_to(downs, (len(rotation),) + downs.shape[-2:]) if downs.ndim == 2 else downs
+    force, moment = lift_wrench(lift_load_n(part.mass, options.acceleration), com,
+                                np.einsum("kji,kpj->kpi", rotation, downs))
+    sealed = np.asarray(grasps.extras["cups"]["sealed"], dtype=bool)
+    cups = share(force, moment, tool.offsets_mm, tool.radii_mm, sealed)
+    verdicts = []
+    for i, cup in enumerate(tool.cup_specs):
+        loads = lips.GraspLoads(axial_n=cups.pull_n[..., i], lateral_n=cups.shear_n[..., i],
+                                bending_nm=cups.bending_nm[..., i], twist_nm=cups.twist_nm[..., i])
+        hold = cup.holding_force_n()
+        verdicts.append(lips.vacuum_holds(loads, np.inf if hold is None else hold, cup.friction_coefficient,
+                                          options.safety_factor, cup.radius_mm, 2.0 * cup.radius_mm / 3.0,
+                                          cup.rated_torque_nm))
+    return _worst_cup(verdicts, sealed)
+
+
+def _worst_cup(verdicts: list, sealed: np.ndarray) -> lips.Holding:
+    """One verdict per grasp and load from each cup's (K, P): the most utilised sealed cup's."""
+    utilisation = np.stack([np.where(sealed[:, None, i], v.utilisation, 0.0) for i, v in enumerate(verdicts)])
+    worst = np.argmax(utilisation, axis=0)                                     # (K, P)
+
+    def pick(name):
+        return np.take_along_axis(np.stack([getattr(v, name) for v in verdicts]), worst[None], axis=0)[0]
+
+    ok = np.all(np.stack([v.ok | ~sealed[:, None, i] for i, v in enumerate(verdicts)]), axis=0)
+    return lips.Holding(ok=ok, limit=np.where(ok, lips.HELD, pick("limit")), need=pick("need"), have=pick("have"),
+                        utilisation=utilisation.max(axis=0))
