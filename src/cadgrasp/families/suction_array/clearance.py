@@ -65,10 +65,15 @@ def plungers_reach(ctx: PlanContext, tool: SuctionArray, grasps: GraspSet, x, z)
         if len(rows) == 0:
             continue
         centre = position[rows] + offset[0] * x[rows] + offset[1] * y[rows]
-        lattice = disk_offsets(radius, max(ctx.options.resolution_mm, radius / 4.0))
-        heights = local_heights(ctx.caster, centre, z[rows], lattice, x_axes=x[rows])
-        push[rows, i] = heights.max(axis=1) - dp
+        push[rows, i] = lip_tops(ctx, centre, z[rows], x[rows], radius) - dp
     return push.max(axis=1) - tool.stroke_mm <= LEVEL_TOL_MM
+
+
+def lip_tops(ctx: PlanContext, centres, z, x, radius_mm: float) -> np.ndarray:
+    """(m,) mm: the highest point under a lip of ``radius_mm`` centred at ``centres`` (m, 3) along
+    ``z`` (m, 3), from the centres' plane, on a disk of rays a quarter radius (at least a cell) apart."""
+    lattice = disk_offsets(radius_mm, max(ctx.options.resolution_mm, radius_mm / 4.0))
+    return local_heights(ctx.caster, centres, z, lattice, x_axes=x).max(axis=1)
 
 
 def underside_mm(tool: SuctionArray) -> float:
@@ -83,13 +88,13 @@ def plane_clears(pmap, tool: SuctionArray, origin_ab: np.ndarray, turn_deg: np.n
     limit = level + underside_mm(tool)
     h = pmap.h
     radius = float(np.hypot(*tool.outline().T).max())
-    square = _pooled(pmap, 2 * int(np.ceil(radius / h)) + 1)
+    square = pooled(pmap, 2 * int(np.ceil(radius / h)) + 1)
     ok = map_heights(square, origin_ab[:, None, :])[:, 0] <= limit
     todo = np.flatnonzero(~ok)
     if len(todo) == 0:
         return ok
     grid, step = _outline_grid(tool, h, step=_COARSE_CELLS * h)
-    coarse = _pooled(pmap, _COARSE_CELLS + 1)
+    coarse = pooled(pmap, _COARSE_CELLS + 1)
     per = max(1, _LOOKUPS // max(len(grid), 1))
     for turn in np.unique(turn_deg[todo]):
         t = np.radians(turn)
@@ -102,13 +107,16 @@ def plane_clears(pmap, tool: SuctionArray, origin_ab: np.ndarray, turn_deg: np.n
     return ok
 
 
-def _pooled(pmap, size: int):
+def pooled(pmap, size: int):
     """A copy of the plane map whose every cell holds the highest of the ``size`` x ``size`` cells
-    around it."""
+    around it (made once per map and size)."""
     import dataclasses
 
-    pooled = ndimage.maximum_filter(pmap.heights, size=size, mode="constant", cval=-np.inf)
-    return dataclasses.replace(pmap, heights=pooled)
+    cache = pmap.__dict__.setdefault("_pooled", {})
+    if size not in cache:
+        heights = ndimage.maximum_filter(pmap.heights, size=size, mode="constant", cval=-np.inf)
+        cache[size] = dataclasses.replace(pmap, heights=heights)
+    return cache[size]
 
 
 def _outline_grid(tool: SuctionArray, resolution_mm: float, step: float | None = None) -> tuple[np.ndarray, float]:

@@ -1,10 +1,11 @@
 """Where a frame of cups is tried, and the surface height under each cup centre.
 
 Every sample is the frame's centre at each turn about its normal (``SuctionArray.rotations_deg``;
-the frame's +X along the rows); on plane faces also each cup's centre, so that a frame whose centre
-lies over a hole or off the part (a subset of cups on a narrow plate) is tried too. A placement whose
-frame centre then lands on the same plane is left out: the sample there already tries it. The
-approach is the sample's normal; the frame is rigid, so every cup comes down along it.
+the frame's +X along the rows); on plane faces also each corner cup's centre (``anchor_cups``), so
+that a frame whose centre lies over a hole or off the part (a subset of cups on a narrow plate) is
+tried too. A placement whose frame centre then lands on the same plane is left out: the sample
+there already tries it. The approach is the sample's normal; the frame is rigid, so every cup comes
+down along it.
 
 Heights along the approach: on plane faces one plane map per plane of samples, wide enough for every
 cup of every placement on it (its rays beyond the part's own extent are never cast); there the
@@ -84,6 +85,25 @@ def cup_reach(tool: SuctionArray, opts) -> float:
     return float(tool.radii_mm.max() + opts.margin_cap_mm + 2 * opts.resolution_mm)
 
 
+def anchor_cups(offsets: np.ndarray) -> list[int]:
+    """The cups a sample anchors a frame at besides its centre: the corners of the layout (the
+    vertices of the cups' convex hull; both ends of a row), away from the centre. Placements whose
+    frame centre and corner cups all lie off the samples' planes (only inner cups on the part) are
+    not tried: on each plane the corners and the centre bound the frame, and the cost grows with
+    every anchor."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    away = [i for i, o in enumerate(offsets) if np.hypot(*o) > LEVEL_TOL_MM]
+    if len(offsets) < 3:
+        return away
+    try:
+        corners = set(ConvexHull(offsets).vertices.tolist())
+    except QhullError:  # the cups lie on a line: its two ends
+        along = offsets @ (offsets[np.argmax(np.hypot(*offsets.T))])
+        corners = {int(np.argmin(along)), int(np.argmax(along))}
+    return [i for i in away if i in corners]
+
+
 def _plane_batch(ctx: PlanContext, tool: SuctionArray, members, normal, offset):
     """Placements of one plane of samples, in the map's coordinates (its e1 is the tangent frame's x,
     so a turn t puts the frame's x at angle t from e1), and the map."""
@@ -97,11 +117,9 @@ def _plane_batch(ctx: PlanContext, tool: SuctionArray, members, normal, offset):
                        s[:, None] * offsets[:, 0] + c[:, None] * offsets[:, 1]], axis=-1)   # (R, n, 2)
     ab = pmap.coords(ctx.samples.points[members])                                         # (K, 2)
     sample, origin_ab, turn = [], [], []
-    for anchor in [None] + list(range(len(offsets))):
+    for anchor in [None] + anchor_cups(offsets):
         origin = np.broadcast_to(ab[:, None, :], (len(ab), len(t), 2))
         if anchor is not None:
-            if np.hypot(*offsets[anchor]) <= LEVEL_TOL_MM:
-                continue
             origin = origin - turned[None, :, anchor, :]
         keep = np.ones(origin.shape[:2], dtype=bool)
         if anchor is not None:

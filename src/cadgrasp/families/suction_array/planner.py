@@ -11,8 +11,11 @@ approach:
   whose surface lies lower than that by e hangs e above it. Its lip, compressed by up to d_p,
   still reaches when e <= d_p: it is tested with d_p - e (rounded down to quarters of d_p), which
   keeps its whole disk within the band the lip can reach; beyond, it does not seal;
-* a cup on the plane of its placement's map is tested on the map, any other on a local map of its
-  own cast down the approach at its centre (``suction.planner.local_bad_distance``).
+* on a plane face's placement every cup is tested on the plane map at the level its surface lies
+  (``suction.planner.plane_bad_distance``; the map's distance transform settles the cups whose seal
+  the exact distance cannot change, and bounds their margins from below); a cup at a level few
+  others share, and every cup of a curved face's placement, on a local map of its own cast down
+  the approach at its centre (``suction.planner.local_bad_distance``).
 
 A cup seals when its margin is at least ``min_margin_mm`` on a plane map (as a single cup's), or
 positive on a local map. The holding set is the sealed cups (``valve_per_cup``: at least
@@ -44,6 +47,7 @@ from cadgrasp.families.suction.planner import edge_slack, local_bad_distance, pl
 from cadgrasp.families.suction_array import clearance, placements, statics
 from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
 from cadgrasp.families.suction_array.spec import SuctionArray
+from cadgrasp.geometry.heightmap import local_heights
 
 #: Cups at one level of a plane map, at least, for that level to be tested on the map.
 _MAP_LEVEL_CUPS = 32
@@ -120,11 +124,28 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
         placed, slot = np.unique(rows, return_inverse=True)
         centres = batch.cups(tool.offsets_mm, placed)[slot.ravel(), cols]
         landing = centres + batch.heights[rows, cols, None] * batch.z[rows]
+        # Four rays on each lip's rim first: a rim point off the lip's band fails the cup whatever
+        # the rest of its map holds (it lies within the disk the test requires clear).
+        keep = _rims_level(ctx, landing, batch.z[rows], batch.x[rows], radii[cols], dp_left[rows, cols])
+        rows, cols, landing = rows[keep], cols[keep], landing[keep]
+    if len(rows):
         levels = sorted(set(dp_left[rows, cols].tolist()))
         distance = local_bad_distance(ctx, landing, batch.z[rows], reach, levels, float(radii.min()))
         stacked = np.stack([distance[v] for v in levels])
         margin[rows, cols] = stacked[np.searchsorted(levels, dp_left[rows, cols]), np.arange(len(rows))] - radii[cols]
     return margin - edge_slack(h), on_map
+
+
+def _rims_level(ctx: PlanContext, landing, z, x, radii, dp) -> np.ndarray:
+    """(m,) bool: the four points of each lip's rim (radius ``radii`` (m,) about ``landing`` (m, 3),
+    along ``x`` and across it) lie within ``dp`` (m,) of the lip's plane."""
+    keep = np.zeros(len(landing), dtype=bool)
+    for radius in np.unique(radii):
+        rows = np.flatnonzero(radii == radius)
+        rim = radius * np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        heights = local_heights(ctx.caster, landing[rows], z[rows], rim, x_axes=x[rows])
+        keep[rows] = np.all(np.abs(heights) <= dp[rows, None], axis=1)
+    return keep
 
 
 def _levels_on_map(heights: np.ndarray, dp: np.ndarray):
@@ -224,6 +245,8 @@ def _evaluate(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap):
     passed per placement: geometry, + torque, + force."""
     passed = np.zeros((len(batch), 3), dtype=bool)
     keep, sealed, margin, rest = _geometry(ctx, tool, batch, pmap)
+    held = np.flatnonzero(_plungers_stay(ctx, tool, batch.take(keep), pmap, sealed, rest))
+    keep, sealed, margin, rest = keep[held], sealed[held], margin[held], rest[held]
     level = _lips_level(batch.heights[keep], rest, sealed)
     if pmap is not None and len(keep):
         origin_ab = np.column_stack([batch.origin[keep] @ pmap.e1, batch.origin[keep] @ pmap.e2])
@@ -263,6 +286,32 @@ def _geometry(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap):
     sealed = np.where(on_map, margin >= ctx.options.min_margin_mm, margin > 0)
     fits = np.flatnonzero(sealed.sum(axis=1) >= tool.needed)
     return worth[fits], sealed[fits], margin[fits], rest[worth[fits]]
+
+
+def _plungers_stay(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, sealed, rest) -> np.ndarray:
+    """(m,) bool: no cup that does not seal pushes its plunger higher than the cups' centres did
+    (its lip, compressed, stops at the highest point under it, which may lie off its centre: a cup
+    straddling an edge), so the frame comes down to ``rest`` as planned. On a plane map the highest
+    point under a lip is the map's maximum over the square around it; elsewhere a coarse disk of rays
+    (``clearance.lip_tops``)."""
+    if len(batch) == 0:
+        return np.zeros(0, dtype=bool)
+    top = rest + tool.stroke_mm
+    push = np.full(sealed.shape, -np.inf)
+    for radius in np.unique(tool.radii_mm):
+        cols = np.flatnonzero(tool.radii_mm == radius)
+        rows, which = np.nonzero(~sealed[:, cols])
+        if len(rows) == 0:
+            continue
+        c = cols[which]
+        if pmap is not None:
+            pooled = clearance.pooled(pmap, 2 * int(np.ceil(radius / pmap.h)) + 1)
+            highest = placements.map_heights(pooled, batch.ab[rows, c][:, None, :])[:, 0]
+        else:
+            centres = batch.cups(tool.offsets_mm, rows)[np.arange(len(rows)), c]
+            highest = clearance.lip_tops(ctx, centres, batch.z[rows], batch.x[rows], radius)
+        push[rows, c] = highest - tool.penetrations_mm[c]
+    return push.max(axis=1) <= top + LEVEL_TOL_MM
 
 
 def _cup_records(tool: SuctionArray, batch: Placements, level, sealed, pull) -> np.ndarray:
