@@ -161,8 +161,8 @@ def test_the_page_script_places_shapes_as_the_png_does():
         pytest.skip("node (JavaScript) is not installed")
     script = (resources.files("cadgrasp.viewer") / "template.html").read_text(encoding="utf-8")
     script = re.findall(r"<script>(.*?)</script>", script, re.S)[-1]
-    functions = re.search(r"const add = .*\n", script).group(0) + \
-        script[script.index("function rotation("):script.index("const TOP = DATA.top;")]
+    functions = re.search(r"const add = .*\n", script).group(0) + re.search(r"const xyz = .*\n", script).group(0) + \
+        script[script.index("function rotation("):script.index("// --- the scene")]
     quaternion = {"x": 0.2, "y": -0.4, "z": 0.1, "w": 0.9}
     points = [{"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion},
               {"position": {"x": 1, "y": 2, "z": 3}, "quaternion": quaternion, "jaw_width": 30,
@@ -175,7 +175,7 @@ def test_the_page_script_places_shapes_as_the_png_does():
     shapes_ = [drawing.disk(7.5), drawing.rectangle(60, 40), drawing.two_fingers(20, 10, 40, 20), frame]
     cases = [[s, p] for s in shapes_ for p in points]
     code = (f"const arrowMM = 10;\n{functions}\nconst cases = {json.dumps(cases)};\n"
-            "console.log(JSON.stringify(cases.map(([s, p]) => marker(s, p))));")
+            "console.log(JSON.stringify(cases.map(([s, p]) => placeShape(s, p, false))));")
     out = json.loads(subprocess.run([node, "-e", code], capture_output=True, text=True, check=True).stdout)
     for (shape, point), js in zip(cases, out):
         position = np.array([point["position"][k] for k in "xyz"], dtype=float)
@@ -185,8 +185,9 @@ def test_the_page_script_places_shapes_as_the_png_does():
         for j, p in zip(js["pieces"], py["pieces"]):
             np.testing.assert_allclose(j["poly"], p["outline"], atol=1e-9)
             np.testing.assert_allclose(j["dot"], p["anchor"], atol=1e-9)
-            np.testing.assert_allclose(j["facing"], p["facing"], atol=1e-9)
-            assert ("pad" in j) == (p["pad"] is not None)
+            assert (j["pad"] is None) == (p["pad"] is None)
+            if j["pad"] is not None:
+                np.testing.assert_allclose(j["pad"], p["pad"], atol=1e-9)
         np.testing.assert_allclose(js["arrow"][1], py["arrow"], atol=1e-9)
         assert (js["line"] is None) == (py["line"] is None)
 
