@@ -7,15 +7,18 @@ web server's), so a child is never forked from it: children come from a fork ser
 imported OpenCASCADE and the planners and done no other work (``PRELOAD``), so a child starts with
 them imported.
 
-A part read once is kept (``PartCache``): its tessellation and mass properties (a PartReading
-without the B-rep, which is plain arrays) and its surface samples by spacing, keyed by the
-file's content hash and the load options. A later plan of the same content gets them with its
-request and skips reading and sampling; a spacing not sampled yet reads the file again.
+A part read once is kept (``PartCache``): the Part without its B-rep (mesh, mass properties,
+and the mesh's caches the plan made: bounding sphere, convex hull, triangles), pickled once by the
+child that read it, and its surface samples by spacing, keyed by the file's content hash and the
+load options. A later plan of the same content gets them with its request and skips reading,
+meshing and sampling; a spacing not sampled yet reads the file again. The pickles pass only
+between the service's own processes; nothing of a request is unpickled.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import pickle
 import threading
 import time
 from collections import OrderedDict
@@ -54,8 +57,8 @@ class PlanJob:
 
 
 class PartCache:
-    """The last ``size`` parts read: (PartReading without B-rep, {spacing mm: SurfaceSamples}) by
-    (content hash, load options). Thread-safe."""
+    """The last ``size`` parts read: (the pickled Part without B-rep, {spacing mm: SurfaceSamples})
+    by (content hash, load options). Thread-safe."""
 
     def __init__(self, size: int):
         self.size = size
@@ -69,13 +72,16 @@ class PartCache:
                 self._entries.move_to_end(key)
             return entry
 
-    def put(self, key, reading, samples: dict) -> None:
-        """Keep ``reading`` (when given) and add ``samples`` to what the part had."""
+    def put(self, key, part: bytes | None, samples: dict) -> None:
+        """Keep the pickled ``part`` (when given) and add ``samples`` to what the part had."""
         if self.size <= 0:
             return
         with self._lock:
-            old_reading, old_samples = self._entries.pop(key, (None, {}))
-            self._entries[key] = (reading if reading is not None else old_reading, {**old_samples, **samples})
+            old_part, old_samples = self._entries.pop(key, (None, {}))
+            part = part if part is not None else old_part
+            if part is None:
+                return
+            self._entries[key] = (part, {**old_samples, **samples})
             while len(self._entries) > self.size:
                 self._entries.popitem(last=False)
 
@@ -121,11 +127,11 @@ class Planner:
             self._workers.acquire()
         try:
             with self._counted("running"):
-                text, reading, samples = run_isolated(plan_in_child, job, self.cache.get(key),
-                                                      time_limit_s=job.time_limit_s, subject=job.name)
+                text, part, samples = run_isolated(plan_in_child, job, self.cache.get(key),
+                                                   time_limit_s=job.time_limit_s, subject=job.name)
         finally:
             self._workers.release()
-        self.cache.put(key, reading, samples)
+        self.cache.put(key, part, samples)
         return text
 
     @contextmanager
@@ -144,36 +150,40 @@ def _ready() -> bool:
 
 
 def plan_in_child(job: PlanJob, cached: tuple | None) -> tuple:
-    """In the child: (the grasp file's text, the PartReading without B-rep when the file was read
+    """In the child: (the grasp file's text, the pickled Part without B-rep when the file was read
     here else None, {spacing: SurfaceSamples} made here) for ``job``; ``cached``: what the cache
     holds of the part, or None."""
     from cadgrasp.io.grasp_file import grasp_json
-    from cadgrasp.part.model import assemble
     from cadgrasp.part.sampling import checked_spacing
     from cadgrasp.planning import pipeline
 
     t0 = time.perf_counter()
-    reading, known_samples = cached if cached is not None else (_read(job), {})
-    part = assemble(dataclasses.replace(reading, path=job.name))
+    if cached is not None:
+        blob, known_samples = cached
+        part = dataclasses.replace(pickle.loads(blob), path=job.name)
+    else:
+        part, known_samples = _read(job), {}
     spacing = checked_spacing(part, job.spacing)
     samples = known_samples.get(spacing)
     if samples is None and part.brep is None:  # sampling needs the B-rep, which the cache does not keep
-        part = assemble(dataclasses.replace(_read(job), path=job.name))
+        part = _read(job)
     load_time = time.perf_counter() - t0
     result = pipeline.plan_part(part, job.tools, spacing=spacing, options=job.options, samples=samples)
     result.timings = {"load": load_time, **result.timings}
     _, _, document = pipeline.documented(result)
-    new_reading = dataclasses.replace(reading, brep=None) if cached is None else None
-    return grasp_json(document), new_reading, ({} if samples is not None else {spacing: result.samples})
+    # Pickled after planning: the mesh's caches (bounding sphere, convex hull...) travel with it.
+    new_part = pickle.dumps(dataclasses.replace(part, brep=None), pickle.HIGHEST_PROTOCOL) if cached is None else None
+    return grasp_json(document), new_part, ({} if samples is not None else {spacing: result.samples})
 
 
 def _read(job: PlanJob):
-    """The PartReading of ``job``'s file; its errors name the part as the client does."""
-    from cadgrasp.part.model import read_part
+    """The Part of ``job``'s file, named as the client names it (its errors too)."""
+    from cadgrasp.part.model import assemble, read_part
 
     try:
-        return read_part(job.source, **job.load)
+        reading = read_part(job.source, **job.load)
     except InputError as error:
         if error.subject == job.source:
             error.subject = job.name
         raise
+    return assemble(dataclasses.replace(reading, path=job.name))
