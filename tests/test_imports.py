@@ -29,15 +29,15 @@ def test_the_public_api_is_imported_on_first_use():
 
 
 def test_plan_reaches_its_child_with_the_part_unread_so_the_reader_can_start():
-    """What ``cadgrasp plan`` runs before its isolated child (parsing, options) loads none of the
-    heavy libraries and starts no thread: the child then reads the part on the other core
-    (cli/read_ahead.py) while it imports."""
+    """What ``cadgrasp plan`` runs before its isolated child (parsing, the part's arguments) loads
+    no heavy library, not even NumPy, and starts no thread: the child then starts its reader
+    (cli/read_ahead.py) at once and makes the plan options while the reader imports OpenCASCADE."""
     loaded = _loaded_after(
-        "from cadgrasp.cli import main as cli\nfrom cadgrasp.cli.common import part_kwargs, plan_options\n"
+        "from cadgrasp.cli import main as cli\nfrom cadgrasp.cli.common import part_kwargs\n"
         "args = cli.build_parser().parse_args(['plan', 'part.step', '--density', '2.7'])\n"
-        "plan_options(args), part_kwargs(args)\nfrom cadgrasp.cli import read_ahead\n"
+        "part_kwargs(args)\nfrom cadgrasp.cli import read_ahead\n"
         "import sys, os\nassert read_ahead.pays() or len(os.sched_getaffinity(0)) < 2, sorted(sys.modules)")
-    assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
+    assert not loaded & {*HEAVY, "numpy", "pydantic"}, sorted(loaded & {*HEAVY, "numpy", "pydantic"})
 
 
 def test_the_command_runs_numpy_without_a_blas_thread_pool_unless_the_caller_asks():

@@ -17,13 +17,25 @@ The single-part step, shared with ``cadgrasp plan``, is ``pipeline.plan_document
 """
 from __future__ import annotations
 
-from cadgrasp.core.errors import EXIT_SOME_FAILED
-from cadgrasp.batch.executors import default_jobs
-from cadgrasp.batch.inputs import MANIFEST_COLUMNS, STEP_SUFFIXES, find_parts, output_paths, read_manifest
-from cadgrasp.batch.run import run_batch, run_batch_from
-from cadgrasp.batch.summary import SUMMARY_COLUMNS, BatchReport, PartRow, row_from_document
-from cadgrasp.batch.task import document_of, plan_task, solid_documents_of
+#: The public names, each imported from its module on first use: ``cadgrasp.batch.isolated``,
+#: which every command's process imports before it starts its work, then pulls in nothing else.
+_PUBLIC = {
+    "EXIT_SOME_FAILED": "cadgrasp.core.errors", "default_jobs": "cadgrasp.batch.executors",
+    **dict.fromkeys(["MANIFEST_COLUMNS", "STEP_SUFFIXES", "find_parts", "output_paths", "read_manifest"],
+                    "cadgrasp.batch.inputs"),
+    **dict.fromkeys(["run_batch", "run_batch_from"], "cadgrasp.batch.run"),
+    **dict.fromkeys(["SUMMARY_COLUMNS", "BatchReport", "PartRow", "row_from_document"], "cadgrasp.batch.summary"),
+    **dict.fromkeys(["document_of", "plan_task", "solid_documents_of"], "cadgrasp.batch.task"),
+}
 
-__all__ = ["EXIT_SOME_FAILED", "MANIFEST_COLUMNS", "STEP_SUFFIXES", "SUMMARY_COLUMNS", "BatchReport", "PartRow",
-           "default_jobs", "document_of", "find_parts", "output_paths", "plan_task", "read_manifest",
-           "row_from_document", "run_batch", "run_batch_from", "solid_documents_of"]
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'cadgrasp.batch' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value
+    return value

@@ -1,6 +1,7 @@
 """``cadgrasp plan PART.step``: grasps for every tool, written as one JSON file."""
 from __future__ import annotations
 
+import functools
 import os
 import sys
 
@@ -50,7 +51,7 @@ def run(args) -> int:
     # process writes the file, so an interrupted or failed run leaves none. The child reads the
     # tool files (a bad one fails it before any planning) while its reader reads the part.
     document, summary = run_isolated(plan_and_summarise, args.part, args.tools, output, args.spacing,
-                                     plan_options(args), part_kwargs(args), _layout(args),
+                                     functools.partial(plan_options, args), part_kwargs(args), _layout(args),
                                      time_limit_s=args.time_limit, subject=args.part)
     _write(document, output, exports, summary, args)
     sys.stdout.flush()
@@ -104,14 +105,17 @@ def _write(document: dict, output: str, exports: dict, summary: str, args) -> No
 
 def plan_and_summarise(part_path, tools, output, spacing, options, part_kwargs: dict, summarise: str | None):
     """The grasp document and the printed summary (text; empty when not ``summarise``, else in its
-    layout, see ``_layout``). ``tools``:
-    ToolSpecs, a tool file or folder, or None for the built-in catalogue."""
+    layout, see ``_layout``). ``tools``: ToolSpecs, a tool file or folder, or None for the built-in
+    catalogue. ``options``: PlanOptions, or a function that makes them (called once the reader has
+    started: the option models' imports are then no longer on the reader's way)."""
     from cadgrasp.cli import read_ahead
 
     # Before the planners' imports: the part is read on the other core meanwhile.
     ahead = read_ahead.start(part_path, spacing, **part_kwargs)
     try:
         from cadgrasp.planning import pipeline
+
+        options = options() if callable(options) else options
 
         if summarise:
             import rich.console  # noqa: F401 - the summary's, imported while the part is read
