@@ -93,11 +93,13 @@ def test_side_grasp_retreats_back_along_its_approach_without_a_pose(planned):
     assert np.allclose(_v(side["retreat"]["position"]), tcp + [-50, 0, 0], atol=1e-6)
 
 
-def test_foam_tcp_is_pressed_10_mm_below_the_surface_for_10_mm_foam(planned):
+def test_foam_tcp_is_pressed_to_the_depth_the_foam_seals_over(planned):
+    # 10 mm compressible foam, taken as 15 mm thick: it seals over 10 - 0.15 x 15 = 7.75 mm, and is
+    # pressed that far, not its whole compressible depth.
     _, _, document = planned
     top = _top(_points(document, FOAM["name"]))
     assert np.isclose(top["position"]["z"], TOP_Z, atol=1e-6)
-    assert np.isclose(top["tcp"]["position"]["z"], TOP_Z - 10.0, atol=1e-6)
+    assert np.isclose(top["tcp"]["position"]["z"], TOP_Z - 7.75, atol=1e-6)
     assert "flange" not in top  # no tcp_offset_mm in its spec
 
 

@@ -177,15 +177,19 @@ def test_gripper_holds_a_plate_by_its_edge_with_the_pads_overhanging(write_part)
     assert all(t.code == "success" and t.detail["slip_mm"] < 2.0 for t in trials), [t.detail for t in trials]
 
 
-def test_foam_coverage_on_a_cylinder_is_the_share_of_the_footprint_within_d_p(write_part):
-    # Pad 60 x 60, d_p 5 mm, on top of a cylinder R 30 (axis along Y): the surface lies within d_p of
-    # the crest for |x| <= sqrt(2 R d_p - d_p^2) = 16.58 mm, so 33.17 / 60 = 0.553 of the footprint
-    # seals. (Weighting footprint cells by the slope's cosine as well gave 0.52.)
-    pad = _sim_tool(FoamPad(name="pad", width_mm=60, height_mm=60, penetration_mm=5.0, min_coverage=0.5))
+def test_foam_coverage_on_a_cylinder_is_the_share_of_the_footprint_within_the_usable_depth(write_part):
+    # Pad 60 x 60, d_p 5 mm, 7.5 mm thick: it seals over d = 5 - 0.15 x 7.5 = 3.875 mm. On top of a
+    # cylinder R 30 (axis along Y) the surface lies within d of the crest for |x| <= sqrt(2 R d - d^2)
+    # = 14.75 mm, so 29.5 / 60 = 0.492 of the footprint seals. (Weighting footprint cells by the
+    # slope's cosine as well understated it by the mean cosine.)
+    spec = FoamPad(name="pad", width_mm=60, height_mm=60, penetration_mm=5.0, thickness_mm=7.5, min_coverage=0.45)
+    assert spec.usable_depth_mm == pytest.approx(3.875)
+    pad = _sim_tool(spec)
     part = load_part(write_part(shapes.cylinder(30, 200, base=(0, -100, 0), axis=(0, 1, 0)), "cyl"))
     seal = vacuum.evaluate_seal(RayCaster(part.mesh), part.mesh, pad, np.array([0, 0, 30.0]),
                                 np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), SimOptions())
-    expected = 2 * np.sqrt(2 * 30 * 5 - 5 ** 2) / 60
+    d = spec.usable_depth_mm
+    expected = 2 * np.sqrt(2 * 30 * d - d ** 2) / 60
     assert seal.sealed and abs(seal.coverage - expected) < 0.015, (seal.coverage, expected)
 
 

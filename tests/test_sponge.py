@@ -213,16 +213,18 @@ def test_foam_margin_on_a_plate_edge(write_part):
 
 
 def test_curved_face_coverage_matches_the_sag(write_part):
-    """Cylinder R 40 mm: a 60 x 60 pad (d_p 10) touches where the sag R - sqrt(R^2 - x^2) <= 10, i.e.
-    |x| <= 26.46 mm across the axis: coverage 26.46 / 30 = 0.88 with the pad's width across the axis."""
+    """Cylinder R 40 mm: a 60 x 60 pad (d_p 10, so the planner counts d = 0.9 x (10 - 0.15 x 15) =
+    6.975 mm) touches where the sag R - sqrt(R^2 - x^2) <= d, i.e. |x| <= sqrt(R^2 - (R - d)^2) =
+    22.6 mm across the axis: coverage 22.6 / 30 = 0.75 with the pad's width across the axis."""
     path = write_part(shapes.cylinder(40, 200, axis=(1.0, 0.0, 0.0)), "cyl")
     ctx = context(path)
     curved = ~ctx.samples.planar & (np.abs(ctx.samples.points[:, 0] - 100) < 40)
     sub = ctx.samples.take(np.flatnonzero(curved))
     ctx = PlanContext(ctx.part, sub, ctx.caster, ctx.options)
+    assert pad(60, 60, 10, 0.5).planned_depth_mm == pytest.approx(6.975)
     evaluation = sponge.evaluate(ctx, pad(60, 60, 10, 0.5))
     angles, peak, coverage, margin = evaluation.angles, evaluation.peak, evaluation.coverage, evaluation.margin
-    expected = np.sqrt(40 ** 2 - 30 ** 2) / 30
+    expected = np.sqrt(40 ** 2 - (40 - 6.975) ** 2) / 30
     # The tangent frame's x axis on this cylinder is its axis (+X), so rotation 0 lies the pad along it.
     slack = lattice.coverage_slack(pad(60, 60, 10, 0.5), curved_step(pad(60, 60, 10, 0.5), 1.0))
     assert np.all(coverage[:, 0] <= expected + 0.005)

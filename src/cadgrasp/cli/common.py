@@ -74,6 +74,14 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                             "(a fixture or a known orientation)")
     group.add_argument("--max-tilt", type=float, default=60.0,
                        help="deg a reachable grasp's approach may tilt from up (default 60)")
+    group = parser.add_argument_group("robustness (the share of perturbed placements that still pass)")
+    group.add_argument("--noise-mm", type=float, default=2.0,
+                       help="placement error across the approach, mm (default 2)")
+    group.add_argument("--noise-deg", type=float, default=3.0, help="tilt of the approach, deg (default 3)")
+    group.add_argument("--robustness-samples", type=int, default=32,
+                       help="perturbed placements per grasp (default 32; 0: no robustness)")
+    group.add_argument("--min-robustness", type=float, default=0.9,
+                       help="share of them a grasp needs to be reachable in a resting pose (default 0.9)")
 
 
 def _axis(text: str | None) -> tuple | None:
@@ -101,4 +109,6 @@ def plan_options(args):
                        min_margin_mm=args.min_margin,
                        cluster=not args.no_cluster, approach_mm=args.approach_mm,
                        retreat_mm=args.retreat_mm, poses=args.poses, up=_axis(args.up),
-                       max_tilt_deg=args.max_tilt).validate()
+                       max_tilt_deg=args.max_tilt, noise_mm=args.noise_mm, noise_deg=args.noise_deg,
+                       robustness_samples=args.robustness_samples,
+                       min_robustness=args.min_robustness).validate()

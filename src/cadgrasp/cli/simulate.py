@@ -54,7 +54,9 @@ def register(subparsers) -> None:
     phys.add_argument("--accel", type=float, default=None,
                       help="lift acceleration, m/s^2 (default: the grasp file's planning acceleration)")
     phys.add_argument("--perturb", type=float, default=1.0, help="lateral force as a multiple of m*g (default 1)")
-    phys.add_argument("--lip-friction", type=float, default=0.5, help="friction of a vacuum lip on the part (0.5)")
+    phys.add_argument("--lip-friction", type=float, default=None,
+                      help="friction of every vacuum lip on the part (default: each tool's friction_coefficient, "
+                           "0.5 unless its tool file says)")
     phys.add_argument("--cup-tilt-deg", type=float, default=10.0,
                       help="how far a cup's lip swivels onto a tilted surface, deg (default 10)")
     phys.add_argument("--decomposition", choices=("vhacd", "coacd"), default="vhacd",

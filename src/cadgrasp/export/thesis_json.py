@@ -182,6 +182,10 @@ def _run_meta(result) -> dict:
         "retreat_distance": options.retreat_mm,
         "poses": "up" if options.up is not None else options.poses,
         "max_tilt": options.max_tilt_deg,
+        "noise_mm": options.noise_mm,
+        "noise_deg": options.noise_deg,
+        "robustness_samples": options.robustness_samples,
+        "min_robustness": options.min_robustness,
         "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
     }
 

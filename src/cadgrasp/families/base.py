@@ -56,6 +56,17 @@ class Family:
         None for a family without a load model (its grasps then count as holding)."""
         return None
 
+    def perturbed_pass(self, ctx, grasps, positions: np.ndarray, axes: np.ndarray, x_axes: np.ndarray):
+        """(K, M) bool: which of M perturbed placements of each of the K grasps of ``grasps`` (one
+        tool's GraspSet) still pass the family's own geometric and load tests; ``positions``,
+        ``axes`` (approach) and ``x_axes`` (K, M, 3), mm and unit vectors, part frame
+        (``planning.robust``). None: the family has no such re-test and its grasps get no
+        robustness. The default asks the planner module's ``perturbed_pass`` when it has one."""
+        if not self.planner:
+            return None
+        test = getattr(importlib.import_module(self.planner), "perturbed_pass", None)
+        return None if test is None else test(ctx, grasps, positions, axes, x_axes)
+
     def load_words(self) -> dict:
         """How this family words each ``core.statics`` check in a reason (``statics.describe``)."""
         return {}

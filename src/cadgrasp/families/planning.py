@@ -26,6 +26,10 @@ class PlanOptions:
     poses: "stable" (the part's stable resting poses, ``poses.stable_poses``) or "none".
     up: (3,) part-frame axis pointing up, for one given pose instead of the stable ones.
     max_tilt_deg: a grasp is reachable in a pose when its approach is within this of world up.
+    noise_mm / noise_deg: the placement error robustness is measured under: offsets up to this far
+        across the approach, tilts of the approach up to this (``planning.robust``).
+    robustness_samples: perturbed placements per grasp (K); 0 measures no robustness.
+    min_robustness: a grasp is reachable in a pose only when this share of them passes (0..1).
     """
 
     resolution_mm: float = 1.0
@@ -41,6 +45,10 @@ class PlanOptions:
     poses: str = "stable"
     up: tuple | None = None
     max_tilt_deg: float = 60.0
+    noise_mm: float = 2.0
+    noise_deg: float = 3.0
+    robustness_samples: int = 32
+    min_robustness: float = 0.9
 
     def validate(self) -> "PlanOptions":
         for name in ("resolution_mm", "margin_cap_mm", "safety_factor", "normal_angle_deg"):
@@ -67,6 +75,14 @@ class PlanOptions:
                 raise ValueError(f"up must be three finite numbers, not all zero, got {self.up}")
         if not np.isfinite(self.max_tilt_deg) or not 0 <= self.max_tilt_deg <= 180:
             raise ValueError(f"max_tilt_deg must be in 0..180 deg, got {self.max_tilt_deg}")
+        if not np.isfinite(self.noise_mm) or not 0 <= self.noise_mm <= 100:
+            raise ValueError(f"noise_mm must be in 0..100 mm, got {self.noise_mm}")
+        if not np.isfinite(self.noise_deg) or not 0 <= self.noise_deg <= 45:
+            raise ValueError(f"noise_deg must be in 0..45 deg, got {self.noise_deg}")
+        if int(self.robustness_samples) != self.robustness_samples or not 0 <= self.robustness_samples <= 1024:
+            raise ValueError(f"robustness_samples must be a whole number in 0..1024, got {self.robustness_samples}")
+        if not np.isfinite(self.min_robustness) or not 0 <= self.min_robustness <= 1:
+            raise ValueError(f"min_robustness must be in 0..1, got {self.min_robustness}")
         return self
 
 

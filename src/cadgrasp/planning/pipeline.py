@@ -12,8 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from cadgrasp.core import stages
-from cadgrasp.planning import cluster, rank, reach
+from cadgrasp.core import scoring, stages
+from cadgrasp.planning import cluster, rank, reach, robust
 from cadgrasp.io.file_names import solid_file_names
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.families import FOOTPRINT, family
@@ -81,8 +81,12 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
                 grasp_set = cluster.thin_by_distance(grasp_set, max(eps, 2.0 * tool.footprint_radius_mm()))
             else:
                 grasp_set = cluster.cluster_dbscan(grasp_set, options.normal_angle_deg, eps)
-        final.append(rank.rank(grasp_set))
+        final.append(grasp_set)
     timings["cluster_rank"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    final = [rank.rank(grasp_set) for grasp_set in _with_robustness(ctx, final, options)]
+    timings["robustness"] = time.perf_counter() - t0
 
     poses = None
     if options.poses != "none":
@@ -91,6 +95,22 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
         timings["poses"] = time.perf_counter() - t0
     return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings,
                       poses=poses)
+
+
+def _with_robustness(ctx, grasp_sets: list[GraspSet], options: PlanOptions) -> list[GraspSet]:
+    """Each set's grasps with their robustness (``planning.robust``) as a score part, mixed into the
+    score (``core.scoring.with_robustness``); sets of a family without a perturbed re-test, or every
+    set when ``options.robustness_samples`` is 0, are left as they are."""
+    if not options.robustness_samples:
+        return grasp_sets
+    noise = robust.placement_noise(options.robustness_samples, options.noise_mm, options.noise_deg)
+    for grasp_set in grasp_sets:
+        share = robust.robustness(ctx, grasp_set, noise)
+        if share is None:
+            continue
+        grasp_set.score_parts["robustness"] = share
+        grasp_set.score = scoring.with_robustness(grasp_set.score, share)
+    return grasp_sets
 
 
 def _evaluate(part: Part, samples: SurfaceSamples, options: PlanOptions, tools: list[ToolSpec],

@@ -11,7 +11,9 @@ A grasp is reachable in a pose (``poses.RestingPose``) when, after the pose's pa
 4. it holds the part as it lies: lifted along world up with gravity along the pose's down, the
    family's load model (``Family.holding``, the statics of ``core.statics``: pull, shear and peel
    on a lip; closing-axis share, friction and twist on a gripper's pads) with the plan's safety
-   factor and acceleration passes.
+   factor and acceleration passes;
+5. it is robust: at least ``min_robustness`` of its perturbed placements pass (``planning.robust``;
+   a family without the score part ``robustness`` is not held to it).
 
 Inside a pose grasps are ranked by score, ties by the smaller tilt. Each unreachable grasp is counted
 under the first rule it breaks, for the per-pose tool-selection verdict (its ``unreachable`` counts,
@@ -30,9 +32,10 @@ from cadgrasp.geometry import poses as resting
 
 #: Tool and contacts keep this far (mm) above the support plane.
 SUPPORT_CLEARANCE_MM = 1.0
-REACHABLE, TILTED, ON_SUPPORT, TOUCHES_SUPPORT, LOAD = 0, 1, 2, 3, 4
+REACHABLE, TILTED, ON_SUPPORT, TOUCHES_SUPPORT, LOAD, FRAGILE = 0, 1, 2, 3, 4, 5
 #: Names of the rules in the per-pose tool selection's ``unreachable`` counts, by code.
-RULE_NAMES = {TILTED: "tilted", ON_SUPPORT: "on_support", TOUCHES_SUPPORT: "touches_support", LOAD: "load"}
+RULE_NAMES = {TILTED: "tilted", ON_SUPPORT: "on_support", TOUCHES_SUPPORT: "touches_support", LOAD: "load",
+              FRAGILE: "robustness"}
 
 
 @dataclass
@@ -98,6 +101,9 @@ def reach(part, grasp_sets, options) -> list[PoseReach]:
             why, tilt = classify(grasps, pose, options.max_tilt_deg)
             if holding[p] is not None:
                 why[(why == REACHABLE) & ~holding[p].ok] = LOAD
+            if "robustness" in grasps.score_parts:
+                fragile = np.asarray(grasps.score_parts["robustness"]) < options.min_robustness - 1e-9
+                why[(why == REACHABLE) & fragile] = FRAGILE
             ok = np.flatnonzero(why == REACHABLE)
             entry.order.append(ok[np.lexsort((ok, np.round(tilt[ok], 9), -np.round(grasps.score[ok], 9)))])
             entry.tilt_deg.append(tilt)
@@ -124,12 +130,14 @@ def load_reason(grasps, holding, mask: np.ndarray) -> str | None:
     return "load as it lies: " + statics.describe(holding.limit[k], holding.need[k], holding.have[k], words)
 
 
-def _unreachable_reason(why: np.ndarray, max_tilt_deg: float, load_text: str | None = None) -> str:
+def _unreachable_reason(why: np.ndarray, options, load_text: str | None = None) -> str:
     counts = np.bincount(why, minlength=max(RULE_NAMES) + 1)
-    words = [(TILTED, f"approach more than {max_tilt_deg:g} deg from up"),
+    words = [(TILTED, f"approach more than {options.max_tilt_deg:g} deg from up"),
              (ON_SUPPORT, "contact on the support"),
              (TOUCHES_SUPPORT, f"tool within {SUPPORT_CLEARANCE_MM:g} mm of the support"),
-             (LOAD, load_text or "load as it lies")]
+             (LOAD, load_text or "load as it lies"),
+             (FRAGILE, f"robustness under {options.min_robustness:g} (placement error {options.noise_mm:g} mm, "
+                       f"{options.noise_deg:g} deg)")]
     detail = ", ".join(f"{counts[code]} {text}" for code, text in words if counts[code])
     return f"none of its {len(why)} holding grasps is reachable from above as the part lies ({detail})"
 
@@ -157,8 +165,7 @@ def select_in_pose(result, selection: dict, entry: PoseReach) -> dict:
         if overall[i]["reason"] is not None:
             row["reason"] = overall[i]["reason"]
         else:
-            row["reason"] = _unreachable_reason(entry.why[i][holding], result.options.max_tilt_deg,
-                                                row["load_reason"])
+            row["reason"] = _unreachable_reason(entry.why[i][holding], result.options, row["load_reason"])
     qualifying = [row for row in chosen["tools"] if row["rank"] is not None]
     if qualifying:
         chosen["summary"] = (f"{qualifying[0]['tool']} is the best of {len(chosen['tools'])} tools for the part "

@@ -9,8 +9,10 @@ to the axis over the footprint give the surface under it.
   compression (a minimax fit, not least squares) and compresses by up to d_p. It seals when every rim
   point lies within d_p of each other about that plane, no ray through the footprint misses the part
   (a through-hole or an edge leaks) and nothing inside stands more than d_p above the rim (the cup would bottom out before the lip touched).
-* Foam pad: the foam compresses by up to d_p below the highest point under it; it seals when the
-  share of the footprint within that band reaches the pad's ``min_coverage``.
+* Foam pad: the foam seals over its usable depth d below the highest point under it (the spec's
+  ``usable_depth_mm``: less than its compressible depth, since a surface must compress the foam by
+  some share of its thickness to seal); it seals when the share of the footprint within that band
+  reaches the pad's ``min_coverage``.
 
 Effective area (Algorithm 13): the footprint cells that carry the seal, each weighted by |cos| of
 its surface normal to the lip normal. Holding force: the rated force, or vacuum x effective area,
@@ -22,7 +24,8 @@ step the constraint's reaction is read (PyBullet reports its force in the world 
 about the pivot in the joint frame, which is the tool frame here) and split in the lip frame into
 pull-off force, shear, peel and twist. A grasp is lost when the pull-off force exceeds the holding
 force, or shear / twist exceed what friction mu x (holding force - pull-off force) can carry on the
-lip, and torque is exceeded when the peel moment exceeds the torque limit.
+lip (mu: the tool's friction coefficient), and torque is exceeded when the peel moment exceeds the
+torque limit.
 """
 from __future__ import annotations
 
@@ -38,6 +41,8 @@ from cadgrasp.sim.trial import Simulation, Trial
 from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld
 
 _BIG_FORCE_N = 1e7
+#: A lip's friction coefficient when neither the tool nor the options give one (families.spec's default).
+DEFAULT_LIP_FRICTION = 0.5
 _RIM_POINTS_MIN = 48
 # Embree casts in float32: over the ~100 mm rays used here a height carries a few 1e-6 mm of noise, so a
 # surface exactly d_p below the rim (a 0.5 mm step under a 0.5 mm cup) must not fail by 2e-6 mm.
@@ -57,11 +62,12 @@ class VacuumTool:
     radius_mm: float = 0.0
     width_mm: float = 0.0         # along tool +X
     height_mm: float = 0.0        # along tool +Y
-    penetration_mm: float = 0.0
+    penetration_mm: float = 0.0   # a cup's lip compression d_p; a pad's depth it seals over (usable depth)
     min_coverage: float | None = None
     rated_force_n: float | None = None
     rated_torque_nm: float | None = None
     vacuum_kpa: float | None = None
+    friction: float | None = None  # the lip on the part (the spec's); ``SimOptions.lip_friction`` overrides it
 
     @property
     def area_mm2(self) -> float:
@@ -248,86 +254,119 @@ def worst_lateral(r_world: np.ndarray, weight_n: float, lateral_n: float, up=(0.
 
 def run_trial(world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis) -> Trial:
     """One suction / foam trial of a grasp at ``point`` approached along ``axis`` (part frame, mm)."""
-    options, p = world.options, world.p
-    seal = evaluate_seal(caster, world.part.mesh, tool, np.asarray(point, float), axis, x_axis, options)
-    detail = {"seal": seal.reason or "sealed", "coverage": round(seal.coverage, 4),
-              "tilt_deg": round(seal.tilt_deg, 2)}
-    if not seal.contact:
-        return Trial("no_initial_contact", "no_initial_contact", detail)
-    force_cap, torque_cap = limits(tool, seal)
-    weight = world.mass_kg * G
-    detail.update(holding_force_n=round(force_cap, 4), torque_limit_nm=round(torque_cap, 5),
-                  weight_n=round(weight, 4))
-    if not seal.sealed or force_cap < weight:
-        return Trial("insufficient_vacuum", "insufficient_vacuum", detail)
+    return _VacuumTrial(world, caster, tool, point, axis, x_axis).run()
 
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    x_tool = orthogonal_unit(seal.lip[None, :, 0], axis[None])[0]
-    r_tool = np.column_stack([x_tool, np.cross(axis, x_tool), axis])
-    world.place(seal.centre_mm, r_tool)
-    lip_world = world.r_world_part @ seal.lip
-    anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
-    q_joint = _quaternion(world.com_frame_rotation(r_tool))
-    cid = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],
-                             world.in_com_frame(seal.centre_mm).tolist(), anchor.tolist(),
-                             q_joint.tolist(), [0, 0, 0, 1])
-    p.changeConstraint(cid, maxForce=_BIG_FORCE_N)
-    r_com = world.com_world() - anchor
-    lateral_n = options.perturb_factor * weight
-    push = worst_lateral(r_com, weight, lateral_n, world.lift_axis) * lateral_n
-    twist_arm = 2.0 / 3.0 * tool.inner_radius_mm * M_PER_MM
-    peaks = {"pull_n": 0.0, "shear_n": 0.0, "peel_nm": 0.0, "twist_nm": 0.0}
 
-    def check(phase: str) -> str | None:
-        state = p.getConstraintState(cid)
-        force = lip_world.T @ np.asarray(state[:3])           # on the part, world -> lip frame
-        moment = lip_world.T @ np.asarray(state[3:6])         # joint (= world) frame -> lip frame
+class _VacuumTrial:
+    """One trial, phase by phase: the seal on the exact mesh; the part hung from a fixed constraint
+    at the seal; settle, lift and hold; the sideways push and a hold. Every step reads the
+    constraint's reaction and checks it against what the lip holds (``_check``)."""
+
+    def __init__(self, world: PartWorld, caster, tool: VacuumTool, point, axis, x_axis):
+        self.world, self.p, self.options, self.tool = world, world.p, world.options, tool
+        self.point = np.asarray(point, float)
+        self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.seal = evaluate_seal(caster, world.part.mesh, tool, self.point, self.axis, x_axis, world.options)
+        self.detail = {"seal": self.seal.reason or "sealed", "coverage": round(self.seal.coverage, 4),
+                       "tilt_deg": round(self.seal.tilt_deg, 2)}
+        self.friction = next(f for f in (world.options.lip_friction, tool.friction, DEFAULT_LIP_FRICTION)
+                             if f is not None)
+        self.peaks = {"pull_n": 0.0, "shear_n": 0.0, "peel_nm": 0.0, "twist_nm": 0.0}
+        self.cid = None
+
+    def run(self) -> Trial:
+        if not self.seal.contact:
+            return Trial("no_initial_contact", "no_initial_contact", self.detail)
+        self.force_cap, self.torque_cap = limits(self.tool, self.seal)
+        weight = self.world.mass_kg * G
+        self.detail.update(holding_force_n=round(self.force_cap, 4), torque_limit_nm=round(self.torque_cap, 5),
+                           weight_n=round(weight, 4))
+        if not self.seal.sealed or self.force_cap < weight:
+            return Trial("insufficient_vacuum", "insufficient_vacuum", self.detail)
+        self._attach()
+        try:
+            if (code := self._lift()) is not None:
+                return self._finish(code, code)
+            if self.options.perturb_s <= 0 or self.options.perturb_factor <= 0:
+                return self._finish("success", "success")
+            code = self._push()
+            return self._finish(code or "success", "success")
+        except BaseException:
+            self.p.removeConstraint(self.cid)
+            raise
+
+    def _attach(self) -> None:
+        """The part placed with the lip frame at the anchor, hung from a fixed constraint there."""
+        world, p, seal = self.world, self.p, self.seal
+        x_tool = orthogonal_unit(seal.lip[None, :, 0], self.axis[None])[0]
+        r_tool = np.column_stack([x_tool, np.cross(self.axis, x_tool), self.axis])
+        world.place(seal.centre_mm, r_tool)
+        self.lip_world = world.r_world_part @ seal.lip
+        self.anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
+        q_joint = _quaternion(world.com_frame_rotation(r_tool))
+        self.cid = p.createConstraint(world.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],
+                                      world.in_com_frame(seal.centre_mm).tolist(), self.anchor.tolist(),
+                                      q_joint.tolist(), [0, 0, 0, 1])
+        p.changeConstraint(self.cid, maxForce=_BIG_FORCE_N)
+        self.twist_arm = 2.0 / 3.0 * self.tool.inner_radius_mm * M_PER_MM
+
+    def _check(self, phase: str) -> str | None:
+        """After a step: the failure code when the reaction exceeds what the lip holds, else None."""
+        state = self.p.getConstraintState(self.cid)
+        force = self.lip_world.T @ np.asarray(state[:3])           # on the part, world -> lip frame
+        moment = self.lip_world.T @ np.asarray(state[3:6])         # joint (= world) frame -> lip frame
         pull, shear = force[2], math.hypot(force[0], force[1])
         peel, twist = math.hypot(moment[0], moment[1]), abs(moment[2])
         for key, value in (("pull_n", pull), ("shear_n", shear), ("peel_nm", peel), ("twist_nm", twist)):
-            peaks[key] = max(peaks[key], value)
-        pressing = max(force_cap - pull, 0.0)
-        if peel > torque_cap:
+            self.peaks[key] = max(self.peaks[key], value)
+        pressing = max(self.force_cap - pull, 0.0)
+        if peel > self.torque_cap:
             return "torque_exceeded_lift" if phase == "lift" else "torque_exceeded_perturb"
-        if pull > force_cap or shear > options.lip_friction * pressing or \
-                twist > options.lip_friction * pressing * twist_arm:
+        if pull > self.force_cap or shear > self.friction * pressing or \
+                twist > self.friction * pressing * self.twist_arm:
             return "lost_during_lift" if phase == "lift" else "lost_at_end"
         return None
 
-    def finish(code: str, lift_code: str) -> Trial:
-        p.removeConstraint(cid)
-        detail.update({k: round(v, 5) for k, v in peaks.items()})
-        return Trial(code, lift_code, detail)
+    def _steps(self, n: int, phase: str, before_step=None) -> str | None:
+        """Step n times (``before_step(k)`` first each time); the first failure code, or None."""
+        for k in range(n):
+            if before_step is not None:
+                before_step(k)
+            self.p.stepSimulation()
+            if (code := self._check(phase)) is not None:
+                return code
+        return None
 
-    try:
-        for _ in range(options.steps(options.settle_s)):
-            p.stepSimulation()
-            if (code := check("lift")) is not None:
-                return finish(code, code)
-        for z in _lift(options):
-            p.changeConstraint(cid, jointChildPivot=(anchor + z * world.lift_axis).tolist(), maxForce=_BIG_FORCE_N)
-            p.stepSimulation()
-            if (code := check("lift")) is not None:
-                return finish(code, code)
-        for _ in range(options.steps(options.hold_s)):
-            p.stepSimulation()
-            if (code := check("lift")) is not None:
-                return finish(code, code)
-        if options.perturb_s <= 0 or options.perturb_factor <= 0:
-            return finish("success", "success")
-        for _ in range(options.steps(options.perturb_s)):
-            p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), p.WORLD_FRAME)
-            p.stepSimulation()
-            if (code := check("perturb")) is not None:
-                return finish(code, "success")
-        for _ in range(options.steps(options.hold_s)):
-            p.stepSimulation()
-            if (code := check("perturb")) is not None:
-                return finish(code, "success")
-        return finish("success", "success")
-    except BaseException:
-        p.removeConstraint(cid)
-        raise
+    def _lift(self) -> str | None:
+        """Settle, lift along the lift profile and hold; the failure code, or None."""
+        options, world = self.options, self.world
+        heights = list(_lift(options))
+
+        def raise_to(k: int) -> None:
+            self.p.changeConstraint(self.cid, jointChildPivot=(self.anchor + heights[k] * world.lift_axis).tolist(),
+                                    maxForce=_BIG_FORCE_N)
+
+        return (self._steps(options.steps(options.settle_s), "lift")
+                or self._steps(len(heights), "lift", raise_to)
+                or self._steps(options.steps(options.hold_s), "lift"))
+
+    def _push(self) -> str | None:
+        """The sideways push that peels the grasp hardest, then a hold; the failure code, or None."""
+        options, world = self.options, self.world
+        weight = world.mass_kg * G
+        lateral_n = options.perturb_factor * weight
+        push = worst_lateral(world.com_world() - self.anchor, weight, lateral_n, world.lift_axis) * lateral_n
+
+        def push_part(_k: int) -> None:
+            self.p.applyExternalForce(world.body, -1, push.tolist(), world.com_world().tolist(), self.p.WORLD_FRAME)
+
+        return (self._steps(options.steps(options.perturb_s), "perturb", push_part)
+                or self._steps(options.steps(options.hold_s), "perturb"))
+
+    def _finish(self, code: str, lift_code: str) -> Trial:
+        self.p.removeConstraint(self.cid)
+        self.detail.update({k: round(v, 5) for k, v in self.peaks.items()})
+        return Trial(code, lift_code, self.detail)
 
 
 class VacuumSimulation(Simulation):

@@ -67,8 +67,9 @@ class SimOptions:
 
     The lift follows a trapezoidal velocity profile whose acceleration is the planner's design
     acceleration, so a grasp is loaded with the m * (g + a) the planner promised to carry.
-    ``perturb_factor`` scales the lateral force (thesis: m * g). ``lip_friction`` is the friction
-    coefficient of a vacuum lip on the part (shear the lip carries = mu x the net pressing force).
+    ``perturb_factor`` scales the lateral force (thesis: m * g). ``lip_friction``, when given, is the friction
+    coefficient of every vacuum lip on the part (shear the lip carries = mu x the net pressing force);
+    None takes each tool's own (``VacuumTool.friction``, its spec's ``friction_coefficient``).
     ``cup_tilt_deg`` is how far a cup's lip swivels to lie flat on a surface tilted to its axis
     (thesis: "allow cup rotation to match surface"). ``up`` (part frame) is world up of the resting
     pose the part is picked in: gravity acts along -up, the lift and the part's table support go
@@ -83,7 +84,7 @@ class SimOptions:
     hold_s: float = 0.25
     perturb_s: float = 0.5
     perturb_factor: float = 1.0
-    lip_friction: float = 0.5
+    lip_friction: float | None = None
     cup_tilt_deg: float = 10.0
     grid_mm: float = 0.5
     decomposition: str = "vhacd"
@@ -94,7 +95,9 @@ class SimOptions:
     up: tuple | None = None
 
     def validate(self) -> "SimOptions":
-        for name in ("timestep_s", "lift_mm", "lift_speed_mm_s", "lip_friction", "grid_mm"):
+        if self.lip_friction is not None and not (np.isfinite(self.lip_friction) and self.lip_friction > 0):
+            raise InputError(f"simulation option lip_friction must be a positive number, got {self.lip_friction}")
+        for name in ("timestep_s", "lift_mm", "lift_speed_mm_s", "grid_mm"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise InputError(f"simulation option {name} must be a positive number, got {value}")

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cadgrasp.core.frames import matrices_from_axes, orthogonal_unit, quaternions_from_matrices
+from cadgrasp.core.frames import matrices_from_axes, matrices_from_quaternions, orthogonal_unit, quaternions_from_matrices
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.core.physics import friction_grip_n
 from cadgrasp.families import loads
@@ -387,3 +387,104 @@ def plan(ctx: PlanContext, tools: list[ParallelGripper]) -> list[GraspSet]:
     pairs = _contact_pairs(ctx, max(t.max_opening_mm for t in able)) if able else None
     return [GraspSet.empty(t, v, n) if v is not None else _plan_tool(ctx, t, pairs)
             for t, v in zip(tools, verdicts)]
+
+
+def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
+                   x_axes: np.ndarray) -> np.ndarray:
+    """(K, M) bool: which of M perturbed placements (midpoints, approach axes and closing axes, each
+    (K, M, 3), part frame; ``planning.robust``) of each of the K grasps still pass the planner's
+    tests: the fingers, opened to the grasp's pre-grasp opening, close along the perturbed closing
+    axis onto the first surfaces facing them; the jaw width is within the stroke, both contacts
+    within the friction cone, both pads touch enough (``_perturbed_overlap``), fingers and palm
+    sweep in freely and the load checks pass (the twist limit scaled by the touching share, as in
+    ``_pad_checks``)."""
+    tool = grasps.tool
+    k, m = positions.shape[:2]
+    mid, z_axis, x_axis = positions.reshape(-1, 3), axes.reshape(-1, 3), x_axes.reshape(-1, 3)
+    opening = np.repeat(tool.openings_mm(np.asarray(grasps.extras["jaw_width"], dtype=float))[0], m)
+    a, b, width, ok = _closing_contacts(ctx, tool, mid, x_axis, opening)
+    y_axis = np.cross(z_axis, x_axis)
+    nominal = matrices_from_quaternions(grasps.quaternions)
+    x0, y0, z0 = nominal[:, :, 0], nominal[:, :, 1], nominal[:, :, 2]
+    frames = [v.reshape(k, m, 3) for v in (x_axis, y_axis, z_axis)]
+    overlap = np.minimum(
+        _perturbed_overlap(ctx, tool, grasps.extras["contact_a"], (x0, y0, z0), a.reshape(k, m, 3), frames),
+        _perturbed_overlap(ctx, tool, grasps.extras["contact_b"], (-x0, y0, z0), b.reshape(k, m, 3),
+                           [-frames[0], frames[1], frames[2]])).ravel()
+    ok &= overlap >= tool.min_pad_overlap
+    limit = _torque_limit_nm(ctx, tool) * (np.maximum(overlap, 1e-9) if tool.rated_torque_nm is None else 1.0)
+    checks = loads.load_checks(ctx, 0.5 * (a + b), x_axis, _capacity_n(tool), limit, tool.max_payload_kg)
+    ok &= checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
+    for start in range(0, len(mid), _CHUNK):
+        rows = np.arange(start, min(start + _CHUNK, len(mid)))
+        rows = rows[ok[rows]]
+        if len(rows):
+            ok[rows] = _collision_free(ctx, tool, 0.5 * (a[rows] + b[rows]), x_axis[rows], y_axis[rows],
+                                       z_axis[rows], width[rows])[0]
+    return ok.reshape(k, m)
+
+
+def _perturbed_overlap(ctx: PlanContext, tool: ParallelGripper, nominal_contact, nominal_frame, contacts,
+                       frames) -> np.ndarray:
+    """(K, M) pad overlap (``_pad_overlap``'s) of one finger's pad at M perturbed contacts (K, M, 3)
+    with frames (inward, width, approach axes, (K, M, 3) each) of each of K grasps, read off one map
+    per grasp instead of rays per placement: the depth of the surface below the grasp's own pad
+    plane (nominal contact (K, 3), frame of three (K, 3) axes), on a grid at the pad probes' spacing
+    over everything the perturbed pads cover. A probe touches where the surface lies within the
+    pad tolerance of its perturbed pad plane."""
+    tol = tool.pad_tolerance_mm
+    ys = np.linspace(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, _PAD_GRID)
+    zs = np.linspace(-tool.pad_mm / 2.0, tool.pad_mm / 2.0, _PAD_GRID)
+    yy, zz = (g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
+    inward0, y0, z0 = (np.asarray(v, dtype=float) for v in nominal_frame)
+    inward, y, z = frames
+    out = np.zeros(contacts.shape[:2])
+    step = min(ys[1] - ys[0], zs[1] - zs[0])
+    for start in range(0, len(contacts), 64):
+        g = slice(start, start + 64)
+        # A probe at (yy, zz) on a perturbed pad, in the grasp's own pad frame: each coordinate is
+        # the pad centre's plus yy and zz times the perturbed axes' components (no (G, M, P, 3) array).
+        centre = contacts[g] - np.asarray(nominal_contact, dtype=float)[g, None, :]          # (G, M, 3)
+        coordinates = []
+        for axis0 in (y0[g], z0[g], inward0[g]):
+            along = np.einsum("gmi,gi->gm", centre, axis0)[..., None]
+            coordinates.append(along + yy * np.einsum("gmi,gi->gm", y[g], axis0)[..., None]
+                               + zz * np.einsum("gmi,gi->gm", z[g], axis0)[..., None])     # (G, M, P)
+        u, v, depth = coordinates
+        u_lo, v_lo = u.min(axis=(1, 2)), v.min(axis=(1, 2))
+        nu = int(np.ceil((u.max(axis=(1, 2)) - u_lo).max() / step)) + 1
+        nv = int(np.ceil((v.max(axis=(1, 2)) - v_lo).max() / step)) + 1
+        back = 2.0 * tol + float(np.abs(depth).max())
+        gu, gv = np.meshgrid(np.arange(nu) * step, np.arange(nv) * step, indexing="ij")
+        nodes = (np.asarray(nominal_contact, dtype=float)[g, None, :] - back * inward0[g, None, :]
+                 + (u_lo[:, None] + gu.ravel()[None])[..., None] * y0[g, None, :]
+                 + (v_lo[:, None] + gv.ravel()[None])[..., None] * z0[g, None, :])          # (G, N, 3)
+        direction = np.repeat(inward0[g].astype(np.float32), nu * nv, axis=0)
+        distance, _ = ctx.caster.first_hit(nodes.reshape(-1, 3), direction,
+                                           max_distance=2.0 * back + tol + _RAY_SLACK_MM)
+        surface = (distance.reshape(-1, nu, nv) - back)                                     # (G, nu, nv)
+        iu = np.clip(np.rint((u - u_lo[:, None, None]) / step).astype(np.int64), 0, nu - 1)
+        iv = np.clip(np.rint((v - v_lo[:, None, None]) / step).astype(np.int64), 0, nv - 1)
+        rows = np.arange(surface.shape[0])[:, None, None]
+        out[g] = (np.abs(surface[rows, iu, iv] - depth) <= tol).mean(axis=2)
+    return out
+
+
+def _closing_contacts(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, opening):
+    """Where two fingers opened to ``opening`` (n,) mm about ``mid`` (n, 3) and closing along
+    ``x_axis`` (n, 3) first touch the part: contacts a and b (n, 3), the jaw width (n,) mm, and
+    whether both touch a surface facing them within the friction cone at a width in the stroke."""
+    half = opening[:, None] / 2.0
+    start_a, start_b = mid - half * x_axis, mid + half * x_axis
+    reach = opening + _RAY_SLACK_MM
+    da, ta = ctx.caster.first_hit(start_a, x_axis, max_distance=reach)
+    db, tb = ctx.caster.first_hit(start_b, -x_axis, max_distance=reach)
+    ok = (ta >= 0) & (tb >= 0)
+    normals = ctx.part.mesh.face_normals
+    cone = np.cos(np.arctan(tool.friction_coefficient))
+    facing_a = np.where(ok, -np.einsum("ij,ij->i", normals[np.maximum(ta, 0)], x_axis), -1.0)
+    facing_b = np.where(ok, np.einsum("ij,ij->i", normals[np.maximum(tb, 0)], x_axis), -1.0)
+    da, db = np.where(ok, da, 0.0), np.where(ok, db, 0.0)
+    width = opening - da - db
+    ok &= (facing_a >= cone) & (facing_b >= cone) & (width >= tool.min_opening_mm) & (width > 0)
+    return start_a + da[:, None] * x_axis, start_b - db[:, None] * x_axis, width, ok

@@ -35,7 +35,7 @@ class SpongeFamily(Family):
         if dims[0] * dims[1] < need:
             return (f"part too small for the {pad}: its largest side ({dims[1]:.0f} x {dims[0]:.0f} mm) "
                     f"is under {tool.min_coverage:.0%} of the pad")
-        return f"no area gives the {pad} {tool.min_coverage:.0%} coverage within {mm_text(tool.penetration_mm)} mm"
+        return f"no area gives the {pad} {tool.min_coverage:.0%} coverage within {mm_text(round(tool.planned_depth_mm, 2))} mm"
 
     def holding(self, part, grasps, downs, options):
         """The pad's lip (``families.loads.lip_holding``): vacuum over the area it covers, its
@@ -58,9 +58,10 @@ class SpongeFamily(Family):
         from cadgrasp.sim.vacuum import VacuumSimulation, VacuumTool
 
         return VacuumSimulation(VacuumTool(name=tool.name, shape="rect", width_mm=tool.width_mm,
-                                           height_mm=tool.height_mm, penetration_mm=tool.penetration_mm,
+                                           height_mm=tool.height_mm, penetration_mm=tool.usable_depth_mm,
                                            min_coverage=tool.min_coverage, rated_force_n=tool.rated_force_n,
-                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa))
+                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa,
+                                           friction=tool.friction_coefficient))
 
 
 FAMILY = SpongeFamily()

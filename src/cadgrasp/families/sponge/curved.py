@@ -44,7 +44,7 @@ def _coarse_rejection(ctx, pad: FoamPad, pts, nrm, h: float):
     (blocked); and a covered cell is at most d_p below the sample (the peak is at least the sample's
     own height, 0), so coarse points of the circumscribed disk at or above -d_p bound the covered
     area from above (as an estimate, hence the slack)."""
-    dp = pad.penetration_mm
+    dp = pad.planned_depth_mm
     step = max(h, min(pad.width_mm, pad.height_mm) / 12.0)
     coarse = disk_offsets(pad.footprint_radius_mm(), step)
     inner = np.hypot(coarse[:, 0], coarse[:, 1]) <= min(pad.width_mm, pad.height_mm) / 2.0
@@ -160,7 +160,7 @@ def evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift
 def _rotations(pad: FoamPad, lattice: _CurvedLattice, local: np.ndarray, chunk: np.ndarray, out: Windows) -> None:
     """The unshifted window's peak and coverage at every rotation, of the samples ``chunk`` whose
     local lattices are ``local`` (B, side, side)."""
-    dp = pad.penetration_mm
+    dp = pad.planned_depth_mm
     for col, (ia, ib) in enumerate(lattice.index_maps):
         top, cover = _window(local[:, ia, ib], 0, 0, lattice.pad_nodes, lattice.nw, lattice.nh, dp)
         cover[~(top <= dp + TOL_MM)] = 0.0
@@ -172,7 +172,7 @@ def _best_rotation_margins(pad: FoamPad, lattice: _CurvedLattice, local: np.ndar
     """Margins only at each sample's best-covered passing rotation (ties: the smallest angle): the
     shifted windows are most of the cost, and the other rotations are then not candidates. The
     other passing rotations get margin -1 ("not measured"): the planner skips them."""
-    dp = pad.penetration_mm
+    dp = pad.planned_depth_mm
     ok = (out.peak[chunk] <= dp + TOL_MM) & (out.coverage[chunk] >= pad.min_coverage - 1e-9)
     best = np.argmax(np.where(ok, np.round(out.coverage[chunk], 9), -1.0), axis=1)
     for col, (ia, ib) in enumerate(lattice.index_maps):

@@ -184,7 +184,7 @@ class PlaneEvaluation:
                 if column is None:
                     continue
                 result = self._pad_at(turn, p, ~peak_seen[p])
-                peak_seen[p] |= result.peak <= pad.penetration_mm + TOL_MM
+                peak_seen[p] |= result.peak <= pad.planned_depth_mm + TOL_MM
                 out[p].peak[:, column] = result.peak
                 out[p].coverage[:, column] = result.coverage
                 out[p].margin[:, column] = result.margin
@@ -202,11 +202,11 @@ class PlaneEvaluation:
             # No window can pass, whatever the lattice holds: only a block of it is needed, made on
             # its own when small (the samples whose peak is still open), else cut from the whole.
             return _obstruction_only(lambda rows, cols: self._block(turn, p, span, rows, cols), span, u, v,
-                                     self.cells[p], pad.penetration_mm, open_peaks)
+                                     self.cells[p], pad.planned_depth_mm, open_peaks)
         grid = self._lattice_of(turn, p, span)
         if self.passing_only and np.isfinite(grid).sum() < need:
             return _obstruction_only(lambda rows, cols: grid[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1], span,
-                                     u, v, self.cells[p], pad.penetration_mm, open_peaks)
+                                     u, v, self.cells[p], pad.planned_depth_mm, open_peaks)
         return _plane_windows(grid, u, v, self.cells[p], self.shifts, pad, self.radii, self.need_shifts[p])
 
     def _block(self, turn: _Turn, p: int, span: LatticeSpan, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -271,7 +271,7 @@ def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, footprint, sh
     margin (mm) of the pad's nw x nh window, shifted by ``shifts`` (S, 2) nodes for the margin (first
     row: unshifted). Shifted windows are counted only where the unshifted one passes."""
     nw, nh = footprint
-    dp = pad.penetration_mm
+    dp = pad.planned_depth_mm
     k = len(u)
     base = _base_nodes(u, v, nw, nh)
     peaks_map = window_max(grid, nw, nh)

@@ -2,7 +2,9 @@
 can hold, at which rotation about the normal, and how far it may slide.
 
 The test is the thesis's Algorithm 4 on the height map under the pad's footprint (a lattice of
-w/res x h/res cells, res = the height-map resolution):
+w/res x h/res cells, res = the height-map resolution), with d_p the depth the planner counts a
+surface as covered over (``FoamPad.planned_depth_mm``: the foam's usable depth, less than its
+compressible depth ``penetration_mm`` since a surface must compress the foam to seal, less a margin):
 
 * peak = the highest height in the footprint; if peak > d_p, something of the part stands above the
   pad (or the pad would not reach the sample) and the grasp fails: the free-approach filter, since
@@ -171,7 +173,7 @@ def _grasps(ctx: PlanContext, pad: FoamPad, evaluation: PadEvaluation, x0: np.nd
     best-scoring rotation (ties: the smallest angle); ``x0`` (N, 3): the samples' frames' x axes."""
     samples, opts = ctx.samples, ctx.options
     angles, coverage, margin = evaluation.angles, evaluation.coverage, evaluation.margin
-    peak_ok = evaluation.peak <= pad.penetration_mm + TOL_MM
+    peak_ok = evaluation.peak <= pad.planned_depth_mm + TOL_MM
     geometry_ok = peak_ok & (coverage >= pad.min_coverage - 1e-9)
     checks = _load_checks(ctx, pad, evaluation)
     first = checks.by_rotation[0]  # torque and payload do not depend on the rotation
@@ -199,32 +201,87 @@ def _grasps(ctx: PlanContext, pad: FoamPad, evaluation: PadEvaluation, x0: np.nd
         extras={"coverage": coverage[pick], "rotation_deg": angles[col].astype(float)},
         rejected=rejected, n_samples=len(samples))
 
-def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
-    """Re-test grasps on curved faces at the full height-map resolution, in their exported pose.
 
-    On curved faces ``evaluate`` works on a coarser lattice (see ``curved.curved_step``) that can miss a
-    thin wall standing above the pad (caxif_pm4_pump_assembly: a Foam-110 grasp at coverage 0.51 on
-    the coarse lattice, 0.21 at 0.25 mm). The pipeline calls this on the few grasps that survive
-    clustering; it returns the mask of those that still pass, and lowers their coverage to the
-    re-tested value where that is smaller."""
+def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
+    """Re-test grasps in their exported pose, on a footprint grid at least as fine as the plane
+    lattice (``_verify_step``), and set their coverage to the re-tested share.
+
+    The plane lattice resamples the footprint to the nearest map cell and states coverage on the
+    safe side (``coverage_slack``: up to 1/15 of a 30 mm pad); on curved faces ``evaluate`` works on
+    a coarser lattice (see ``curved.curved_step``) that can miss a thin wall standing above the pad
+    (caxif_pm4_pump_assembly: a Foam-110 grasp at coverage 0.51 on the coarse lattice, 0.21 at
+    0.25 mm). The pipeline calls this on the few grasps that survive clustering; it returns the mask
+    of those that still pass, at the coverage the seal model (and the simulation's own test) sees."""
     ok = np.ones(len(grasps), dtype=bool)
-    flat_faces = np.unique(ctx.samples.face[ctx.samples.planar])
-    todo = np.flatnonzero(~np.isin(grasps.face, flat_faces))
-    if len(todo) == 0:
+    if len(grasps) == 0:
         return ok
-    pad, h = grasps.tool, ctx.options.resolution_mm
-    nw, nh = cells(pad, h)
+    pad = grasps.tool
+    (planned, usable), top = footprint_coverage(ctx, pad, grasps.positions, grasps.approach,
+                                                matrices_from_quaternions(grasps.quaternions)[:, :, 0],
+                                                (pad.planned_depth_mm, pad.usable_depth_mm))
+    need = max(pad.min_coverage, _force_coverage(ctx, pad))
+    ok = (top <= pad.planned_depth_mm + TOL_MM) & (planned >= need - 1e-9)
+    # Written: the share that seals (over the usable depth, as the simulation's test counts it); the
+    # planner passed it on the share within its margin, at most that.
+    grasps.extras["coverage"] = usable
+    if pad.rated_force_n is None and pad.vacuum_kpa is not None and "force_safety_factor" in grasps.score_parts:
+        load = required_force_n(ctx.part.mass, ctx.options.acceleration, 1.0)
+        grasps.score_parts["force_safety_factor"] = vacuum_force_n(pad.vacuum_kpa, planned * pad.area_mm2) / load
+    return ok
+
+
+def _verify_step(pad: FoamPad, resolution: float) -> float:
+    """Footprint grid step of the exact re-test, mm: the height-map resolution, finer for a small
+    pad so that an edge across it moves the count by under 1 % of the footprint."""
+    return min(resolution, min(pad.width_mm, pad.height_mm) / 60.0)
+
+
+def footprint_coverage(ctx: PlanContext, pad: FoamPad, points, axes, x_axes, depths, step: float | None = None,
+                       chunk: int = 32):
+    """The pad centred on ``points`` (K, 3) mm along ``axes`` (K, 3), width along ``x_axes`` (K, 3):
+    (covered shares (D, K) of a grid over its footprint within each of ``depths`` (D,) mm of the
+    highest point under it, that highest point (K,) mm above the contact plane). One ray per cell."""
+    step = _verify_step(pad, ctx.options.resolution_mm) if step is None else step
+    nw, nh = max(1, int(round(pad.width_mm / step))), max(1, int(round(pad.height_mm / step)))
     u = (np.arange(nw) - (nw - 1) / 2.0) * (pad.width_mm / nw)
     v = (np.arange(nh) - (nh - 1) / 2.0) * (pad.height_mm / nh)
     offsets = np.column_stack([np.repeat(u, nh), np.tile(v, nw)])
-    rotation = matrices_from_quaternions(grasps.quaternions[todo])
-    heights = local_heights(ctx.caster, grasps.positions[todo], grasps.approach[todo], offsets,
-                            x_axes=rotation[:, :, 0])
-    top = heights.max(axis=1)
-    covered = (heights >= (top - pad.penetration_mm - TOL_MM)[:, None]).mean(axis=1)
-    coverage = safe_coverage(covered, coverage_slack(pad, h))
-    passes = (top <= pad.penetration_mm + TOL_MM) & (coverage >= max(pad.min_coverage, _force_coverage(ctx, pad)) - 1e-9)
-    ok[todo] = passes
-    grasps.extras["coverage"][todo] = np.minimum(grasps.extras["coverage"][todo], coverage)
-    return ok
+    covered, top = np.zeros((len(depths), len(points))), np.zeros(len(points))
+    for start in range(0, len(points), chunk):
+        rows = slice(start, start + chunk)
+        heights = local_heights(ctx.caster, points[rows], axes[rows], offsets, x_axes=x_axes[rows])
+        top[rows] = heights.max(axis=1)
+        for d, depth in enumerate(depths):
+            covered[d, rows] = (heights >= (top[rows] - depth - TOL_MM)[:, None]).mean(axis=1)
+    return covered, top
 
+
+def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
+                   x_axes: np.ndarray) -> np.ndarray:
+    """(K, M) bool: which of M perturbed placements (positions, approach axes and x axes, each
+    (K, M, 3), part frame; ``planning.robust``) of each of the K grasps still pass the planner's
+    tests: the pad lands where its perturbed axis meets the part and, tested along that axis on the
+    curved-face lattice (``curved.curved_step``, coverage on the safe side), nothing under it stands
+    above the planned depth and the covered share reaches what the grasp needs; then the load
+    checks along the perturbed axis."""
+    from cadgrasp.geometry import surface
+
+    pad = grasps.tool
+    k, m = positions.shape[:2]
+    flat_axes, flat_x = axes.reshape(-1, 3), x_axes.reshape(-1, 3)
+    contacts, triangles = surface.land(ctx.caster, positions.reshape(-1, 3), flat_axes,
+                                       pad.planned_depth_mm + 10.0)
+    ok = triangles >= 0
+    step = curved_step(pad, ctx.options.resolution_mm)
+    covered = np.zeros(len(contacts))
+    rows = np.flatnonzero(ok)
+    if len(rows):
+        (share,), top = footprint_coverage(ctx, pad, contacts[rows], flat_axes[rows], flat_x[rows],
+                                           (pad.planned_depth_mm,), step=step, chunk=256)
+        covered[rows] = safe_coverage(share, coverage_slack(pad, step))
+        ok[rows] &= top <= pad.planned_depth_mm + TOL_MM
+    ok &= covered >= max(pad.min_coverage, _force_coverage(ctx, pad)) - 1e-9
+    checks = loads.load_checks(ctx, contacts, flat_axes, _hold_force(pad, covered), pad.rated_torque_nm,
+                               pad.max_payload_kg)
+    ok &= checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
+    return ok.reshape(k, m)

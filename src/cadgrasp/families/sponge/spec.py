@@ -11,12 +11,25 @@ from cadgrasp.core.physics import NM_TO_GMM
 from cadgrasp.families import template
 from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
 
+#: Compression, as a share of the free thickness, below which a foam does not seal: the sponge
+#: gasket makers' minimum for a seal is 10-15 % of the thickness (docs/tools.md, "Foam pads").
+SEAL_STRAIN = 0.15
+#: Free thickness per mm of compressible depth when a pad gives no ``thickness_mm``: the thesis's
+#: Kenos KCS Foam-110 compresses 20 of its 30 mm.
+THICKNESS_PER_DEPTH = 1.5
+#: The planner counts a surface as covered only this share of the usable depth below the peak: cut
+#: foam's thickness tolerance is about +-10 %, so a pad may compress that much less than nominal.
+PLAN_DEPTH_SHARE = 0.9
+
 
 class FoamPad(ToolSpec):
     """A rectangular foam vacuum pad of ``width_mm`` (tool +X) by ``height_mm`` (tool +Y).
 
     ``penetration_mm`` is how far the foam compresses (the thesis's d_p); ``min_coverage`` the share
-    of the pad's own area that must touch the part (p_c, 0..1). The planner tries the pad rotated
+    of the pad's own area that must touch the part (p_c, 0..1). The foam seals only where it is
+    compressed by at least ``SEAL_STRAIN`` of its thickness, so a surface seals within
+    ``usable_depth_mm`` = ``usable_share`` x d_p below the highest point under the pad (default share
+    1 - SEAL_STRAIN x thickness / d_p); the planner counts ``PLAN_DEPTH_SHARE`` of that. The planner tries the pad rotated
     about its axis in steps of ``rotation_step_deg``: over 0..90 deg (exclusive) for a square pad,
     0..180 deg (exclusive) for a rectangle, since a pad rotated by its symmetry angle is the same pad.
     """
@@ -28,6 +41,9 @@ class FoamPad(ToolSpec):
     thickness_mm: float | None = Field(default=None, gt=0, description="pad thickness, mm (kept)")
     penetration_mm: float = Field(gt=0, le=500)
     min_coverage: float = Field(gt=0, le=1)
+    usable_share: float | None = Field(default=None, gt=0, le=1,
+                                       description="share of penetration_mm over which the foam seals; "
+                                                   "default 1 - 0.15 x thickness / penetration")
     rated_force_n: float | None = Field(default=None, gt=0, description="vertical holding force, N")
     rated_torque_nm: float | None = Field(default=None, gt=0, description="peel (tilting) torque, N*m")
     vacuum_kpa: float | None = Field(default=None, gt=0, le=101.325,
@@ -48,6 +64,19 @@ class FoamPad(ToolSpec):
         return self
 
     @property
+    def usable_depth_mm(self) -> float:
+        """How far below the highest point under the pad a surface still seals, mm (class doc)."""
+        if self.usable_share is not None:
+            return self.usable_share * self.penetration_mm
+        thickness = self.thickness_mm if self.thickness_mm is not None else THICKNESS_PER_DEPTH * self.penetration_mm
+        return max(self.penetration_mm - SEAL_STRAIN * thickness, 0.25 * self.penetration_mm)
+
+    @property
+    def planned_depth_mm(self) -> float:
+        """The depth the planner counts coverage over, mm: the usable depth less its margin."""
+        return PLAN_DEPTH_SHARE * self.usable_depth_mm
+
+    @property
     def area_mm2(self) -> float:
         return self.width_mm * self.height_mm
 
@@ -64,8 +93,9 @@ class FoamPad(ToolSpec):
         return 0.5 * math.hypot(self.width_mm, self.height_mm)
 
     def tcp_press_mm(self) -> float:
-        """The foam seals when compressed by ``penetration_mm`` (the planner's coverage depth)."""
-        return self.penetration_mm
+        """The foam is pressed in by the depth it seals over (``usable_depth_mm``), not its whole
+        compressible depth."""
+        return self.usable_depth_mm
 
     def swept_points(self, grasps) -> np.ndarray:
         """A box of the pad's outline from the foam face (at the contact) back ``body_length_mm``."""

@@ -13,6 +13,7 @@ class SuctionFamily(Family):
     planner = "cadgrasp.families.suction.planner"
     spec = SuctionCup
     thinning = DBSCAN
+    verifies = True  # the height map can step over a slit narrower than a cell; verify re-tests finer
 
     def most_force_n(self, tool) -> float | None:
         return tool.holding_force_n()
@@ -49,7 +50,8 @@ class SuctionFamily(Family):
 
         return VacuumSimulation(VacuumTool(name=tool.name, shape="disk", radius_mm=tool.radius_mm,
                                            penetration_mm=tool.penetration_mm, rated_force_n=tool.rated_force_n,
-                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa))
+                                           rated_torque_nm=tool.rated_torque_nm, vacuum_kpa=tool.vacuum_kpa,
+                                           friction=tool.friction_coefficient))
 
 
 FAMILY = SuctionFamily()

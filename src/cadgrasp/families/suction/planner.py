@@ -25,7 +25,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from cadgrasp.core.frames import quaternions_from_matrices, matrices_from_axes, tangent_frames
+from cadgrasp.core.frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, tangent_frames
 from cadgrasp.core.grasps import GraspSet
 from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups, plane_map
 from cadgrasp.families import loads
@@ -33,6 +33,9 @@ from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction.spec import SuctionCup
 
 _CHUNK = 1500
+_VERIFY_CHUNK = 64
+#: Float32 ray noise on plane heights is ~1e-4 mm; a surface exactly d_p away still counts.
+_VERIFY_TOL_MM = 1e-3
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 
 
@@ -208,3 +211,77 @@ def plan(ctx: PlanContext, tools: list[SuctionCup]) -> list[GraspSet]:
                          "margin_mm": margin[keep]},
             rejected=rejected, n_samples=len(samples)))
     return results
+
+
+def verify(ctx: PlanContext, grasps: GraspSet) -> np.ndarray:
+    """(K,) bool: the grasps whose cup still seals re-tested in their exported pose on a grid finer
+    than the height map (``cup_offsets``): every point of the disk and its rim within d_p of the
+    contact's tangent plane, none missing the part.
+
+    The lattice can step over a slit narrower than a cell between two coplanar faces (the abutting
+    panels of an assembly: a 50 mm cup across a seam of trimesh_box_sides_inch), which leaks; the
+    pipeline calls this on the few grasps that survive clustering."""
+    ok = np.ones(len(grasps), dtype=bool)
+    if len(grasps) == 0:
+        return ok
+    tool = grasps.tool
+    offsets = cup_offsets(tool.radius_mm, ctx.options.resolution_mm)
+    x_axes = matrices_from_quaternions(grasps.quaternions)[:, :, 0]
+    for start in range(0, len(grasps), _VERIFY_CHUNK):
+        rows = slice(start, start + _VERIFY_CHUNK)
+        heights = local_heights(ctx.caster, grasps.positions[rows], grasps.approach[rows], offsets,
+                                x_axes=x_axes[rows])
+        ok[rows] = np.all(np.abs(heights) <= tool.penetration_mm + _VERIFY_TOL_MM, axis=1)
+    return ok
+
+
+def cup_offsets(radius_mm: float, resolution_mm: float) -> np.ndarray:
+    """(n, 2) mm: points of a disk of ``radius_mm`` on a square grid of half the height-map cell (at
+    most a sixth of the radius), and its rim 1 um inside the circle at the same spacing."""
+    step = min(resolution_mm / 2.0, radius_mm / 6.0)
+    ticks = np.arange(-radius_mm + step / 2.0, radius_mm, step)
+    grid = np.stack(np.meshgrid(ticks, ticks, indexing="ij"), axis=-1).reshape(-1, 2)
+    grid = grid[np.hypot(grid[:, 0], grid[:, 1]) <= radius_mm]
+    angles = np.linspace(0.0, 2.0 * np.pi, max(48, int(np.ceil(2.0 * np.pi * radius_mm / step))), endpoint=False)
+    rim = (radius_mm - 1e-3) * np.column_stack([np.cos(angles), np.sin(angles)])
+    return np.vstack([grid, rim])
+
+
+def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
+                   x_axes: np.ndarray) -> np.ndarray:
+    """(K, M) bool: which of M perturbed placements (positions (K, M, 3) mm, approach axes (K, M, 3),
+    part frame; ``planning.robust``) of each of the K grasps still pass the planner's tests.
+
+    The cup lands where its perturbed axis meets the part and its lip settles on the surface there
+    (it seals on the tangent plane, ``geometry.surface``); there every height-map cell under its disk
+    lies within d_p of that plane, and the load checks pass along the perturbed axis. On a plane
+    face a slide within the grasp's margin passes without rays: the margin is the room the planner
+    measured around it."""
+    from cadgrasp.geometry import surface
+
+    tool = grasps.tool
+    k, m = positions.shape[:2]
+    contacts, triangles = surface.land(ctx.caster, positions.reshape(-1, 3), axes.reshape(-1, 3),
+                                       tool.radius_mm + 10.0)
+    ok = triangles >= 0
+    origin = np.repeat(np.asarray(grasps.positions, dtype=float), m, axis=0)
+    normal = np.repeat(np.asarray(grasps.approach, dtype=float), m, axis=0)
+    shift = contacts - origin
+    across = np.linalg.norm(shift - np.einsum("ij,ij->i", shift, normal)[:, None] * normal, axis=1)
+    flat_faces = np.unique(ctx.samples.face[ctx.samples.planar])
+    margin = np.repeat(np.asarray(grasps.score_parts.get("margin_mm", np.zeros(k)), dtype=float), m)
+    same_plane = np.abs(np.einsum("ij,ij->i", shift, normal)) <= _VERIFY_TOL_MM
+    within = np.repeat(np.isin(grasps.face, flat_faces), m) & same_plane & (across <= margin - 1e-6)
+    todo = np.flatnonzero(ok & ~within)
+    if len(todo):
+        corner_normals = surface.face_vertex_normals(ctx.part.mesh, ctx.part.triangle_face)
+        seal_normal = surface.smooth_normals(ctx.part.mesh, corner_normals, triangles[todo], contacts[todo])
+        cells = disk_offsets(tool.radius_mm, ctx.options.resolution_mm)
+        for start in range(0, len(todo), _VERIFY_CHUNK * 4):
+            rows = todo[start:start + _VERIFY_CHUNK * 4]
+            heights = local_heights(ctx.caster, contacts[rows], seal_normal[start:start + len(rows)], cells)
+            ok[rows] = np.all(np.abs(heights) <= tool.penetration_mm + _VERIFY_TOL_MM, axis=1)
+    checks = loads.load_checks(ctx, contacts, axes.reshape(-1, 3), tool.holding_force_n(), tool.rated_torque_nm,
+                               tool.max_payload_kg)
+    ok &= checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
+    return ok.reshape(k, m)

@@ -30,7 +30,7 @@ from cadgrasp.core.frames import orthogonal_unit
 from cadgrasp.core.physics import G
 from cadgrasp.sim import baseline
 from cadgrasp.sim.trial import Simulation, Trial
-from cadgrasp.sim.vacuum import VacuumTool, evaluate_seal, limits, worst_lateral
+from cadgrasp.sim.vacuum import DEFAULT_LIP_FRICTION, VacuumTool, evaluate_seal, limits, worst_lateral
 from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld, lift_profile
 
 #: Springs per cup, equally spaced on its lip circle: a ring whose bending stiffness is the
@@ -175,7 +175,7 @@ def _cup_state(world: PartWorld, hold: _Hold, k: int, points: np.ndarray, forces
 
 def _first_to_let_go(world: PartWorld, tool: ArrayTool, hold: _Hold, applied: list, phase: str, peaks: dict):
     """(code, cup index, why) of the first holding cup over a limit, or None."""
-    friction = tool.lip_friction if tool.lip_friction is not None else world.options.lip_friction
+    friction = next(f for f in (world.options.lip_friction, tool.lip_friction, DEFAULT_LIP_FRICTION) if f is not None)
     for k, i in enumerate(hold.index):
         pull, shear, peel, twist = _cup_state(world, hold, k, *applied[k])
         peaks["pull_n"] = max(peaks["pull_n"], pull)
