@@ -213,6 +213,7 @@ class _GripperTrial:
         self.r_tool = np.column_stack([x, np.cross(z, x), z])
         self.world.place(self.midpoint_mm, self.r_tool)
         finger_kg = float(np.clip(self.world.mass_kg, *_FINGER_KG_RANGE))
+        self.finger_support = (finger_kg * G * self.world.lift_axis).tolist()
         urdf = gripper_urdf(self.tool, finger_kg)
         path = os.path.join(self.world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
         if not os.path.exists(path):
@@ -256,6 +257,16 @@ class _GripperTrial:
             self.p.setJointMotorControl2(self.gripper, j, self.p.VELOCITY_CONTROL, targetVelocity=speed_m_s,
                                          force=force_n)
 
+    def _step(self) -> None:
+        """One step with the fingers' weight carried: their mass is a numerical device (as heavy as
+        the part, for the contact solver), and a real gripper's mechanism carries its fingers, so
+        their weight must not push them along the closing axis when the part lies tilted (a 26 deg
+        closing axis let 2 N of finger weight walk a 260 g bracket and both fingers 20 mm along it)."""
+        for j in (0, 1):
+            position = self.p.getLinkState(self.gripper, j)[0]
+            self.p.applyExternalForce(self.gripper, j, self.finger_support, position, self.p.WORLD_FRAME)
+        self.p.stepSimulation()
+
     def _rest_on_table(self) -> None:
         world = self.world
         self.p.applyExternalForce(world.body, -1, self.weight, world.com_world().tolist(), self.p.WORLD_FRAME)
@@ -282,7 +293,7 @@ class _GripperTrial:
         still = 0
         for _ in range(self.options.steps(1.5)):
             self._rest_on_table()
-            p.stepSimulation()
+            self._step()
             speeds = [abs(p.getJointState(gripper, j)[1]) for j in (0, 1)]
             still = still + 1 if max(speeds) < 1e-3 else 0
             if still >= 10:
@@ -307,7 +318,7 @@ class _GripperTrial:
         for k in range(1, ramp + 1):
             self._drive(_SQUEEZE_SPEED_M_S, self.touch_n + (tool.grip_force_n - self.touch_n) * k / ramp, joints=(0,))
             self._rest_on_table()
-            p.stepSimulation()
+            self._step()
             self._count_touching()
         closed = [p.getJointState(gripper, j)[0] for j in (0, 1)]
         travel = (tool.max_opening_mm - tool.min_opening_mm) / 2 * M_PER_MM
@@ -346,7 +357,7 @@ class _GripperTrial:
         for k in range(n_steps):
             if before_step is not None:
                 before_step(k)
-            self.p.stepSimulation()
+            self._step()
             if self._lost():
                 return False
         return True
