@@ -14,7 +14,7 @@ import sys
 SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "cadgrasp"
 
 #: Bottom up: each layer may import the ones before it.
-LAYERS = ["core", "io", "cad", "part", "geometry", "sim", "families", "tools", "export", "planning",
+LAYERS = ["core", "io", "cad", "part", "geometry", "sim", "families", "tools", "export", "planning", "cell",
           "viewer", "trials", "batch", "cli"]
 #: Layers that run the domain in processes and so may import ``runtime``.
 APPLICATION = {"batch", "cli"}

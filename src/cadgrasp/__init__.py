@@ -15,6 +15,7 @@ _PUBLIC = {
     "PlanResult": "planning.pipeline", "plan": "planning.pipeline", "plan_part": "planning.pipeline",
     "PlanOptions": "families.planning",
     "load_tools": "tools",
+    "pick": "cell.api",
 }
 
 __all__ = sorted([*_PUBLIC, "__version__"])

@@ -13,7 +13,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from cadgrasp import __version__  # noqa: E402
 from cadgrasp.core.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, CadGraspError  # noqa: E402
 
-SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export", "serve"]
+SUBCOMMANDS = ["plan", "tools", "simulate", "batch", "render", "view", "export", "serve", "pick"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -135,7 +135,8 @@ def _vec(entry: dict) -> list[float]:
     return [entry[k] for k in "xyz"]
 
 
-def _tool_spec(entry, source: str):
+def tool_spec(entry, source: str):
+    """The ToolSpec of a grasp document's tool entry (``views.ToolGrasps``); InputError when it is none."""
     family = FAMILIES.get(entry.family)
     try:
         if family is None:
@@ -147,7 +148,7 @@ def _tool_spec(entry, source: str):
 
 
 def _tool_picks(entry, topic: str, source: str) -> ToolPicks:
-    tool = _tool_spec(entry, source)
+    tool = tool_spec(entry, source)
     rows = {name: [] for name in ("tcp", "q", "pre_grasp", "retreat", "flange", "jaw", "pre_open", "fsf")}
     for grasp in entry.grasps:
         raw = grasp.raw

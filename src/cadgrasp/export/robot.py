@@ -79,6 +79,22 @@ def robot_targets(tool, positions: np.ndarray, quaternions: np.ndarray, jaw_widt
     return targets
 
 
+def transformed(targets: RobotTargets, matrix: np.ndarray) -> RobotTargets:
+    """The same targets in another frame: ``matrix`` (4, 4) rigid, their frame -> the new one."""
+    rotation, shift = np.asarray(matrix, dtype=float)[:3, :3], np.asarray(matrix, dtype=float)[:3, 3]
+
+    def move(points):
+        return np.asarray(points, dtype=float).reshape(-1, 3) @ rotation.T + shift
+
+    quaternions = targets.quaternions
+    if len(targets.tcp):
+        quaternions = quaternions_from_matrices(rotation @ matrices_from_quaternions(quaternions))
+    flange = None if targets.flange is None else {name: move(p) for name, p in targets.flange.items()}
+    return RobotTargets(tcp=move(targets.tcp), quaternions=quaternions, pre_grasp=move(targets.pre_grasp),
+                        retreat=move(targets.retreat), flange=flange, pre_grasp_opening_mm=targets.pre_grasp_opening_mm,
+                        grasp_opening_mm=targets.grasp_opening_mm)
+
+
 def retreat_positions(tcp: np.ndarray, tool_z: np.ndarray, distance_mm, up: np.ndarray | None = None) -> np.ndarray:
     """(n, 3) mm: ``distance_mm`` (scalar or (n,)) from each TCP along ``up`` (3,) (normalised), or
     against the approach axis ``tool_z`` (n, 3) without one."""

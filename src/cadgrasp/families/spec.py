@@ -19,6 +19,43 @@ DEFAULT_BODY_LENGTH_MM = 100.0
 #: Friction coefficient of a vacuum lip (cup or foam) on the part when a tool file gives none: the
 #: 0.5 the suction-cup makers' catalogues calculate shear with (dry, clean surfaces; oily ones less).
 DEFAULT_LIP_FRICTION = 0.5
+#: Sides of the polygon whose corners stand for a round prism in ``swept_points`` (it circumscribes
+#: the circle, so the volume is never underestimated; 16 sides overshoot the radius by 2 %).
+ROUND_OUTLINE_SIDES = 16
+
+
+@dataclass(frozen=True)
+class SweptPrism:
+    """One convex piece of a tool's swept volume: a right prism along the tool's +Z axis (the
+    approach, from the part toward the tool), in the grasp's tool frame.
+
+    ``outline``: (n, 2) float, mm, shared by every grasp, or (K, n, 2), one per grasp: the corners of
+    a convex polygon in tool x, y, counter-clockwise; None for a round prism of ``radius_mm`` about
+    the tool axis. ``z_low``, ``z_high``: float or (K,) float, mm along tool +Z.
+    """
+
+    z_low: float | np.ndarray
+    z_high: float | np.ndarray
+    outline: np.ndarray | None = None
+    radius_mm: float | None = None
+
+    def corners(self) -> np.ndarray:
+        """(2 n, 3) or (K, 2 n, 3) mm, tool frame: the prism's corners (a round prism's
+        circumscribed ``ROUND_OUTLINE_SIDES``-gon)."""
+        if self.outline is None:
+            angles = 2.0 * np.pi * np.arange(ROUND_OUTLINE_SIDES) / ROUND_OUTLINE_SIDES
+            radius = self.radius_mm / np.cos(np.pi / ROUND_OUTLINE_SIDES)
+            outline = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        else:
+            outline = np.asarray(self.outline, dtype=float)
+        low, high = np.asarray(self.z_low, dtype=float), np.asarray(self.z_high, dtype=float)
+        if outline.ndim == 2 and low.ndim == 0 and high.ndim == 0:
+            return prism_corners(outline, float(low), float(high))
+        count = len(outline) if outline.ndim == 3 else max(low.size, high.size)
+        outline = np.broadcast_to(outline, (count,) + outline.shape[-2:])
+        heights = [np.broadcast_to(z, (count,))[:, None, None] for z in (low, high)]
+        return np.concatenate([np.concatenate([outline, np.broadcast_to(z, outline.shape[:2] + (1,))], axis=2)
+                               for z in heights], axis=1)
 
 
 @dataclass(frozen=True)
@@ -84,11 +121,19 @@ class ToolSpec(BaseModel):
         (MoveIt's ``max_contact_force`` reads <= 0 as disabled)."""
         return 0.0
 
+    def swept_prisms(self, grasps) -> list[SweptPrism]:
+        """The tool's swept volume at each grasp of ``grasps`` (a GraspSet of this tool) as convex
+        prisms along the tool axis, tool frame: everything of the tool that moves onto the part along
+        the approach, at the grasp (the cell's collision tests sweep them along the approach)."""
+        raise NotImplementedError
+
     def swept_points(self, grasps) -> np.ndarray:
         """(K, m, 3) float, mm, part frame: for each grasp of ``grasps`` (a GraspSet of this tool),
-        points whose convex hull holds everything of the tool that moves onto the part along the
-        approach (the lowest of them is the tool's lowest point in any orientation)."""
-        raise NotImplementedError
+        points whose convex hulls hold everything of the tool that moves onto the part along the
+        approach (the lowest of them is the tool's lowest point in any orientation): the corners of
+        ``swept_prisms``, unless a family gives its own."""
+        return np.concatenate([in_part_frame(grasps, prism.corners()) for prism in self.swept_prisms(grasps)],
+                              axis=1)
 
     def contact_points(self, grasps) -> np.ndarray:
         """(K, c, 3) float, mm, part frame: where the tool touches the part (default: the position)."""

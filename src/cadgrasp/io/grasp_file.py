@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 
 from cadgrasp.core.errors import InputError
+from cadgrasp.io.json_file import check_schema, load_json
 
 
 def load_schema() -> dict:
@@ -35,24 +36,8 @@ def write_grasp_file(document: dict, path: str) -> str:
     return write_text_atomic(path, grasp_json(document), suffix=".json")
 
 
-#: Longest schema message quoted in an error, characters (a failing value can be a whole point set).
-_MESSAGE_CHARS = 160
-
-
-def _json_path(parts) -> str:
-    return "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in parts)
-
-
 def _load(path: str):
-    try:
-        with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
-    except FileNotFoundError:
-        raise InputError("grasp file not found", subject=path) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a grasp file", subject=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(f"is not valid JSON ({' '.join(str(error).split())})", subject=path) from None
+    return load_json(path, "grasp file")
 
 
 def thesis_layout(document) -> bool:
@@ -71,22 +56,13 @@ def read_grasp_file(path: str, need_tools: bool = False) -> dict:
 
     ``need_tools``: every point set must carry its native ``tool`` block (what simulate runs).
     """
-    import jsonschema
-
-
     path = str(path)
     document = _load(path)
     if thesis_layout(document):
         raise InputError("is in the thesis's own layout (point sets with only `specifications`: no native "
                          "`tool` block, no ranks or scores, no force rating); re-plan the part with "
                          "`cadgrasp plan` to get a file cadgrasp can use", subject=path)
-    validator = jsonschema.Draft202012Validator(load_schema())
-    error = jsonschema.exceptions.best_match(validator.iter_errors(document))
-    if error is not None:
-        message = " ".join(str(error.message).split())  # one line even for long reprs
-        if len(message) > _MESSAGE_CHARS:
-            message = message[:_MESSAGE_CHARS - 3] + "..."
-        raise InputError(f"not a cadgrasp grasp file: {_json_path(error.absolute_path)}: {message}", subject=path)
+    check_schema(document, load_schema(), "grasp file", path)
     if need_tools:
         missing = [key for key, entry in document["point_sets"].items() if not isinstance(entry.get("tool"), dict)]
         if missing:

@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, JointPosture, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, JointPosture, SweptPrism, ToolSpec
 from cadgrasp.families.template import lip_friction, need
 
 #: Rubber-like pads on machined metal; the thesis does not give a value. Documented in docs/tools.md.
@@ -167,22 +167,23 @@ class ParallelGripper(ToolSpec):
         x = ((np.arange(n) + 0.5) / n - 0.5) * self.finger_width_mm
         y = ((np.arange(n) + 0.5) / n - 0.5) * self.pad_mm
         return float(np.hypot(x[:, None], y[None, :]).mean())
-    def swept_points(self, grasps) -> np.ndarray:
-        """Corners of both fingers at the pre-grasp opening (fingertip to palm) and of the palm and
-        body behind them (module docstring geometry)."""
+
+    def swept_prisms(self, grasps) -> list[SweptPrism]:
+        """Both fingers at the pre-grasp opening (fingertip to palm), and the palm with the body
+        behind it (module docstring geometry)."""
         half = self.openings_mm(grasps.extras["jaw_width"])[0] / 2.0              # (K,)
         t, w = self.finger_thickness_mm, self.finger_width_mm / 2.0
         tip, palm = -self.tip_past_contact_mm, self.palm_behind_contact_mm
-        unit = prism_corners([(0.0, -w), (1.0, -w), (1.0, w), (0.0, w)], tip, palm)  # x in 0..1: scaled below
         fingers = []
-        for inner, sign in ((half, 1.0), (half, -1.0)):
-            corners = np.broadcast_to(unit, (len(half),) + unit.shape).copy()
-            corners[:, :, 0] = sign * (inner[:, None] + t * unit[None, :, 0])
-            fingers.append(corners)
+        for inner, outer in ((half, half + t), (-half - t, -half)):
+            outline = np.stack([np.column_stack([inner, -np.full_like(half, w)]),
+                                np.column_stack([outer, -np.full_like(half, w)]),
+                                np.column_stack([outer, np.full_like(half, w)]),
+                                np.column_stack([inner, np.full_like(half, w)])], axis=1)   # (K, 4, 2)
+            fingers.append(SweptPrism(z_low=tip, z_high=palm, outline=outline))
         span = self.max_opening_mm / 2.0 + t
-        body = prism_corners([(-span, -w), (span, -w), (span, w), (-span, w)], palm, palm + self.body_length_mm)
-        body = np.broadcast_to(body, (len(half),) + body.shape)
-        return in_part_frame(grasps, np.concatenate(fingers + [body], axis=1))
+        body = np.array([(-span, -w), (span, -w), (span, w), (-span, w)])
+        return fingers + [SweptPrism(z_low=palm, z_high=palm + self.body_length_mm, outline=body)]
 
     def contact_points(self, grasps) -> np.ndarray:
         """Both finger contacts."""

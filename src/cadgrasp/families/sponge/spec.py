@@ -9,7 +9,7 @@ from pydantic import Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
 from cadgrasp.families import template
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, SweptPrism, ToolSpec
 
 #: Compression, as a share of the free thickness, below which a foam does not seal: the sponge
 #: gasket makers' minimum for a seal is 10-15 % of the thickness (docs/tools.md, "Foam pads").
@@ -97,11 +97,11 @@ class FoamPad(ToolSpec):
         compressible depth."""
         return self.usable_depth_mm
 
-    def swept_points(self, grasps) -> np.ndarray:
+    def swept_prisms(self, grasps) -> list[SweptPrism]:
         """A box of the pad's outline from the foam face (at the contact) back ``body_length_mm``."""
         w, h = self.width_mm / 2.0, self.height_mm / 2.0
         outline = np.array([(-w, -h), (w, -h), (w, h), (-w, h)])
-        return in_part_frame(grasps, prism_corners(outline, 0.0, self.body_length_mm))
+        return [SweptPrism(z_low=0.0, z_high=self.body_length_mm, outline=outline)]
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "sponge", "max_width": self.width_mm, "max_height": self.height_mm,

@@ -7,12 +7,8 @@ import numpy as np
 from pydantic import Field
 
 from cadgrasp.core.physics import NM_TO_GMM, vacuum_force_n
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, DEFAULT_LIP_FRICTION, SweptPrism, ToolSpec
 from cadgrasp.families.template import body_length, lip_friction, need
-
-#: Sides of the polygon drawn around the cup's circle for its swept volume (it circumscribes the
-#: circle, so the volume is never underestimated; 16 sides overshoot the radius by 2 %).
-_OUTLINE_SIDES = 16
 
 
 class SuctionCup(ToolSpec):
@@ -57,12 +53,9 @@ class SuctionCup(ToolSpec):
         """The lip is compressed by ``penetration_mm`` when the cup seals."""
         return self.penetration_mm
 
-    def swept_points(self, grasps) -> np.ndarray:
+    def swept_prisms(self, grasps) -> list[SweptPrism]:
         """A cylinder of the cup's diameter from the lip (at the contact) back ``body_length_mm``."""
-        angles = 2.0 * np.pi * np.arange(_OUTLINE_SIDES) / _OUTLINE_SIDES
-        radius = self.radius_mm / np.cos(np.pi / _OUTLINE_SIDES)
-        outline = radius * np.column_stack([np.cos(angles), np.sin(angles)])
-        return in_part_frame(grasps, prism_corners(outline, 0.0, self.body_length_mm))
+        return [SweptPrism(z_low=0.0, z_high=self.body_length_mm, radius_mm=self.radius_mm)]
 
     def thesis_specifications(self) -> dict:
         return {"name": self.name, "type": "suction", "max_width": self.diameter_mm,
