@@ -92,17 +92,32 @@ def write_answer(answer, outputs: dict, storage: str = "mcap") -> list[str]:
     return written
 
 
+def given_pose(text: str, at: str | None):
+    """The pose of ``--part-pose`` when it needs no grasp file (numbers, a file), else None (a
+    resting pose id, read with the grasp file)."""
+    from cadgrasp.cell.frames import parse_part_pose
+
+    if at is not None or not (os.path.isfile(text) or any(ch.isdigit() for ch in text) and ("," in text or " " in text)):
+        return None
+    try:
+        return parse_part_pose(text)[0]
+    except ValueError as error:
+        raise InputError(f"part pose: {error}") from None
+
+
 def run(args) -> int:
     from cadgrasp.cell.api import load_grasps, load_scene, part_pose_matrix
     from cadgrasp.cell.picking import pick
 
     options = _options(args)
     outputs = _outputs(args)
+    given = given_pose(args.part_pose, args.at)  # numbers or a file: checked before any reading
     scene = load_scene(args.scene)
     grasps = load_grasps(args.grasps, args.part)
     if not grasps.tools:
         raise InputError("holds no tools' grasps to pick from", subject=args.grasps)
-    answer = pick(grasps, scene, part_pose_matrix(args.part_pose, grasps, args.at), options)
+    pose = given if given is not None else part_pose_matrix(args.part_pose, grasps, args.at)
+    answer = pick(grasps, scene, pose, options)
     for warning in answer.warnings:
         print(f"cadgrasp: warning: {warning}", file=sys.stderr)
     written = write_answer(answer, outputs, args.storage)
