@@ -12,7 +12,7 @@ from cadgrasp.cad import shapes
 from cadgrasp.cell import api, picking
 from cadgrasp.cell.scene import read_scene
 from cadgrasp.core.frames import matrices_from_quaternions
-from conftest import run_cli
+from conftest import real_parts, run_cli
 
 CUP = {"name": "cup 35", "type": "suction", "diameter_mm": 35, "penetration_mm": 0.5, "rated_force_n": 46.1,
        "rated_torque_nm": 0.603, "max_payload_kg": 4.7, "vacuum_kpa": 48}
@@ -32,22 +32,37 @@ IDENTITY = {"position": [0, 0, 0], "quaternion": [0, 0, 0, 1]}
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
-    """The box planned (no clustering) with a 35 mm cup and a parallel gripper, in aluminium; and
+    """The box planned (no clustering) with a 35 mm cup and a parallel gripper, in ABS (light enough that every grasp holds it lying flat); and
     with the cup alone, clustered (a small file for the command's tests)."""
     folder = tmp_path_factory.mktemp("pick")
     part = shapes.write_step(shapes.centred_box(*BOX), os.fspath(folder / "box.step"))
     tools = folder / "tools.json"
     tools.write_text(json.dumps([CUP, GRIPPER]))
     out = folder / "box_grasps.json"
-    result = run_cli("plan", part, "--tools", tools, "--material", "aluminium", "--no-cluster", "--spacing", "4",
+    result = run_cli("plan", part, "--tools", tools, "--material", "abs", "--no-cluster", "--spacing", "4",
                      "-o", out, "--quiet")
     assert result.returncode == 0, result.stderr
     small = folder / "box_cup_grasps.json"
     tools.write_text(json.dumps([CUP]))
-    result = run_cli("plan", part, "--tools", tools, "--material", "aluminium", "-o", small, "--quiet")
+    result = run_cli("plan", part, "--tools", tools, "--material", "abs", "-o", small, "--quiet")
     assert result.returncode == 0, result.stderr
     return {"folder": folder, "grasps": os.fspath(out), "part": part, "file": api.load_grasps(os.fspath(out)),
             "small": os.fspath(small)}
+
+
+def same_as_resting_poses(grasp_file: str, part: str, tmp_path) -> int:
+    """Picks in an empty cell (the support plane only, 1 mm clearance as the plan's reachability
+    keeps from it) with the part lying in each of its resting poses; returns how many poses the
+    check saw. Each pose's picks must be what the grasp file lists as reachable in it: the same
+    tilt, load (in that pose) and support rules."""
+    scene = read_scene(write_scene(tmp_path, "empty_cell"))
+    grasps = api.load_grasps(grasp_file, part)
+    document = json.loads(open(grasp_file, encoding="utf-8").read())
+    for pose in document["poses"]:
+        answer = api.pick(grasps, scene, str(pose["id"]), at="0,0,0,0", clearance_mm=1.0)
+        picked = {f"{p.set.key}.{p.set.points[p.index]}" for p in answer.picks}
+        assert picked == {f"{k}.{point}" for k, points in pose["reachable"].items() for point in points}
+    return len(document["poses"])
 
 
 def write_scene(folder, name: str, obstacles=(), parts=(), base=IDENTITY) -> str:
@@ -208,6 +223,33 @@ def test_a_tilted_retreat_that_sweeps_the_part_through_a_wall_is_refused(planned
     assert not free & picked_keys(answer) and answer.refused["retreat"] >= len(free)
     up = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("gripper 85",), retreat="up"))
     assert free <= picked_keys(up)
+
+
+def test_in_an_empty_cell_the_picks_are_the_plans_reachable_grasps(planned, tmp_path):
+    """The box in aluminium (heavy enough that some grasps hold it only lying some ways up)."""
+    tools = tmp_path / "tools.json"
+    tools.write_text(json.dumps([CUP, GRIPPER]))
+    out = tmp_path / "box_al_grasps.json"
+    result = run_cli("plan", planned["part"], "--tools", tools, "--material", "aluminium", "-o", out, "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert same_as_resting_poses(os.fspath(out), planned["part"], tmp_path) >= 3
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not real_parts(), reason="../shared/cad is absent")
+def test_real_parts_in_an_empty_cell_pick_their_reachable_grasps(tmp_path):
+    """The first two real parts that plan (an assembly is refused by plan with exit 2)."""
+    checked = 0
+    for part in real_parts():
+        out = tmp_path / f"{part.stem}_grasps.json"
+        result = run_cli("plan", part, "--material", "aluminium", "-o", out, "--quiet", timeout=900)
+        if result.returncode == 2:
+            continue
+        assert result.returncode == 0, result.stderr
+        checked += same_as_resting_poses(os.fspath(out), os.fspath(part), tmp_path) > 0
+        if checked == 2:
+            break
+    assert checked == 2
 
 
 def test_targets_in_a_base_frame_turned_and_shifted_are_the_scene_targets_moved(planned, tmp_path):

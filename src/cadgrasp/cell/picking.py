@@ -6,8 +6,8 @@ under the first rule it breaks, cheapest first:
 
 1. ``tilt``: its approach (tool +Z, from the part toward the tool) is more than ``max_tilt_deg``
    from the scene's up;
-2. ``load``: it does not hold the part in this pose (``loads.holds_in_pose``: gravity along the
-   scene's down);
+2. ``load``: it does not hold the part in this pose (``loads.holds_in_pose``: each family's
+   statics with gravity along the scene's down, as in a resting pose, docs/holding.md);
 3. ``clearance``: the tool's swept volume (each family's own ``ToolSpec.swept_prisms``), at the
    grasp and along the straight path from the pre-grasp to it, comes within ``clearance_mm`` of an
    obstacle, a neighbouring part or the support plane;
@@ -172,12 +172,11 @@ def candidates(grasps: GraspFile, part_pose: np.ndarray, options: PickOptions) -
 def _load_ok(grasps: GraspFile, cands: Candidates, part_pose: np.ndarray, options: PickOptions) -> np.ndarray:
     down = part_pose[:3, :3].T @ np.array([0.0, 0.0, -1.0])   # the scene's down in the part frame
     load = LoadOptions(safety_factor=options.safety_factor or grasps.safety_factor,
-                       acceleration=grasps.acceleration if options.acceleration is None else options.acceleration,
-                       plan_acceleration=grasps.acceleration)
+                       acceleration=grasps.acceleration if options.acceleration is None else options.acceleration)
     ok = np.zeros(len(cands), dtype=bool)
     for k, entry in enumerate(cands.sets):
         rows = np.flatnonzero(cands.tool == k)
-        ok[rows] = holds_in_pose(entry.tool, grasps.part, entry.grasps, down, load)[cands.index[rows]]
+        ok[rows] = holds_in_pose(grasps.part, entry.grasps, down, load)[0][cands.index[rows]]
     return ok
 
 
