@@ -18,5 +18,14 @@ def mounting_plate():
     return shapes.cut(plate, shapes.box(20, 6, 10, -40, 20, -1))
 
 
+def fixture():
+    """300 x 200 x 15 mm base plate with a 5 x 3 grid of 12 mm locating pins, 30 mm high: what
+    stands beside the bin of the example cell (examples/cell/scene.json)."""
+    plate = shapes.box(300, 200, 15, -150, -100, 0)
+    pins = [shapes.cylinder(6, 30, (x, y, 15)) for x in (-120, -60, 0, 60, 120) for y in (-70, 0, 70)]
+    return shapes.fuse_all([plate, *pins])
+
+
 if __name__ == "__main__":
     print(shapes.write_step(mounting_plate(), str(HERE / "mounting_plate.step")))
+    print(shapes.write_step(fixture(), str(HERE / "cell" / "fixture.step")))

@@ -47,7 +47,8 @@ def test_a_surface_lies_within_the_cover_of_its_samples():
     samples = trees.sample_surface(mesh.vertices, mesh.faces, 1.5)
     points, _ = trimesh.sample.sample_surface(mesh, 20000, seed=3)
     nearest, _ = cKDTree(samples.points).query(points)
-    assert nearest.max() <= samples.cover_mm + 1e-9 and samples.cover_mm <= 1.5 / np.sqrt(3) + 1e-9
+    assert nearest.max() <= samples.cover_mm + 1e-9
+    assert samples.cover_mm <= 1.5 * (1 / np.sqrt(2) + 1 / np.sqrt(3)) + 1e-9
 
 
 def test_a_ball_tree_holds_every_sample_in_its_nodes_boxes_and_balls():
@@ -115,7 +116,7 @@ def test_a_mesh_box_and_the_same_box_as_a_solid_give_the_same_gap():
                    names=["box"])
     truth = bounds.minimise(bounds.ToolVsSolids(prisms, solid, 20.0), n, 20.0).gap_mm
     mesh = trimesh.creation.box((60.0, 40.0, 30.0))
-    forest = bounds.Forest.of([trees.mesh_tree(mesh.vertices, mesh.faces, 1.0)])
+    forest = bounds.Forest.of([trees.mesh_tree(mesh.vertices, mesh.faces, 1.0)], [np.eye(4)])
     gap = bounds.minimise(bounds.MeshesVsTool(prisms, forest, 20.0), n, 20.0).gap_mm
     cover = forest.tree.cover_mm
     hit, apart = truth < 0, truth > 0

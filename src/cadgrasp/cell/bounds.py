@@ -14,7 +14,8 @@ adds a time interval to each box, split in halves too. For each box over its int
 
 Each owner (a grasp's tool piece, or a held part's motion) keeps its smallest ``ub``, U. A box is
 settled, its ``lb`` kept, when it cannot lower the answer by more than the tolerance
-(``lb >= U - max(TOL_MM, TOL_SHARE (U - fail_below))``), when it is farther than ``cap`` (gaps above the cap are
+(``lb >= U - max(TOL_MM, slack, TOL_SHARE (U - fail_below))``, where a query's ``slack_mm`` is
+the sample cover of its trees: their leaves cannot bound closer than that), when it is farther than ``cap`` (gaps above the cap are
 reported as the cap), when its owner already has a real point closer than ``fail_below`` (the owner
 is refused whatever the rest) or when it is too small to split. The owner's answer is the smallest
 settled ``lb``: never above the true gap and at most the tolerance plus the last boxes' size below
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cadgrasp.cell.fields import Solids, polygon_prism_distance, round_prism_distance, support
+from cadgrasp.cell.fields import Solids, box_gaps, polygon_prism_distance, round_prism_distance, support
 from cadgrasp.cell.trees import BallTree, children_of
 
 #: Settling tolerance: absolute (mm), and as a share of how far the owner's best upper bound lies
@@ -128,7 +129,8 @@ def minimise(query, n_owners: int, cap: float, fail_below: float = -np.inf, witn
         owner = items["owner"]
         np.minimum.at(upper, owner, ub)
         u = np.minimum(upper[owner], cap)
-        done = ((lb >= cap) | (lb >= u - np.maximum(TOL_MM, TOL_SHARE * (u - floor))) | (upper[owner] < fail_below)
+        tolerance = np.maximum(max(TOL_MM, getattr(query, "slack_mm", 0.0)), TOL_SHARE * (u - floor))
+        done = ((lb >= cap) | (lb >= u - tolerance) | (upper[owner] < fail_below)
                 | ~query.splittable(items))
         np.minimum.at(best, owner[done], lb[done])
         if witness and done.any():
@@ -298,19 +300,28 @@ class ToolVsSolids:
 @dataclass
 class Forest:
     """Ball trees side by side in one ``tree`` (node and sample ids of tree k offset by those
-    before it): what the cell's meshes are. ``of_node`` (M,) which tree each node is of; ``roots``
-    (k,) node ids."""
+    before it), each in its own frame and placed in the scene by ``rotation`` (k, 3, 3) and
+    ``shift`` (k, 3) mm: what the cell's meshes are. ``of_node`` (M,) which tree each node is of;
+    ``roots`` (k,) node ids; ``centre`` (M, 3) the nodes' centres, ``points`` and ``normals`` the
+    samples, in the scene."""
 
     tree: BallTree
     of_node: np.ndarray
     roots: np.ndarray
+    rotation: np.ndarray
+    shift: np.ndarray
+    centre: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
 
     @classmethod
-    def of(cls, trees: list) -> "Forest":
+    def of(cls, trees: list, poses: list) -> "Forest":
+        """The trees, each placed by its (4, 4) pose (tree frame -> scene)."""
         if not trees:
             z3, z = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
             empty = BallTree(z3, z3, np.zeros(0), z, z, np.zeros((0, 6), dtype=np.int64), z3, z3, 0.0)
-            return cls(tree=empty, of_node=z, roots=z)
+            return cls(tree=empty, of_node=z, roots=z, rotation=np.zeros((0, 3, 3)), shift=z3, centre=z3, points=z3,
+                       normals=z3)
         nodes = np.cumsum([0] + [len(t) for t in trees])
         samples = np.cumsum([0] + [len(t.points) for t in trees])
         joined = BallTree(
@@ -321,7 +332,26 @@ class Forest:
             extreme=np.concatenate([t.extreme + samples[k] for k, t in enumerate(trees)]),
             points=np.concatenate([t.points for t in trees]), normals=np.concatenate([t.normals for t in trees]),
             cover_mm=max(t.cover_mm for t in trees))
-        return cls(tree=joined, of_node=np.repeat(np.arange(len(trees)), np.diff(nodes)), roots=nodes[:-1].copy())
+        rotation = np.array([np.asarray(p, dtype=float)[:3, :3] for p in poses])
+        shift = np.array([np.asarray(p, dtype=float)[:3, 3] for p in poses])
+        of_node = np.repeat(np.arange(len(trees)), np.diff(nodes))
+        of_sample = np.repeat(np.arange(len(trees)), np.diff(samples))
+
+        def place(local, owner):
+            return np.einsum("nij,nj->ni", rotation[owner], local) + shift[owner]
+
+        return cls(tree=joined, of_node=of_node, roots=nodes[:-1].copy(), rotation=rotation, shift=shift,
+                   centre=place(joined.centre, of_node), points=place(joined.points, of_sample),
+                   normals=np.einsum("nij,nj->ni", rotation[of_sample], joined.normals))
+
+    def axes(self, nodes: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) the nodes' box axes (columns) in the scene."""
+        return self.rotation[self.of_node[nodes]]
+
+    def extreme(self, nodes: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """(N,) sample ids: ``extreme_samples`` of each node along a scene ``direction`` (N, 3)."""
+        local = np.einsum("nji,nj->ni", self.axes(nodes), direction)
+        return extreme_samples(self.tree, nodes, local)
 
 
 def _split_nodes(items: dict, tree: BallTree, key: str) -> dict | None:
@@ -334,6 +364,12 @@ def _split_nodes(items: dict, tree: BallTree, key: str) -> dict | None:
     return out
 
 
+def _time_leaf(query) -> float:
+    """A time step is not split once the motion over it is within half the query's slack: its
+    trees' leaves cannot bound closer than that anyway."""
+    return max(LEAF_MM, 0.5 * query.slack_mm)
+
+
 def _near_trees(forest: Forest, low: np.ndarray, high: np.ndarray, cap: float, trees) -> tuple[np.ndarray, np.ndarray]:
     """Compressed rows of the trees (of ``trees``; None: all) whose root boxes come within ``cap``
     of each owner's box (``low``, ``high`` (n, 3) mm)."""
@@ -342,8 +378,9 @@ def _near_trees(forest: Forest, low: np.ndarray, high: np.ndarray, cap: float, t
     if trees is not None:
         allowed = np.zeros(len(roots), dtype=bool)
         allowed[np.asarray(trees, dtype=np.int64)] = True
-    centre, half = forest.tree.centre[roots], forest.tree.half[roots]
-    return candidate_lists(low, high, centre - half, centre + half, cap, allowed)
+    centre = forest.centre[roots]
+    reach = np.einsum("nij,nj->ni", np.abs(forest.axes(roots)), forest.tree.half[roots])
+    return candidate_lists(low, high, centre - reach, centre + reach, cap, allowed)
 
 
 class MeshesVsTool:
@@ -352,6 +389,7 @@ class MeshesVsTool:
 
     def __init__(self, prisms: Prisms, forest: Forest, cap: float, trees: np.ndarray | None = None):
         self.prisms, self.forest = prisms, forest
+        self.slack_mm = forest.tree.cover_mm
         self.box_centre, self.box_half = prisms.boxes()
         owners = np.arange(len(prisms))
         middle = prisms.to_scene(self.box_centre, owners, np.full(len(prisms), 0.5))
@@ -365,11 +403,12 @@ class MeshesVsTool:
     def _temporal(self, items):
         return 0.5 * (items["t1"] - items["t0"]) * np.linalg.norm(self.prisms.sweep[items["owner"]], axis=1)
 
-    def _axis_gaps(self, q, owner, half, rotation, half_motion):
-        """Separating-axis gaps along the prism's axis and across it (its radius, or its edges)."""
+    def _axis_gaps(self, q, owner, half, node_axes, rotation, half_motion):
+        """Separating-axis gaps along the prism's axis and across it (its radius, or its edges),
+        the node's box (``half``, ``node_axes``) reaching its exact way along each."""
         p = self.prisms
         axis = rotation[:, :, 2]
-        reach = support(axis[:, None, :], np.eye(3), half)[:, 0] + np.abs(np.einsum("ni,ni->n", axis, half_motion))
+        reach = support(axis[:, None, :], node_axes, half)[:, 0] + np.abs(np.einsum("ni,ni->n", axis, half_motion))
         gap = np.maximum(p.z_low[owner] - q[:, 2], q[:, 2] - p.z_high[owner]) - reach
         round_ = np.isfinite(p.radius[owner])
         if round_.any():
@@ -377,14 +416,14 @@ class MeshesVsTool:
             across = np.linalg.norm(q[r, :2], axis=1)
             unit = q[r, :2] / np.maximum(across, 1e-300)[:, None]
             direction = rotation[r, :, 0] * unit[:, :1] + rotation[r, :, 1] * unit[:, 1:]
-            reach = support(direction[:, None, :], np.eye(3), half[r])[:, 0] + np.abs(
+            reach = support(direction[:, None, :], node_axes[r], half[r])[:, 0] + np.abs(
                 np.einsum("ni,ni->n", direction, half_motion[r]))
             gap[r] = np.maximum(gap[r], across - p.radius[owner[r]] - reach)
         if (~round_).any():
             r = np.flatnonzero(~round_)
             normal, offset = p.edge_normals(owner[r])                                 # (n, E, 2), (n, E)
             direction = (rotation[r, None, :, 0] * normal[..., :1] + rotation[r, None, :, 1] * normal[..., 1:])
-            reach = support(direction, np.eye(3), half[r]) + np.abs(np.einsum("nei,ni->ne", direction, half_motion[r]))
+            reach = support(direction, node_axes[r], half[r]) + np.abs(np.einsum("nei,ni->ne", direction, half_motion[r]))
             gap[r] = np.maximum(gap[r], (np.einsum("nei,ni->ne", normal, q[r, :2]) - offset - reach).max(axis=1))
         return gap
 
@@ -393,19 +432,20 @@ class MeshesVsTool:
         tree, p = self.forest.tree, self.prisms
         t0, t1 = items["t0"], items["t1"]
         rotation = p.rotation[owner]
-        q = p.to_local(tree.centre[node], owner, 0.5 * (t0 + t1))
+        q = p.to_local(self.forest.centre[node], owner, 0.5 * (t0 + t1))
         half_motion = 0.5 * p.sweep[owner] * (t1 - t0)[:, None]
         ball = p.local_distance(q, owner) - tree.radius[node] - np.linalg.norm(half_motion, axis=1)
-        lb = np.maximum(ball, self._axis_gaps(q, owner, tree.half[node], rotation, half_motion))
+        node_axes = self.forest.axes(node)
+        lb = np.maximum(ball, self._axis_gaps(q, owner, tree.half[node], node_axes, rotation, half_motion))
         centre, box_half = self.box_centre[owner], self.box_half[owner]
         away = np.einsum("nij,nj->ni", rotation, q - np.clip(q, centre - box_half, centre + box_half))
-        sample = extreme_samples(tree, node, -away)
+        sample = self.forest.extreme(node, -away)
         when = _toward(t0, t1, np.einsum("ni,ni->n", away, p.sweep[owner]) > 0)
-        ub = p.local_distance(p.to_local(tree.points[sample], owner, when), owner)
+        ub = p.local_distance(p.to_local(self.forest.points[sample], owner, when), owner)
         return lb, ub, None
 
     def splittable(self, items):
-        return (self.forest.tree.n_children[items["node"]] > 0) | (self._temporal(items) > LEAF_MM)
+        return (self.forest.tree.n_children[items["node"]] > 0) | (self._temporal(items) > _time_leaf(self))
 
     def split(self, items):
         tree = self.forest.tree
@@ -438,6 +478,7 @@ class PartVsSolids:
     def __init__(self, part: BallTree, motion: Motion, solids: Solids, cap: float, enabled: np.ndarray | None = None,
                  solid_of_owner: np.ndarray | None = None):
         self.part, self.motion, self.solids = part, motion, solids
+        self.slack_mm = part.cover_mm
         n = len(motion)
         if solid_of_owner is not None:
             self.indptr, self.indices = np.arange(n + 1), np.asarray(solid_of_owner, dtype=np.int64)
@@ -483,7 +524,7 @@ class PartVsSolids:
         return self.motion.place(self.part.points[sample], owner, t)
 
     def splittable(self, items):
-        return (self.part.n_children[items["node"]] > 0) | (self._temporal(items) > LEAF_MM)
+        return (self.part.n_children[items["node"]] > 0) | (self._temporal(items) > _time_leaf(self))
 
     def split(self, items):
         node = items["node"]
@@ -498,6 +539,7 @@ class PartVsMeshes:
     def __init__(self, part: BallTree, motion: Motion, forest: Forest, cap: float, trees: np.ndarray | None = None,
                  tree_of_owner: np.ndarray | None = None):
         self.part, self.motion, self.forest = part, motion, forest
+        self.slack_mm = part.cover_mm + forest.tree.cover_mm
         n = len(motion)
         if tree_of_owner is not None:
             self.indptr, self.indices = np.arange(n + 1), np.asarray(tree_of_owner, dtype=np.int64)
@@ -520,30 +562,26 @@ class PartVsMeshes:
         sweep = self.motion.sweep[owner]
         half_motion = 0.5 * sweep * (t1 - t0)[:, None]
         x = self.motion.place(self.part.centre[a], owner, 0.5 * (t0 + t1))
-        rel = x - tree.centre[b]
+        rel = x - self.forest.centre[b]
         ball = np.linalg.norm(rel, axis=1) - self.part.radius[a] - tree.radius[b] - np.linalg.norm(half_motion, axis=1)
-        # Separating axes: the scene's (the mesh boxes' faces) and the part's own.
-        reach_a = self.part.half[a] @ np.abs(rotation).T                        # the part box's scene reach
-        scene_gap = (np.abs(rel) - tree.half[b] - reach_a - np.abs(half_motion)).max(axis=1)
-        along = rel @ rotation
-        part_gap = (np.abs(along) - self.part.half[a] - tree.half[b] @ np.abs(rotation)
-                    - np.abs(half_motion @ rotation)).max(axis=1)
-        lb = np.maximum(ball, np.maximum(scene_gap, part_gap))
-        sample_a = extreme_samples(self.part, a, -along)
-        sample_b = extreme_samples(tree, b, rel)
+        boxes = box_gaps(x, np.broadcast_to(rotation, (len(a), 3, 3)), self.part.half[a], self.forest.centre[b],
+                         self.forest.axes(b), tree.half[b], half_motion)
+        lb = np.maximum(ball, boxes)
+        sample_a = extreme_samples(self.part, a, -(rel @ rotation))
+        sample_b = self.forest.extreme(b, rel)
         when = _toward(t0, t1, np.einsum("ni,ni->n", rel, sweep) < 0)
-        ub = np.linalg.norm(self.motion.place(self.part.points[sample_a], owner, when) - tree.points[sample_b], axis=1)
+        ub = np.linalg.norm(self.motion.place(self.part.points[sample_a], owner, when) - self.forest.points[sample_b],
+                            axis=1)
         return lb, ub, None
 
     def nearest_normals(self, owner: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
         """(N, 3) the outward normal of each mesh node's sample nearest the part's node."""
-        tree = self.forest.tree
-        rel = self.motion.place(self.part.centre[a], owner, t) - tree.centre[b]
-        return tree.normals[extreme_samples(tree, b, rel)]
+        rel = self.motion.place(self.part.centre[a], owner, t) - self.forest.centre[b]
+        return self.forest.normals[self.forest.extreme(b, rel)]
 
     def splittable(self, items):
         return ((self.part.n_children[items["a"]] > 0) | (self.forest.tree.n_children[items["b"]] > 0)
-                | (self._temporal(items) > LEAF_MM))
+                | (self._temporal(items) > _time_leaf(self)))
 
     def split(self, items):
         a, b = items["a"], items["b"]
@@ -551,7 +589,7 @@ class PartVsMeshes:
         ra = np.where(self.part.n_children[a] > 0, self.part.radius[a], -1.0)
         rb = np.where(tree.n_children[b] > 0, tree.radius[b], -1.0)
         temporal = self._temporal(items)
-        rt = np.where(temporal > LEAF_MM, temporal, -1.0)
+        rt = np.where(temporal > _time_leaf(self), temporal, -1.0)
         pick = np.argmax(np.stack([ra, rb, rt], axis=1), axis=1)
         return _concat([_split_nodes(_take(items, pick == 0), self.part, "a"),
                         _split_nodes(_take(items, pick == 1), tree, "b"),

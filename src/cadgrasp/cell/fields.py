@@ -82,6 +82,34 @@ def support(directions: np.ndarray, axes: np.ndarray, half: np.ndarray) -> np.nd
     return (np.abs(along) @ half[:, :, None])[..., 0]
 
 
+def box_gaps(centre: np.ndarray, axes: np.ndarray, half: np.ndarray, other_centre: np.ndarray, other_axes: np.ndarray,
+              other_half: np.ndarray, half_motion: np.ndarray) -> np.ndarray:
+    """(P,) mm: the largest separating-axis gap between P pairs of oriented boxes (centres (P, 3),
+    axes (P, 3, 3) with the boxes' axes as columns, half sizes (P, 3)), the first swept by twice
+    ``half_motion`` (P, 3) about its centre, over the 15 axes of two boxes: each box's faces and
+    the cross products of their edges (an edge passing over an edge: a tool over a wall's top)."""
+    rel = other_centre - centre
+    m = np.swapaxes(other_axes, 1, 2) @ axes                                         # (P, 3, 3): B_i . A_j
+    am = np.abs(m)
+    rs = np.einsum("pk,pki->pi", rel, other_axes)                                   # rel along the other's axes
+    hs = np.einsum("pk,pki->pi", half_motion, other_axes)
+    face_other = np.abs(rs) - other_half - np.einsum("pij,pj->pi", am, half) - np.abs(hs)
+    rb = np.einsum("pk,pkj->pj", rel, axes)
+    hb = np.einsum("pk,pkj->pj", half_motion, axes)
+    face_own = np.abs(rb) - half - np.einsum("pi,pij->pj", other_half, am) - np.abs(hb)
+    i = np.arange(3)
+    k, l = (i + 1) % 3, (i + 2) % 3
+    mk, ml = m[:, k, :], m[:, l, :]                                                 # (P, 3 i, 3 j)
+    centre_along = np.abs(rs[:, l, None] * mk - rs[:, k, None] * ml)
+    motion_along = np.abs(hs[:, l, None] * mk - hs[:, k, None] * ml)
+    other_reach = other_half[:, k, None] * np.abs(ml) + other_half[:, l, None] * np.abs(mk)
+    own_reach = half[:, None, k] * am[:, :, l] + half[:, None, l] * am[:, :, k]
+    length = np.sqrt(np.maximum(1.0 - m ** 2, 0.0))
+    edge = np.where(length > 1e-6, (centre_along - other_reach - own_reach - motion_along)
+                    / np.maximum(length, 1e-6), -np.inf)
+    return np.maximum(np.maximum(face_other.max(axis=1), face_own.max(axis=1)), edge.max(axis=(1, 2)))
+
+
 @dataclass
 class Solids:
     """The cell's analytic solids in the scene frame, each with a name (what a message calls it).
@@ -143,7 +171,7 @@ class Solids:
         (``solid`` (P,) index), a lower bound on the gap from the box, swept along its ``motion``
         (P, 3) mm (its centre half way), to the solid: the best of the ball bound (the distance at
         the centre less the ``radius`` (P,) of a ball holding the box, less half the motion) and the
-        separating-axis gaps (``_box_gaps``, ``_cylinder_gaps``, a half-space's normal), each with
+        separating-axis gaps (``box_gaps``, ``_cylinder_gaps``, a half-space's normal), each with
         both shapes' exact reach along the axis. ``axes`` (P, 3, 3): columns the boxes' axes."""
         centre, half = np.asarray(centre, dtype=float), np.asarray(half, dtype=float)
         half_motion = 0.5 * np.asarray(motion, dtype=float)
@@ -165,31 +193,9 @@ class Solids:
                 - np.abs(np.einsum("pi,pi->p", half_motion, normal)))
 
     def _box_gaps(self, centre, axes, half, half_motion, index) -> np.ndarray:
-        """(P,) mm: the largest separating-axis gap of each block (centre, axes (P, 3, 3), half
-        sizes, swept by twice ``half_motion``) to box solid ``index``, over the 15 axes of two
-        boxes: the solid's faces, the block's faces and the cross products of their edges (a tool
-        passing over a wall's top edge)."""
-        solid_axes, es = self.box_rotation[index], self.box_half[index]
-        rel = self.box_centre[index] - centre
-        m = np.swapaxes(solid_axes, 1, 2) @ axes                                       # (P, 3, 3): As_i . A_j
-        am = np.abs(m)
-        rs = np.einsum("pk,pki->pi", rel, solid_axes)                                 # rel along the solid's axes
-        hs = np.einsum("pk,pki->pi", half_motion, solid_axes)
-        face_solid = np.abs(rs) - es - np.einsum("pij,pj->pi", am, half) - np.abs(hs)
-        rb = np.einsum("pk,pkj->pj", rel, axes)
-        hb = np.einsum("pk,pkj->pj", half_motion, axes)
-        face_block = np.abs(rb) - half - np.einsum("pi,pij->pj", es, am) - np.abs(hb)
-        i = np.arange(3)
-        k, l = (i + 1) % 3, (i + 2) % 3
-        mk, ml = m[:, k, :], m[:, l, :]                                               # (P, 3 i, 3 j)
-        centre_along = np.abs(rs[:, l, None] * mk - rs[:, k, None] * ml)
-        motion_along = np.abs(hs[:, l, None] * mk - hs[:, k, None] * ml)
-        solid_reach = es[:, k, None] * np.abs(ml) + es[:, l, None] * np.abs(mk)
-        block_reach = half[:, None, k] * am[:, :, l] + half[:, None, l] * am[:, :, k]
-        length = np.sqrt(np.maximum(1.0 - m ** 2, 0.0))
-        edge = np.where(length > 1e-6, (centre_along - solid_reach - block_reach - motion_along)
-                        / np.maximum(length, 1e-6), -np.inf)
-        return np.maximum(np.maximum(face_solid.max(axis=1), face_block.max(axis=1)), edge.max(axis=(1, 2)))
+        """(P,) mm: ``box_gaps`` of each block to box solid ``index``."""
+        return box_gaps(centre, axes, half, self.box_centre[index], self.box_rotation[index], self.box_half[index],
+                        half_motion)
 
     def _cylinder_gaps(self, centre, axes, half, half_motion, index) -> np.ndarray:
         """(P,) mm: separating-axis gaps of each block to cylinder ``index`` along the cylinder's

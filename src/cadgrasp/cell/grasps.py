@@ -139,8 +139,7 @@ def read_held_part(document: dict, path: str) -> HeldPart:
             raise InputError(f"is not the planned part: its box {np.round(found, 2).tolist()} mm differs from the "
                              f"grasp file's {np.round(planned, 2).tolist()} mm", subject=path)
     tree = mesh_tree(vertices, triangles, sample_spacing_mm(vertices, triangles))
-    tree.radius += DEFAULT_LINEAR_DEFLECTION   # the tessellation may lie that far inside the solid
-    tree.cover_mm += DEFAULT_LINEAR_DEFLECTION
+    tree.inflate(DEFAULT_LINEAR_DEFLECTION)   # the tessellation may lie that far inside the solid
     return HeldPart(path=path, mass=float(meta["mass"]), centre_of_mass=np.asarray(meta["centre_of_mass"], dtype=float),
                     tree=tree)
 

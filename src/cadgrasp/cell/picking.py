@@ -13,9 +13,8 @@ under the first rule it breaks, cheapest first:
    obstacle, a neighbouring part or the support plane;
 4. ``retreat``: lifted along the retreat (back along the approach, the default, or straight up
    the scene's +Z), the held part comes within ``clearance_mm`` of an obstacle or neighbour it does
-   not already touch, moves into one it touches (a touched obstacle's outward normal at the
-   contact must not face against the motion), or the tool comes within ``clearance_mm`` of one
-   (beyond its approach path).
+   not already touch, moves deeper into one it touches than it starts (``retreat.py``), or the
+   tool comes within ``clearance_mm`` of one (beyond its approach path).
 
 The survivors are ranked by score (higher first), then tilt (smaller), then clearance (larger: the
 smallest gap, mm, of the tool and the held part over every motion, up to ``CLEARANCE_CAP_MM``),
@@ -35,14 +34,11 @@ from cadgrasp.cell import bounds
 from cadgrasp.cell.frames import inverse
 from cadgrasp.cell.grasps import GraspFile, ToolSet
 from cadgrasp.cell.loads import LoadOptions, holds_in_pose
+from cadgrasp.cell.retreat import CLEARANCE_CAP_MM, Contacts, contacts, part_retreat_gaps
 from cadgrasp.core.frames import matrices_from_quaternions
 from cadgrasp.core.errors import InputError
 
 RULES = ("tilt", "load", "clearance", "retreat")
-#: Gaps are reported up to this (mm); the ranking treats larger ones as equal.
-CLEARANCE_CAP_MM = 20.0
-#: A touched obstacle's normal may face against the retreat by at most this cosine.
-SEPARATION_COSINE = 1e-6
 #: A part that overlaps an obstacle by more than this (mm) in its given pose gets a warning.
 OVERLAP_WARNING_MM = 1.0
 RETREATS = ("approach", "up")
@@ -255,84 +251,6 @@ def tool_gaps(scene, prisms, owners_grasp: np.ndarray, n: int, fail_below: float
     return gap
 
 
-@dataclass
-class Contacts:
-    """What the held part touches in its pose (closer than the clearance): ``solid`` (S,) and
-    ``mesh`` (M,) bool, the outward ``normals`` (c, 3) at the contacts, their ``names``, and the
-    ``overlap_mm`` per touched obstacle: how deep a sample of the part lies inside it (> 0: the
-    pose puts the part into it)."""
-
-    solid: np.ndarray
-    mesh: np.ndarray
-    normals: np.ndarray
-    names: list
-    overlap_mm: list
-
-
-def contacts(grasps: GraspFile, scene, part_pose: np.ndarray, clearance_mm: float) -> Contacts:
-    """The obstacles the part touches where it lies, each with its outward normal at the contact."""
-    tree = grasps.part.tree
-    n_solid, n_mesh = len(scene.solids), len(scene.meshes)
-    normals, names, overlap = [], [], []
-    still = bounds.Motion(rotation=part_pose[:3, :3], shift=part_pose[:3, 3], sweep=np.zeros((n_solid, 3)))
-    query = bounds.PartVsSolids(tree, still, scene.solids, clearance_mm, solid_of_owner=np.arange(n_solid))
-    near = bounds.minimise(query, n_solid, clearance_mm, fail_below=clearance_mm, witness=True)
-    solid = near.gap_mm < clearance_mm
-    if solid.any():
-        rows = np.flatnonzero(solid)
-        points = query.nearest_points(rows, near.witness["node"][rows], near.witness["t0"][rows])
-        normals.append(scene.solids.normal(points, rows))
-        names += [scene.solids.names[i] for i in rows]
-        overlap += list(-near.upper_mm[rows])
-    mesh = np.zeros(n_mesh, dtype=bool)
-    if n_mesh:
-        still = bounds.Motion(rotation=part_pose[:3, :3], shift=part_pose[:3, 3], sweep=np.zeros((n_mesh, 3)))
-        query = bounds.PartVsMeshes(tree, still, scene.forest, clearance_mm, tree_of_owner=np.arange(n_mesh))
-        near = bounds.minimise(query, n_mesh, clearance_mm, fail_below=clearance_mm, witness=True)
-        mesh = near.gap_mm < clearance_mm
-        if mesh.any():
-            rows = np.flatnonzero(mesh)
-            w = near.witness
-            normals.append(query.nearest_normals(rows, w["a"][rows], w["b"][rows], w["t0"][rows]))
-            names += [scene.meshes[i].name for i in rows]
-            overlap += list(-near.upper_mm[rows])
-    return Contacts(solid=solid, mesh=mesh, normals=np.concatenate(normals) if normals else np.zeros((0, 3)),
-                    names=names, overlap_mm=overlap)
-
-
-def _part_gaps(grasps: GraspFile, scene, part_pose: np.ndarray, motions: np.ndarray, touching: Contacts,
-               fail_below: float) -> np.ndarray:
-    """(n,) mm: the held part's lower-bound gap, moved along each of ``motions`` (n, 3), to every
-    solid and mesh it does not touch."""
-    motion = bounds.Motion(rotation=part_pose[:3, :3], shift=part_pose[:3, 3], sweep=motions)
-    query = bounds.PartVsSolids(grasps.part.tree, motion, scene.solids, CLEARANCE_CAP_MM, enabled=~touching.solid)
-    gap = bounds.minimise(query, len(motions), CLEARANCE_CAP_MM, fail_below).gap_mm
-    free_meshes = np.flatnonzero(~touching.mesh)
-    if len(free_meshes):
-        query = bounds.PartVsMeshes(grasps.part.tree, motion, scene.forest, CLEARANCE_CAP_MM, trees=free_meshes)
-        gap = np.minimum(gap, bounds.minimise(query, len(motions), CLEARANCE_CAP_MM, fail_below).gap_mm)
-    return gap
-
-
-def part_retreat_gaps(grasps: GraspFile, scene, part_pose: np.ndarray, sweeps: np.ndarray, touching: Contacts,
-                      fail_below: float) -> np.ndarray:
-    """(n,) mm per sweep (n, 3): the held part's lower-bound gap, moved along it, to every obstacle it
-    does not touch; -inf where the motion goes into one it touches."""
-    unique, inverse_rows = np.unique(np.round(sweeps, 6), axis=0, return_inverse=True)
-    inverse_rows = inverse_rows.ravel()
-    # The part's gap where it lies (one motion of length 0) is the floor of every motion's: a
-    # motion that comes no closer than that to anything is not limited by the part.
-    motions = np.vstack([unique, np.zeros((1, 3))])
-    gap = _part_gaps(grasps, scene, part_pose, motions, touching, fail_below)
-    start, gap = gap[-1], gap[:-1]
-    gap = np.where(gap >= start - bounds.TOL_MM, CLEARANCE_CAP_MM, gap)
-    if len(touching.normals):
-        direction = unique / np.maximum(np.linalg.norm(unique, axis=1, keepdims=True), 1e-300)
-        into = (direction @ touching.normals.T < -SEPARATION_COSINE).any(axis=1)
-        gap[into] = -np.inf
-    return gap[inverse_rows]
-
-
 def _retreat(grasps: GraspFile, scene, part_pose, cands: Candidates, rows: np.ndarray, options: PickOptions,
              touching: Contacts) -> np.ndarray:
     """(m,) mm: the smallest gap of the held part and the tool along each row's retreat."""
@@ -342,7 +260,7 @@ def _retreat(grasps: GraspFile, scene, part_pose, cands: Candidates, rows: np.nd
     else:
         direction = cands.approach[rows]
     sweeps = grasps.retreat_mm * direction
-    gap = part_retreat_gaps(grasps, scene, part_pose, sweeps, touching, c)
+    gap = part_retreat_gaps(grasps.part.tree, scene, part_pose, sweeps, touching, c)
     if options.retreat == "up":
         prisms, owner = tool_prisms(cands, rows, np.zeros(len(rows)), sweeps)
     elif grasps.retreat_mm > grasps.approach_mm:
@@ -403,7 +321,7 @@ def pick(grasps: GraspFile, scene, part_pose: np.ndarray, options: PickOptions |
     refused["clearance"] = int((~clear).sum())
     rows, gap = rows[clear], gap[clear]
     timings["clearance"] = time.perf_counter() - clock - sum(timings.values())
-    touching = contacts(grasps, scene, part_pose, options.clearance_mm)
+    touching = contacts(grasps.part.tree, scene, part_pose, options.clearance_mm)
     warnings = [f"the part overlaps {name} by {depth:.1f} mm in the given pose: check the part pose and the scene"
                 for name, depth in zip(touching.names, touching.overlap_mm) if depth > OVERLAP_WARNING_MM]
     if len(rows):

@@ -22,6 +22,11 @@ from cadgrasp.cell.trees import BallTree, mesh_tree, sample_spacing_mm
 from cadgrasp.core.errors import InputError
 from cadgrasp.io.json_file import check_schema, json_path, load_json
 
+#: An obstacle's STEP file is tessellated to this chord height (mm) and angle (rad): coarser than a
+#: planned part's, since the chord is added to its tree's cover (the bounds stay below the gap)
+#: and a fixture of many features meshes in a fraction of the time.
+OBSTACLE_CHORD_MM = 0.1
+OBSTACLE_ANGLE_RAD = 0.5
 STEP_SUFFIXES = (".step", ".stp")
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
 
@@ -37,13 +42,15 @@ def load_scene_schema() -> dict:
 @dataclass
 class MeshSolid:
     """One mesh obstacle or neighbouring part, placed in the scene: ``vertices`` (V, 3) mm scene
-    frame, ``triangles`` (T, 3), its ball tree, and where it came from."""
+    frame, ``triangles`` (T, 3), its ball tree (in the file's frame, so its boxes lie along the
+    part's own faces), ``pose`` (4, 4) file frame -> scene, and where it came from."""
 
     name: str
     file: str
     vertices: np.ndarray
     triangles: np.ndarray
     tree: BallTree
+    pose: np.ndarray
     neighbour: bool
     _caster: object = field(default=None, repr=False)
 
@@ -104,14 +111,15 @@ def read_scene(path: str | os.PathLike) -> Scene:
     base = _pose(document["base"], ["base"], path)
     solids = _solids(document.get("obstacles", []), path)
     folder = os.path.dirname(os.path.abspath(path))
-    meshes = []
+    meshes, files = [], {}
     for index, entry in enumerate(document.get("obstacles", [])):
         if entry["type"] == "mesh":
-            meshes.append(_mesh(entry, ["obstacles", index], folder, path, neighbour=False,
+            meshes.append(_mesh(entry, ["obstacles", index], folder, path, files, neighbour=False,
                                 default_name=f"mesh {index}"))
     for index, entry in enumerate(document.get("parts", [])):
-        meshes.append(_mesh(entry, ["parts", index], folder, path, neighbour=True, default_name=f"part {index}"))
-    forest = bounds.Forest.of([m.tree for m in meshes])
+        meshes.append(_mesh(entry, ["parts", index], folder, path, files, neighbour=True,
+                            default_name=f"part {index}"))
+    forest = bounds.Forest.of([m.tree for m in meshes], [m.pose for m in meshes])
     return Scene(path=path, document=document, base=base, solids=solids, meshes=meshes, forest=forest,
                  load_s=time.perf_counter() - started)
 
@@ -188,10 +196,14 @@ def read_mesh_file(file: str) -> tuple[np.ndarray, np.ndarray, float]:
     if not os.path.exists(file):
         raise InputError("file not found", subject=file)
     if suffix in STEP_SUFFIXES:
-        from cadgrasp.part.model import DEFAULT_LINEAR_DEFLECTION, load_part
+        from cadgrasp.part.model import open_part
 
-        part = load_part(file)
-        return np.asarray(part.mesh.vertices, dtype=float), np.asarray(part.mesh.faces), DEFAULT_LINEAR_DEFLECTION
+        # An obstacle needs its surface only (no mass), and may be an assembly (a fixture's bodies).
+        handle, _ = open_part(file, allow_assembly=True)
+        vertices, triangles, _ = handle.tessellate(OBSTACLE_CHORD_MM, OBSTACLE_ANGLE_RAD)
+        if len(triangles) == 0:
+            raise InputError("could not be tessellated", subject=file)
+        return np.asarray(vertices, dtype=float), np.asarray(triangles), OBSTACLE_CHORD_MM
     if suffix in MESH_SUFFIXES:
         import trimesh
 
@@ -206,16 +218,23 @@ def read_mesh_file(file: str) -> tuple[np.ndarray, np.ndarray, float]:
                      f"({', '.join(MESH_SUFFIXES)})", subject=file)
 
 
-def _mesh(entry: dict, where: list, folder: str, path: str, neighbour: bool, default_name: str) -> MeshSolid:
+def _mesh(entry: dict, where: list, folder: str, path: str, files: dict, neighbour: bool,
+          default_name: str) -> MeshSolid:
+    """One mesh obstacle or part; ``files`` keeps each file's reading, so a part that lies in the
+    cell many times is read once."""
     file = os.path.join(folder, entry["file"])
     try:
-        vertices, triangles, chord = read_mesh_file(file)
+        key = os.path.realpath(file)
+        if key not in files:
+            files[key] = read_mesh_file(file)
+        vertices, triangles, chord = files[key]
     except InputError as error:
         raise InputError(f"{json_path(where + ['file'])}: {entry['file']}: {error.message}", subject=path) from None
     pose = _pose(entry["pose"], where + ["pose"], path)
+    if ("tree", key) not in files:
+        files[("tree", key)] = mesh_tree(vertices, triangles, sample_spacing_mm(vertices, triangles))
+        files[("tree", key)].inflate(chord)  # the tessellation may lie that far inside the solid
+    tree = files[("tree", key)]
     vertices = vertices @ pose[:3, :3].T + pose[:3, 3]
-    tree = mesh_tree(vertices, triangles, sample_spacing_mm(vertices, triangles))
-    tree.radius += chord
-    tree.cover_mm += chord
     return MeshSolid(name=entry.get("name") or f"{default_name} ({os.path.basename(file)})", file=file,
-                     vertices=vertices, triangles=triangles, tree=tree, neighbour=neighbour)
+                     vertices=vertices, triangles=triangles, tree=tree, pose=pose, neighbour=neighbour)
