@@ -16,7 +16,7 @@ from cadgrasp.cli.serve.planner import Planner
 from cadgrasp.core.errors import InputError
 
 #: The endpoint groups, modules of ``cadgrasp.cli.serve.routes`` each with a ``router``.
-ROUTERS = ["plan", "tools", "health"]
+ROUTERS = ["plan", "pick", "tools", "health"]
 
 
 @dataclasses.dataclass
