@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -50,19 +51,21 @@ def planned(tmp_path_factory):
             "small": os.fspath(small)}
 
 
-def same_as_resting_poses(grasp_file: str, part: str, tmp_path) -> int:
+def same_as_resting_poses(grasp_file: str, part: str, tmp_path) -> tuple[int, int]:
     """Picks in an empty cell (the support plane only, 1 mm clearance as the plan's reachability
     keeps from it) with the part lying in each of its resting poses; returns how many poses the
-    check saw. Each pose's picks must be what the grasp file lists as reachable in it: the same
-    tilt, load (in that pose) and support rules."""
+    check saw and how many grasps the load rule refused in them. Each pose's picks must be what
+    the grasp file lists as reachable in it: the same tilt, load (in that pose) and support rules."""
     scene = read_scene(write_scene(tmp_path, "empty_cell"))
     grasps = api.load_grasps(grasp_file, part)
     document = json.loads(open(grasp_file, encoding="utf-8").read())
+    load = 0
     for pose in document["poses"]:
         answer = api.pick(grasps, scene, str(pose["id"]), at="0,0,0,0", clearance_mm=1.0)
         picked = {f"{p.set.key}.{p.set.points[p.index]}" for p in answer.picks}
         assert picked == {f"{k}.{point}" for k, points in pose["reachable"].items() for point in points}
-    return len(document["poses"])
+        load += answer.refused["load"]
+    return len(document["poses"]), load
 
 
 def write_scene(folder, name: str, obstacles=(), parts=(), base=IDENTITY) -> str:
@@ -225,14 +228,16 @@ def test_a_tilted_retreat_that_sweeps_the_part_through_a_wall_is_refused(planned
     assert free <= picked_keys(up)
 
 
-def test_in_an_empty_cell_the_picks_are_the_plans_reachable_grasps(planned, tmp_path):
-    """The box in aluminium (heavy enough that some grasps hold it only lying some ways up)."""
-    tools = tmp_path / "tools.json"
-    tools.write_text(json.dumps([CUP, GRIPPER]))
-    out = tmp_path / "box_al_grasps.json"
-    result = run_cli("plan", planned["part"], "--tools", tools, "--material", "aluminium", "-o", out, "--quiet")
+def test_in_an_empty_cell_the_picks_are_the_plans_reachable_grasps(tmp_path):
+    """The example plate in aluminium with the catalogue's cups: in one of its poses a cup holds it
+    pulled along its axis but not lying that way up (the load rule refuses it there)."""
+    example = Path(__file__).resolve().parents[1] / "examples" / "mounting_plate.step"
+    cups = Path(__file__).resolve().parents[1] / "src" / "cadgrasp" / "tools" / "catalogue" / "suction_cups.json"
+    out = tmp_path / "plate_grasps.json"
+    result = run_cli("plan", example, "--tools", cups, "--material", "aluminium", "-o", out, "--quiet")
     assert result.returncode == 0, result.stderr
-    assert same_as_resting_poses(os.fspath(out), planned["part"], tmp_path) >= 3
+    poses, load = same_as_resting_poses(os.fspath(out), os.fspath(example), tmp_path)
+    assert poses >= 3 and load >= 1
 
 
 @pytest.mark.slow
@@ -246,7 +251,7 @@ def test_real_parts_in_an_empty_cell_pick_their_reachable_grasps(tmp_path):
         if result.returncode == 2:
             continue
         assert result.returncode == 0, result.stderr
-        checked += same_as_resting_poses(os.fspath(out), os.fspath(part), tmp_path) > 0
+        checked += same_as_resting_poses(os.fspath(out), os.fspath(part), tmp_path)[0] > 0
         if checked == 2:
             break
     assert checked == 2

@@ -39,6 +39,9 @@ from cadgrasp.core.frames import matrices_from_quaternions
 from cadgrasp.core.errors import InputError
 
 RULES = ("tilt", "load", "clearance", "retreat")
+#: A tilt this far (deg) over the limit is the limit: the grasp file's rounded numbers put a grasp
+#: the plan found exactly at the limit a few 1e-8 deg over it.
+TILT_SLACK_DEG = 1e-6
 #: A part that overlaps an obstacle by more than this (mm) in its given pose gets a warning.
 OVERLAP_WARNING_MM = 1.0
 RETREATS = ("approach", "up")
@@ -308,7 +311,7 @@ def pick(grasps: GraspFile, scene, part_pose: np.ndarray, options: PickOptions |
     timings = {}
     cands = candidates(grasps, part_pose, options)
     refused = dict.fromkeys(RULES, 0)
-    alive = cands.tilt_deg <= options.max_tilt_deg + 1e-9
+    alive = cands.tilt_deg <= options.max_tilt_deg + TILT_SLACK_DEG
     refused["tilt"] = int((~alive).sum())
     load_ok = _load_ok(grasps, cands, part_pose, options)
     refused["load"] = int((alive & ~load_ok).sum())
