@@ -469,6 +469,13 @@ class Motion:
     def place(self, local: np.ndarray, owner: np.ndarray, t: np.ndarray) -> np.ndarray:
         return local @ self.rotation.T + self.shift + t[:, None] * self.sweep[owner]
 
+    def swept_box(self, part: BallTree) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) (n, 3) mm: the scene box around the part's root box over each motion."""
+        n = len(self.sweep)
+        middle = self.place(part.centre[:1], np.arange(n), np.full(n, 0.5))
+        reach = part.half[0] @ np.abs(self.rotation).T + 0.5 * np.abs(self.sweep)
+        return middle - reach, middle + reach
+
 
 class PartVsSolids:
     """The gap between the moving part's surface and the analytic solids: every ``enabled`` one
@@ -483,11 +490,8 @@ class PartVsSolids:
         if solid_of_owner is not None:
             self.indptr, self.indices = np.arange(n + 1), np.asarray(solid_of_owner, dtype=np.int64)
         else:
-            middle = motion.place(part.centre[:1], np.arange(n), np.full(n, 0.5))
-            reach = part.half[0] @ np.abs(motion.rotation).T + 0.5 * np.abs(motion.sweep)
             solid_low, solid_high = solids.bounds()
-            self.indptr, self.indices = candidate_lists(middle - reach, middle + reach, solid_low, solid_high, cap,
-                                                        enabled)
+            self.indptr, self.indices = candidate_lists(*motion.swept_box(part), solid_low, solid_high, cap, enabled)
         self.solid_of_owner = solid_of_owner
 
     def roots(self) -> dict:
@@ -544,9 +548,7 @@ class PartVsMeshes:
         if tree_of_owner is not None:
             self.indptr, self.indices = np.arange(n + 1), np.asarray(tree_of_owner, dtype=np.int64)
         else:
-            middle = motion.place(part.centre[:1], np.arange(n), np.full(n, 0.5))
-            reach = part.half[0] @ np.abs(motion.rotation).T + 0.5 * np.abs(motion.sweep)
-            self.indptr, self.indices = _near_trees(forest, middle - reach, middle + reach, cap, trees)
+            self.indptr, self.indices = _near_trees(forest, *motion.swept_box(part), cap, trees)
 
     def roots(self) -> dict:
         owner, tree = expand_pairs(np.arange(len(self.motion)), self.indptr, self.indices)
