@@ -190,7 +190,9 @@ def test_two_boxes_give_the_grasps_of_their_fused_solid(two_boxes):
     for mine, theirs in zip(assembly.grasp_sets, fused.grasp_sets):
         if mine.tool.family == "gripper":
             assert abs(len(mine) - len(theirs)) <= 0.05 * len(theirs)
-            assert mine.score.max(initial=0) == pytest.approx(theirs.score.max(initial=0), abs=1e-9)
+            # The best grasp's robustness is a share of perturbed placements, whose pairs follow the
+            # sample order too: the two may differ by a step or two of W_ROBUSTNESS / K.
+            assert mine.score.max(initial=0) == pytest.approx(theirs.score.max(initial=0), abs=0.015)
 
 
 def test_instanced_and_mirrored_solids_sit_where_the_file_puts_them(wedges):
