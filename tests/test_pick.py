@@ -29,6 +29,9 @@ LYING_Z = FLOOR + BOX[2] / 2
 #: to within the engine's tolerance, not to the last digit.
 SLACK = 0.6
 IDENTITY = {"position": [0, 0, 0], "quaternion": [0, 0, 0, 1]}
+#: The geometry tests keep every grasp whatever its robustness to placement error (the plan's rule,
+#: tested with the resting poses below): they test the cell's rules alone.
+GEOMETRY = {"min_robustness": 0.0}
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +103,7 @@ def picked_keys(answer) -> set:
 def test_middle_of_the_bin_every_top_face_cup_grasp_survives(planned, tmp_path):
     scene = read_scene(write_scene(tmp_path, "middle", [bin_obstacle()]))
     pose = pose_at(0, 0)
-    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("cup 35",)))
+    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("cup 35",), **GEOMETRY))
     cands, names, keys = grasp_table(planned["file"], pose)
     top = keys[(names == "cup 35") & (cands.approach[:, 2] > 1 - 1e-9)]
     assert len(top) > 20 and set(top) <= picked_keys(answer)
@@ -127,9 +130,9 @@ def test_in_a_corner_the_cup_refusals_match_the_walls(planned, tmp_path):
     refused = set(keys[top & (to_wall < clearance)])
     kept = set(keys[top & (to_wall >= clearance)])
     assert len(refused) >= 5 and len(kept) >= 5
-    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("cup 35",), clearance_mm=clearance))
+    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("cup 35",), clearance_mm=clearance, **GEOMETRY))
     assert picked_keys(answer) == kept
-    assert answer.refused == {"tilt": int((names == "cup 35").sum() - top.sum()), "load": 0,
+    assert answer.refused == {"tilt": int((names == "cup 35").sum() - top.sum()), "load": 0, "robustness": 0,
                               "clearance": len(refused), "retreat": 0}
 
 
@@ -159,7 +162,7 @@ def test_gripper_fingers_through_a_wall_are_refused_the_free_side_kept(planned, 
     fingers and palm (22 mm wide along x) clear of the wall when their edge stays the clearance
     inside it: those toward the free side are kept, those at the wall refused."""
     scene = read_scene(write_scene(tmp_path, "wall", [bin_obstacle()]))
-    options = picking.PickOptions(tools=("gripper 85",))
+    options = picking.PickOptions(tools=("gripper 85",), **GEOMETRY)
     pose = pose_at(0, INNER[1] / 2 - BOX[1] / 2 - 1.0)
     cands, names, keys = grasp_table(planned["file"], pose)
     up, _, along_y = _gripper_up(cands, names)
@@ -190,7 +193,7 @@ def test_a_neighbour_against_the_box_refuses_grippers_closing_across_it(planned,
     cands, names, keys = grasp_table(planned["file"], pose)
     up, _, along_y = _gripper_up(cands, names)
     rows = _fingertips_clear_floor(planned["file"], cands, np.flatnonzero(up & along_y), 2.0 + SLACK)
-    options = picking.PickOptions(tools=("gripper 85",))
+    options = picking.PickOptions(tools=("gripper 85",), **GEOMETRY)
     for gap in (0.0, 40.0):
         part = {"name": "neighbour", "file": os.path.basename(neighbour),
                 "pose": {"position": [0, BOX[1] / 2 + 30 + gap, LYING_Z], "quaternion": [0, 0, 0, 1]}}
@@ -222,9 +225,9 @@ def test_a_tilted_retreat_that_sweeps_the_part_through_a_wall_is_refused(planned
     gaps = picking.tool_gaps(scene, prisms, np.searchsorted(tilted, owner), len(tilted), 2.0)
     free = set(keys[tilted[gaps >= 2.0 + SLACK]])
     assert len(free) >= 2
-    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("gripper 85",)))
+    answer = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("gripper 85",), **GEOMETRY))
     assert not free & picked_keys(answer) and answer.refused["retreat"] >= len(free)
-    up = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("gripper 85",), retreat="up"))
+    up = picking.pick(planned["file"], scene, pose, picking.PickOptions(tools=("gripper 85",), retreat="up", **GEOMETRY))
     assert free <= picked_keys(up)
 
 
@@ -262,8 +265,8 @@ def test_targets_in_a_base_frame_turned_and_shifted_are_the_scene_targets_moved(
     in_scene = read_scene(write_scene(tmp_path, "scene_frame", [bin_obstacle()]))
     in_base = read_scene(write_scene(tmp_path, "base_frame", [bin_obstacle()], base=turned))
     pose = pose_at(20, -10)
-    a = picking.pick(planned["file"], in_scene, pose)
-    b = picking.pick(planned["file"], in_base, pose)
+    a = picking.pick(planned["file"], in_scene, pose, picking.PickOptions(**GEOMETRY))
+    b = picking.pick(planned["file"], in_base, pose, picking.PickOptions(**GEOMETRY))
     assert len(a.picks) == len(b.picks) > 0
     base = np.eye(4)
     base[:3, :3] = matrices_from_quaternions(turned["quaternion"])[0]
@@ -307,7 +310,8 @@ def test_an_empty_answer_says_which_rule_refused_how_many(planned, tmp_path):
            "pose": {"position": [0, 0, FLOOR + BOX[2] + 15], "quaternion": [0, 0, 0, 1]}}
     scene = write_scene(tmp_path, "lid", [bin_obstacle(), lid])
     out = tmp_path / "none.json"
-    result = run_cli("pick", planned["small"], "--scene", scene, "--part-pose", f"0,0,{LYING_Z},0,0,0,1", "-o", out)
+    result = run_cli("pick", planned["small"], "--scene", scene, "--part-pose", f"0,0,{LYING_Z},0,0,0,1",
+                     "--min-robustness", "0", "-o", out)
     assert result.returncode == 0, result.stderr
     answer = json.loads(out.read_text())
     counts = answer["refused"]
@@ -315,7 +319,7 @@ def test_an_empty_answer_says_which_rule_refused_how_many(planned, tmp_path):
     assert sum(counts.values()) == answer["considered"]
     line = result.stdout.splitlines()[0]
     assert line == (f"no pick among {answer['considered']} grasps: refused by tilt {counts['tilt']}, load 0, "
-                    f"clearance {counts['clearance']}, retreat 0")
+                    f"robustness 0, clearance {counts['clearance']}, retreat 0")
 
 
 @pytest.mark.parametrize("case", ["missing key", "not rigid", "quaternion", "missing mesh"])

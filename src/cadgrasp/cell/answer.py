@@ -41,6 +41,7 @@ def to_document(answer: PickAnswer) -> dict:
         "options": {"max_tilt_deg": options.max_tilt_deg, "clearance_mm": options.clearance_mm,
                     "retreat": options.retreat, "tools": list(options.tools) if options.tools else None,
                     "top": options.top, "safety_factor": options.safety_factor, "acceleration": options.acceleration,
+                    "min_robustness": options.min_robustness,
                     "clearance_cap_mm": CLEARANCE_CAP_MM},
         "considered": answer.considered,
         "picks": [pick_fields(answer, k) for k in range(len(answer.picks))],

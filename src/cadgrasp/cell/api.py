@@ -76,7 +76,7 @@ def part_pose_matrix(part_pose, grasps: GraspFile, at: str | None = None) -> np.
 def pick(grasps, scene, part_pose, *, at: str | None = None, tools=None, top: int | None = None,
          max_tilt_deg: float = 60.0, clearance_mm: float = 2.0, retreat: str = "approach",
          safety_factor: float | None = None, acceleration: float | None = None, part: str | None = None,
-         frame: str = "base") -> PickAnswer:
+         frame: str = "base", min_robustness: float | None = None) -> PickAnswer:
     """The ranked picks of a grasp file's grasps (``grasps``: a path or a ``load_grasps`` result) in
     a cell (``scene``: a path or a ``load_scene`` result) with the part at ``part_pose`` (see
     ``part_pose_matrix``), targets in the robot base frame (docs/pick.md). ``tools``: names or
@@ -87,5 +87,5 @@ def pick(grasps, scene, part_pose, *, at: str | None = None, tools=None, top: in
         scene = load_scene(scene)
     options = PickOptions(max_tilt_deg=float(max_tilt_deg), clearance_mm=float(clearance_mm), retreat=retreat,
                           tools=tuple(tools) if tools else None, top=top, safety_factor=safety_factor,
-                          acceleration=acceleration, frame=frame)
+                          acceleration=acceleration, frame=frame, min_robustness=min_robustness)
     return _pick(grasps, scene, part_pose_matrix(part_pose, grasps, at), options)

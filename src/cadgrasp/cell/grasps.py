@@ -59,7 +59,9 @@ class HeldPart:
 class GraspFile:
     """A grasp file read for picking: ``tools`` (ToolSet, file order), the ``part``, the plan's
     ``approach_mm``/``retreat_mm`` (TCP to pre-grasp and to retreat), ``safety_factor`` and
-    ``acceleration`` (m/s^2), and ``resting``: resting pose id -> (4, 4) part -> support frame."""
+    ``acceleration`` (m/s^2), ``min_robustness`` (the share of perturbed placements a grasp
+    must pass; 0 for a file planned without it), and ``resting``: resting pose id -> (4, 4) part
+    -> support frame."""
 
     path: str
     document: dict
@@ -69,6 +71,7 @@ class GraspFile:
     retreat_mm: float
     safety_factor: float
     acceleration: float
+    min_robustness: float = 0.0
     resting: dict = field(default_factory=dict)
 
 
@@ -96,14 +99,18 @@ def _grasp_set(tool, grasps: list) -> GraspSet:
     n = len(grasps)
     raws = [g.raw for g in grasps]
     rotations = np.array([g.rotation for g in grasps], dtype=float).reshape(n, 3, 3)
-    fsf = [(raw.get("score_parts") or {}).get("force_safety_factor") for raw in raws]
+    parts = [raw.get("score_parts") or {} for raw in raws]
+
+    def part(name):
+        return np.array([np.nan if p.get(name) is None else p[name] for p in parts], dtype=float)
+
     return GraspSet(
         tool=tool, positions=np.array([g.position for g in grasps], dtype=float).reshape(n, 3),
         approach=rotations[:, :, 2], quaternions=quaternions_from_matrices(rotations) if n else np.zeros((0, 4)),
         torque_nm=torque_from_file_nm([raw.get("max_torque") or 0.0 for raw in raws]),
         score=np.array([g.score for g in grasps], dtype=float),
         face=np.array([int(raw.get("face_id", -1)) for raw in raws], dtype=np.int64),
-        score_parts={"force_safety_factor": np.array([np.nan if v is None else v for v in fsf], dtype=float)},
+        score_parts={"force_safety_factor": part("force_safety_factor"), "robustness": part("robustness")},
         extras=_extras(raws))
 
 
@@ -165,4 +172,5 @@ def read_grasps(path: str, part: str | None = None) -> GraspFile:
                      approach_mm=float(run.get("pre_grasp_distance", 50.0)),
                      retreat_mm=float(run.get("retreat_distance", 50.0)),
                      safety_factor=float(run.get("safety_factor", 2.0)),
-                     acceleration=float(run.get("acceleration", 5.0)), resting=resting)
+                     acceleration=float(run.get("acceleration", 5.0)),
+                     min_robustness=float(run.get("min_robustness") or 0.0), resting=resting)

@@ -8,10 +8,13 @@ under the first rule it breaks, cheapest first:
    from the scene's up;
 2. ``load``: it does not hold the part in this pose (``loads.holds_in_pose``: each family's
    statics with gravity along the scene's down, as in a resting pose, docs/holding.md);
-3. ``clearance``: the tool's swept volume (each family's own ``ToolSpec.swept_prisms``), at the
+3. ``robustness``: fewer of its perturbed placements (the plan's placement error) pass the
+   planner's tests than ``min_robustness`` (the plan's), as a resting pose's reachability asks
+   (a grasp of a family without the score part ``robustness`` is not held to it);
+4. ``clearance``: the tool's swept volume (each family's own ``ToolSpec.swept_prisms``), at the
    grasp and along the straight path from the pre-grasp to it, comes within ``clearance_mm`` of an
    obstacle, a neighbouring part or the support plane;
-4. ``retreat``: lifted along the retreat (back along the approach, the default, or straight up
+5. ``retreat``: lifted along the retreat (back along the approach, the default, or straight up
    the scene's +Z), the held part comes within ``clearance_mm`` of an obstacle or neighbour it does
    not already touch, moves deeper into one it touches than it starts (``retreat.py``), or the
    tool comes within ``clearance_mm`` of one (beyond its approach path).
@@ -38,7 +41,7 @@ from cadgrasp.cell.retreat import CLEARANCE_CAP_MM, Contacts, contacts, part_ret
 from cadgrasp.core.frames import matrices_from_quaternions
 from cadgrasp.core.errors import InputError
 
-RULES = ("tilt", "load", "clearance", "retreat")
+RULES = ("tilt", "load", "robustness", "clearance", "retreat")
 #: A tilt this far (deg) over the limit is the limit: the grasp file's rounded numbers put a grasp
 #: the plan found exactly at the limit a few 1e-8 deg over it.
 TILT_SLACK_DEG = 1e-6
@@ -51,8 +54,8 @@ RETREATS = ("approach", "up")
 class PickOptions:
     """The pick's choices: ``max_tilt_deg``, ``clearance_mm``, ``retreat`` ("approach": back along
     the approach, "up": along the scene's +Z), ``tools`` (names or tool_K keys; None: all), ``top``
-    (at most this many picks; None: all), ``safety_factor`` and ``acceleration`` (m/s^2; None: the
-    plan's), ``frame`` (the frame_id of the robot outputs)."""
+    (at most this many picks; None: all), ``safety_factor``, ``acceleration`` (m/s^2) and
+    ``min_robustness`` (None: the plan's), ``frame`` (the frame_id of the robot outputs)."""
 
     max_tilt_deg: float = 60.0
     clearance_mm: float = 2.0
@@ -62,6 +65,7 @@ class PickOptions:
     safety_factor: float | None = None
     acceleration: float | None = None
     frame: str = "base"
+    min_robustness: float | None = None
 
     def check(self) -> "PickOptions":
         if not (np.isfinite(self.max_tilt_deg) and 0.0 <= self.max_tilt_deg <= 180.0):
@@ -72,6 +76,8 @@ class PickOptions:
             raise InputError(f"--retreat must be one of {', '.join(RETREATS)}, got {self.retreat!r}")
         if self.top is not None and self.top < 1:
             raise InputError(f"--top must be at least 1, got {self.top}")
+        if self.min_robustness is not None and not 0.0 <= self.min_robustness <= 1.0:
+            raise InputError(f"--min-robustness must be 0..1, got {self.min_robustness:g}")
         for name, value in (("--safety", self.safety_factor), ("--accel", self.acceleration)):
             if value is not None and not (np.isfinite(value) and value >= (1.0 if name == "--safety" else 0.0)):
                 raise InputError(f"{name} must be a finite number {'>= 1' if name == '--safety' else '>= 0'}, "
@@ -177,6 +183,15 @@ def _load_ok(grasps: GraspFile, cands: Candidates, part_pose: np.ndarray, option
         rows = np.flatnonzero(cands.tool == k)
         ok[rows] = holds_in_pose(grasps.part, entry.grasps, down, load)[0][cands.index[rows]]
     return ok
+
+
+def _robust(grasps: GraspFile, cands: Candidates, options: PickOptions) -> np.ndarray:
+    """(n,) bool: the grasps with at least the minimum robustness (or none measured: NaN)."""
+    least = grasps.min_robustness if options.min_robustness is None else options.min_robustness
+    if not cands.sets:
+        return np.zeros(0, dtype=bool)
+    robustness = np.concatenate([e.grasps.score_parts["robustness"] for e in cands.sets])  # candidates' order
+    return ~(robustness < least - 1e-9)
 
 
 def _hull_prism(tool, grasps):
@@ -316,6 +331,9 @@ def pick(grasps: GraspFile, scene, part_pose: np.ndarray, options: PickOptions |
     load_ok = _load_ok(grasps, cands, part_pose, options)
     refused["load"] = int((alive & ~load_ok).sum())
     alive &= load_ok
+    robust = _robust(grasps, cands, options)
+    refused["robustness"] = int((alive & ~robust).sum())
+    alive &= robust
     rows = np.flatnonzero(alive)
     timings["tilt_load"] = time.perf_counter() - clock
     prisms, owner = tool_prisms(cands, rows, np.full(len(rows), grasps.approach_mm))

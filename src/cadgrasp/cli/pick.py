@@ -38,6 +38,8 @@ def register(subparsers) -> None:
     parser.add_argument("--part", help="the planned STEP file, when not where the grasp file's cad_file_path says")
     parser.add_argument("--safety", type=float, help="force safety factor S of the load check (default: the plan's)")
     parser.add_argument("--accel", type=float, help="lift acceleration, m/s^2 (default: the plan's)")
+    parser.add_argument("--min-robustness", type=float,
+                        help="share of perturbed placements a pick must pass, 0..1 (default: the plan's)")
     parser.add_argument("--export", metavar="FORMATS",
                         help="also write robot formats beside the answer, e.g. csv,ros2-yaml,ros2-bag")
     parser.add_argument("--frame", default="base", help="frame_id of the robot outputs (default base)")
@@ -69,7 +71,7 @@ def _options(args):
 
     return PickOptions(max_tilt_deg=args.max_tilt, clearance_mm=args.clearance_mm, retreat=args.retreat,
                        tools=tuple(args.tool) if args.tool else None, top=args.top, safety_factor=args.safety,
-                       acceleration=args.accel, frame=args.frame).check()
+                       acceleration=args.accel, frame=args.frame, min_robustness=args.min_robustness).check()
 
 
 def write_answer(answer, outputs: dict, storage: str = "mcap") -> list[str]:

@@ -49,6 +49,7 @@ class PickRequest(BaseModel):
     safety: float | None = Field(None, description="force safety factor (default: the plan's)")
     accel: float | None = Field(None, description="lift acceleration, m/s^2 (default: the plan's)")
     frame: str = "base"
+    min_robustness: float | None = Field(None, description="share of perturbed placements a pick must pass")
 
 
 def _scene_files(service, scene_path: str) -> None:
@@ -81,7 +82,8 @@ def _answer(service, body: PickRequest) -> str:
         service.readable(grasps.part.path)
     answer = api.pick(grasps, scene, body.part_pose, at=body.at, tools=body.tools, top=body.top,
                       max_tilt_deg=body.max_tilt_deg, clearance_mm=body.clearance_mm, retreat=body.retreat,
-                      safety_factor=body.safety, acceleration=body.accel, frame=body.frame)
+                      safety_factor=body.safety, acceleration=body.accel, frame=body.frame,
+                      min_robustness=body.min_robustness)
     return json.dumps(to_document(answer), allow_nan=False)
 
 
