@@ -13,11 +13,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "cadgrasp"
 #: Lines from a function's ``def`` to its last line (``end_lineno - lineno``).
 LIMIT = 60
 #: "path under src/cadgrasp:qualified name" of the functions still over the limit.
-KNOWN = {
-    "export/thesis_json.py:to_document",
-    "sim/vacuum.py:run_trial",
-    "viewer/render.py:render",
-}
+KNOWN: set[str] = set()  # every function the test first found over the limit is split
 
 
 def function_lengths(tree: ast.AST, prefix: str = ""):
