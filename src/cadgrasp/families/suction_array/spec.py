@@ -27,7 +27,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from cadgrasp.core.physics import NM_TO_GMM
-from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, ToolSpec, in_part_frame, prism_corners
+from cadgrasp.families.spec import DEFAULT_BODY_LENGTH_MM, SweptPrism, ToolSpec
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.families.template import MissingField, body_length, need
 
@@ -210,9 +210,13 @@ class SuctionArray(ToolSpec):
         lip compresses when it seals (the least ``penetration_mm`` of the cups)."""
         return float(self.penetrations_mm.min())
 
-    def swept_points(self, grasps) -> np.ndarray:
-        """A prism over the frame's outline from the lips back ``body_length_mm``."""
-        return in_part_frame(grasps, prism_corners(self.outline(), 0.0, self.body_length_mm))
+    def swept_prisms(self, grasps) -> list[SweptPrism]:
+        """A prism over the frame's outline (its convex hull: the pieces are convex) from the lips
+        back ``body_length_mm``."""
+        from scipy.spatial import ConvexHull
+
+        outline = self.outline()
+        return [SweptPrism(z_low=0.0, z_high=self.body_length_mm, outline=outline[ConvexHull(outline).vertices])]
 
     def contact_points(self, grasps) -> np.ndarray:
         """(K, n, 3) where every cup's lip centre lands (the grasp's ``cups``), part frame, mm."""
