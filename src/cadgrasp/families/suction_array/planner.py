@@ -114,7 +114,7 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
         rows, cols = np.nonzero(reaches)
         for members, level, dp in _levels_on_map(batch.heights[rows, cols], dp_left[rows, cols]):
             r, c = rows[members], cols[members]
-            shifted = pmap if level == 0 else dataclasses.replace(pmap, heights=pmap.heights - level)
+            shifted = _cropped(pmap, batch.ab[r, c], reach + opts.margin_cap_mm + 2 * h, level)
             needs = radii[c] + edge_slack(h)
             margin[r, c] = _map_distance(shifted, batch.ab[r, c], dp, reach, needs + opts.min_margin_mm,
                                          needs + opts.margin_cap_mm) - radii[c]
@@ -146,6 +146,20 @@ def _rims_level(ctx: PlanContext, landing, z, x, radii, dp) -> np.ndarray:
         heights = local_heights(ctx.caster, landing[rows], z[rows], rim, x_axes=x[rows])
         keep[rows] = np.all(np.abs(heights) <= dp[rows, None], axis=1)
     return keep
+
+
+def _cropped(pmap, ab: np.ndarray, around: float, level: float):
+    """The part of a plane map within ``around`` mm of the points ``ab`` (m, 2), its heights taken
+    from ``level`` mm: every cell a cup test there reads (each looks at most ``around`` mm from its
+    cup), so a test on it gives the whole map's answer, and the distance transform and the exact
+    test work on that window only (the cups of one level lie on one face of the part)."""
+    lo = np.floor((ab.min(axis=0) - around - np.array([pmap.a0, pmap.b0])) / pmap.h).astype(int)
+    hi = np.ceil((ab.max(axis=0) + around - np.array([pmap.a0, pmap.b0])) / pmap.h).astype(int) + 1
+    lo = np.clip(lo, 0, pmap.heights.shape)
+    hi = np.clip(hi, lo + 1, pmap.heights.shape)
+    window = pmap.heights[lo[0]:hi[0], lo[1]:hi[1]]
+    return dataclasses.replace(pmap, a0=pmap.a0 + lo[0] * pmap.h, b0=pmap.b0 + lo[1] * pmap.h,
+                               heights=window - level if level else window)
 
 
 def _levels_on_map(heights: np.ndarray, dp: np.ndarray):
