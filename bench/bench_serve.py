@@ -10,8 +10,9 @@ four catalogue suction cups, times:
 - a *new part* request: ``POST /plan`` of a part the service has not read with these load options
   (each run uses another density, so each run's first request reads the part);
 - a *cached part* request: the same request again (the service kept the part read);
-- the imports a plan's child starts with in the service (``python -c "import ..."`` of the fork
-  server's modules, interpreter start included): what a cold plan pays and a served plan does not.
+- the imports a cold plan pays before it reads the part (``python -c "import ..."`` of the plan
+  command and the modules the service's fork server holds imported, interpreter start included):
+  what a served plan does not pay.
 
 Request times are request-to-response wall seconds (upload, planning, answer) measured by the
 client. The four measurements alternate part by part, so load from other work on the machine
@@ -85,9 +86,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="cadgrasp-serve-bench-") as tmp:
         tmp = Path(tmp)
         env = {**os.environ, **COLD, "PYTHONPATH": str(export_tree(None, tmp / "new"))}
-        from cadgrasp.cli.serve.planner import PRELOAD
+        from cadgrasp.batch.isolated import PRELOAD
 
-        imports = [args.python, "-c", "import " + ", ".join(PRELOAD)]
+        # What a cold plan imports before it reads the part; the service's own warm-up (every
+        # built-in family prepared) is more than a plan with four cups pays, so it is not counted.
+        imports = [args.python, "-c", "import " + ", ".join(["cadgrasp.cli.plan", *PRELOAD])]
         server = start_server(args.python, env, tmp / "cadgrasp.sock")
         url = f"unix:{tmp / 'cadgrasp.sock'}"
         try:
