@@ -385,3 +385,127 @@ def test_holding_as_it_lies_checks_every_cup_as_a_lip():
         if not holds:
             assert verdict.limit[0, 1] == lips.SHEAR
             assert verdict.need[0, 1] == pytest.approx(options.safety_factor * mass_kg * (9.80665 + 5.0) / 4)
+
+
+# --- robustness (planning.robust: the share of perturbed placements that still pass) -----------------
+
+def _sheet_context(path, density, **options):
+    from cadgrasp.families.planning import PlanContext
+    from cadgrasp.geometry.raycast import RayCaster
+    from cadgrasp.part.sampling import sample_surface
+
+    part = load_part(path, density=density)
+    return PlanContext(part, sample_surface(part, 50.0), RayCaster(part.mesh), PlanOptions(**options))
+
+
+def _cup_heights_on_a_plane(grasps, noise):
+    """(K, M, n) mm: each cup's surface along the perturbed axis from the perturbed frame's plane,
+    for grasps on one plane face through their positions (normal: their approach), in closed form."""
+    from cadgrasp.planning import robust
+
+    positions, axes, x_axes = robust.perturbed_poses(grasps, noise)
+    normal = grasps.approach[:, None, :]
+    y_axes = np.cross(axes, x_axes)
+    offsets = grasps.tool.offsets_mm
+    # A cup centre o_x x' + o_y y' from the frame's centre (on the plane) meets the plane going down
+    # the axis z' after (o_x x'.n + o_y y'.n) / z'.n.
+    rise = (offsets[:, 0] * np.einsum("kmi,kmi->km", x_axes, normal)[..., None]
+            + offsets[:, 1] * np.einsum("kmi,kmi->km", y_axes, normal)[..., None])
+    return -rise / np.einsum("kmi,kmi->km", axes, normal)[..., None]
+
+
+def test_robustness_on_a_large_sheet_follows_the_plungers(steel_sheet):
+    """At the centre of mass of the 600 x 400 sheet nothing but the tilt matters: a frame tilted t
+    sets its cups at heights the plungers must take up. With a stroke longer than any tilt of 3 deg
+    needs across the 250 mm diagonal (13.1 mm) every perturbed placement holds; with 10 mm, shared,
+    a placement holds exactly when every cup hangs at most 3/4 of d_p (the lip then tests with a
+    quarter of d_p left) below the frame's rest (the highest cup's surface less the stroke)."""
+    from cadgrasp.planning import robust
+
+    long, short = (frame(f"shared {s}", stroke_mm=s, circuit="shared", rotation_step_deg=90) for s in (15, 10))
+    part, (roomy, tight) = planned(steel_sheet, [long, short], STEEL)
+    noise = robust.placement_noise(32, 2.0, 3.0)
+    centre = at_com(roomy, part)
+    assert len(centre) and np.all(roomy.score_parts["robustness"][centre] == 1.0)
+    centre = at_com(tight, part)
+    assert len(centre)
+    heights = _cup_heights_on_a_plane(tight.take(centre), noise)
+    hang = heights.max(axis=2, keepdims=True) - short.stroke_mm - heights
+    expected = np.all(hang <= 0.75 * short.cup.penetration_mm + 1e-6, axis=2).mean(axis=1)
+    assert 0.5 < expected.max() < 1.0                      # the draws do tilt some placements too far
+    np.testing.assert_allclose(tight.score_parts["robustness"][centre], expected)
+
+
+def test_robustness_of_a_frame_a_millimetre_from_the_edge(steel_sheet):
+    """The 2 x 2 frame's grasp at the centre of mass moved along +x until its two +x cups' lips end
+    1 mm short of the sheet's edge (x = 300 mm): a perturbed placement holds (shared circuit) while
+    those lips stay on the sheet, i.e. while the frame slides less than about 1 mm toward the edge
+    (the tilt moves the landing a few tenths of a millimetre more); the planner's own grasp in the
+    middle holds under every one, tested with rays too (margin 0: no slide is within it). The sheet
+    is light (96 g), so that the loads pass wherever the frame sits and the edge alone decides."""
+    from cadgrasp.core.frames import matrices_from_quaternions
+    from cadgrasp.planning import robust
+
+    tool = frame("shared", stroke_mm=15, circuit="shared", rotation_step_deg=90)
+    part, (grasps,) = planned(steel_sheet, [tool], 0.2)
+    middle = grasps.take([next(i for i in at_com(grasps, part) if grasps.extras["rotation_deg"][i] == 0.0)])
+    ctx = _sheet_context(steel_sheet, 0.2)
+    noise = robust.placement_noise(32, 2.0, 3.0)
+    middle.score_parts["margin_mm"] = np.zeros(1)
+    assert robust.robustness(ctx, middle, noise)[0] == 1.0
+    edge = middle.take([0])
+    shift = np.array([300.0 - 1.0 - 25.0 - edge.extras["cups"]["position"][0, :, 0].max(), 0.0, 0.0])
+    edge.positions = edge.positions + shift
+    edge.extras["cups"] = edge.extras["cups"].copy()
+    edge.extras["cups"]["position"] += shift
+    edge.score_parts["margin_mm"] = np.array([1.0 - 0.5])
+    share = robust.robustness(ctx, edge, noise)[0]
+    rotation = matrices_from_quaternions(edge.quaternions)[0]
+    toward = noise.offsets @ rotation[0, :2]                 # the slide along the part's +x, mm
+    assert np.mean(toward < 0.5) <= share <= np.mean(toward < 1.5) and share < 1.0
+
+
+def test_fragile_frames_are_not_reachable(steel_sheet):
+    """Reachability holds arrays to ``min_robustness`` as it holds every family: the 10 mm shared
+    frame (some tilts leave a cup hanging) is reachable on the sheet lying flat only once the rule is
+    relaxed below its robustness; the fragile grasps are counted under ``robustness``."""
+    from cadgrasp.planning import reach
+
+    tool = frame("shared", stroke_mm=10, circuit="shared", rotation_step_deg=90)
+    reachable = {}
+    for least in (0.9, 0.5):
+        _, (grasps,) = planned(steel_sheet, [tool], STEEL, poses="none", min_robustness=least)
+        poses = reach.reach(load_part(steel_sheet, density=STEEL), [grasps], PlanOptions(min_robustness=least))
+        reachable[least] = sum(len(entry.order[0]) for entry in poses)
+        robustness = grasps.score_parts["robustness"]
+        if least == 0.9:
+            assert robustness.max() < 0.9
+            assert all(np.all(entry.why[0][robustness < 0.9] != reach.REACHABLE) for entry in poses)
+            assert any(np.any(entry.why[0] == reach.FRAGILE) for entry in poses)
+    assert reachable[0.9] == 0 < reachable[0.5]
+
+
+def test_perturbed_frame_clearance_is_the_exact_re_test(steel_sheet, write_part):
+    """A rib 100 mm tall standing 1 mm beyond the frame's outline (x = 151..161 mm) at the sheet's
+    centre: a slide or tilt toward it puts the frame's body over the rib. The bound that settles
+    most placements without rays gives the exact re-test's answer on every one, and some of them
+    fail."""
+    from cadgrasp.families.suction_array import clearance, perturbed
+    from cadgrasp.families.suction_array.placements import Placements
+    from cadgrasp.planning import robust
+
+    tool = frame("shared", stroke_mm=15, circuit="shared", rotation_step_deg=90)
+    part, (grasps,) = planned(steel_sheet, [tool], 0.2)
+    middle = grasps.take([next(i for i in at_com(grasps, part) if grasps.extras["rotation_deg"][i] == 0.0)])
+    assert tool.outline()[:, 0].max() == 150.0 and abs(middle.extras["cups"]["position"][0, :, 0]).max() == 100.0
+    ribbed = write_part(shapes.fuse(sheet(), shapes.box(10, 100, 100, 151, -50, 2)), "ribbed")
+    ctx = _sheet_context(ribbed, 0.2)
+    positions, axes, x_axes = robust.perturbed_poses(middle, robust.placement_noise(64, 2.0, 3.0))
+    placed = Placements(sample=np.zeros(64, dtype=np.int64), origin=positions[0], x=x_axes[0], z=axes[0],
+                        turn_deg=np.zeros(64), heights=np.zeros((64, 4)))
+    level = np.zeros(64)
+    fast = perturbed._frame_clears(ctx, middle, placed, level)
+    exact = clearance.frame_clears(ctx, tool, positions[0], x_axes[0], axes[0])
+    np.testing.assert_array_equal(fast, exact)
+    assert 0 < exact.sum() < 64
+    assert clearance.verify(ctx, middle)[0]  # the planned grasp itself clears the rib

@@ -46,6 +46,12 @@ class SuctionArrayFamily(Family):
 
         return clearance.verify(ctx, grasps)
 
+    def perturbed_pass(self, ctx, grasps, positions, axes, x_axes):
+        """The frame moved and tilted as one, every cup re-tested with it (``perturbed``)."""
+        from cadgrasp.families.suction_array.perturbed import perturbed_pass
+
+        return perturbed_pass(ctx, grasps, positions, axes, x_axes)
+
     def no_geometry_reason(self, tool, part) -> str:
         cups = _cups_text(tool)
         if tool.circuit == SHARED or tool.needed == tool.n_cups:

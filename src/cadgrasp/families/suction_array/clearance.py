@@ -37,7 +37,7 @@ _CLEARANCE_RAYS = 20_000
 #: Grasps sharing one approach from which one plane map serves them all.
 _SHARED_MAP = 8
 #: Outline samples looked up at once (grasps x samples).
-_LOOKUPS = 1_000_000
+LOOKUPS = 1_000_000
 #: Cells between the outline's samples in the planner's frame test on a plane map.
 _COARSE_CELLS = 4
 
@@ -93,9 +93,9 @@ def plane_clears(pmap, tool: SuctionArray, origin_ab: np.ndarray, turn_deg: np.n
     todo = np.flatnonzero(~ok)
     if len(todo) == 0:
         return ok
-    grid, step = _outline_grid(tool, h, step=_COARSE_CELLS * h)
+    grid, step = outline_grid(tool, h, step=_COARSE_CELLS * h)
     coarse = pooled(pmap, _COARSE_CELLS + 1)
-    per = max(1, _LOOKUPS // max(len(grid), 1))
+    per = max(1, LOOKUPS // max(len(grid), 1))
     for turn in np.unique(turn_deg[todo]):
         t = np.radians(turn)
         turned = grid @ np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
@@ -119,14 +119,19 @@ def pooled(pmap, size: int):
     return cache[size]
 
 
-def _outline_grid(tool: SuctionArray, resolution_mm: float, step: float | None = None) -> tuple[np.ndarray, float]:
-    """(G, 2) points covering the frame's outline (tool x-y, mm) and their step (mm)."""
+def outline_grid(tool: SuctionArray, resolution_mm: float, step: float | None = None,
+                 grow_mm: float = 0.0) -> tuple[np.ndarray, float]:
+    """(G, 2) points covering the frame's outline (tool x-y, mm), grown by ``grow_mm``, and their
+    step (mm; by default the exact re-test's, whatever the growth)."""
     import shapely
 
     outline = tool.outline()
     region = shapely.Polygon(outline)
     if step is None:
         step = max(resolution_mm, float(np.sqrt(region.area / _CLEARANCE_RAYS)))
+    if grow_mm > 0:
+        region = region.buffer(grow_mm)
+        outline = np.asarray(region.exterior.coords)
     lo, hi = outline.min(axis=0), outline.max(axis=0)
     u, v = np.meshgrid(np.arange(lo[0], hi[0] + step / 2, step), np.arange(lo[1], hi[1] + step / 2, step),
                        indexing="ij")
@@ -136,7 +141,7 @@ def _outline_grid(tool: SuctionArray, resolution_mm: float, step: float | None =
 
 def frame_clears(ctx: PlanContext, tool: SuctionArray, positions, x, z) -> np.ndarray:
     """(K,) bool: nothing under the frame's outline reaches its underside."""
-    grid, step = _outline_grid(tool, ctx.options.resolution_mm)
+    grid, step = outline_grid(tool, ctx.options.resolution_mm)
     underside = underside_mm(tool)
     ok = np.ones(len(positions), dtype=bool)
     _, group, counts = np.unique(np.round(z, 6), axis=0, return_inverse=True, return_counts=True)
@@ -146,7 +151,7 @@ def frame_clears(ctx: PlanContext, tool: SuctionArray, positions, x, z) -> np.nd
         rows = np.flatnonzero(group == g)
         ok[rows] = _tops_on_map(ctx, tool, positions[rows], x[rows], z[rows[0]], grid, step) <= underside
     rows = np.flatnonzero(~shared)
-    per = max(1, _LOOKUPS // max(len(grid), 1))
+    per = max(1, LOOKUPS // max(len(grid), 1))
     for start in range(0, len(rows), per):
         chunk = rows[start:start + per]
         tops = local_heights(ctx.caster, positions[chunk], z[chunk], grid, x_axes=x[chunk]).max(axis=1)
@@ -172,7 +177,7 @@ def _tops_on_map(ctx: PlanContext, tool: SuctionArray, positions, x, normal, gri
     x_ab, y_ab = x @ plane, np.cross(normal, x) @ plane
     base = positions @ normal
     top = np.full(len(positions), -np.inf)
-    per = max(1, _LOOKUPS // max(len(grid), 1))
+    per = max(1, LOOKUPS // max(len(grid), 1))
     for start in range(0, len(positions), per):
         rows = slice(start, start + per)
         points = (ab[rows, None, :] + grid[None, :, 0, None] * x_ab[rows, None, :]
