@@ -509,3 +509,29 @@ def test_perturbed_frame_clearance_is_the_exact_re_test(steel_sheet, write_part)
     np.testing.assert_array_equal(fast, exact)
     assert 0 < exact.sum() < 64
     assert clearance.verify(ctx, middle)[0]  # the planned grasp itself clears the rib
+
+
+def test_tools_lists_a_frame_in_one_row_like_the_other_families(capsys, monkeypatch):
+    """``cadgrasp tools`` at 80 columns: the frame's layout in words and its cup's parameters in
+    parentheses, as a cup's own row lists them; no nested dicts, no free text; several kinds of
+    cup name the positions they sit at."""
+    from cadgrasp.cli.main import main
+
+    tool = next(t for t in builtin_catalogue() if t.name == "Frame 2x2 S-50")
+    cup = next(t for t in builtin_catalogue() if t.name == "Piab piGRIP S-50")
+    listing = tool.listing()
+    assert listing["layout"] == "2 x 2, pitch 200 x 150 mm"
+    assert listing["cup"].startswith("(diameter_mm 50.0, penetration_mm 0.5, rated_force_n 94.2,")
+    assert listing["stroke_mm"] == 10.0 and listing["min_sealed"] == 3 and "source" not in listing
+    assert "max_payload_kg" not in tool.cup.listing() and "max_payload_kg" in cup.listing()
+    mixed = parse_tool({"name": "L", "type": "suction_array", "layout": {"positions_mm": [[0, 0], [100, 0], [0, 80]]},
+                        "cups": [S50_CUP, {**S50_CUP, "diameter_mm": 30}, S50_CUP]})
+    assert mixed.listing()["layout"] == "(0, 0), (100, 0), (0, 80) mm"
+    kinds = mixed.listing()["cups"].split("; ")
+    assert kinds[0].startswith("0, 2: (diameter_mm 50.0") and kinds[1].startswith("1: (diameter_mm 30.0")
+    monkeypatch.setenv("COLUMNS", "80")
+    assert main(["tools"]) == 0
+    text = capsys.readouterr().out
+    assert "{" not in text and "'" not in text and max(len(line) for line in text.splitlines()) <= 80
+    rows = [line for line in text.splitlines() if "Frame 2x2 S-50" in line]
+    assert rows and "layout 2 x 2, pitch 200 x 150 mm, cup" in rows[0]

@@ -23,8 +23,7 @@ def run(args) -> int:
         return 0
     table = Table("name", "type", "parameters")
     for tool in tools:
-        params = ", ".join(f"{k} {v}" for k, v in tool.model_dump(exclude_none=True).items()
-                           if k not in ("name", "type"))
+        params = ", ".join(f"{k} {v}" for k, v in tool.listing().items())
         table.add_row(tool.name, tool.type, params)
     Console(highlight=False).print(table)
     return 0

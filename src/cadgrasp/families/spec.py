@@ -93,6 +93,12 @@ class ToolSpec(BaseModel):
         writes the same block as before these keys existed."""
         return {k: v for k, v in handler(self).items() if v is not None or k not in FREE_TEXT_KEYS}
 
+    def listing(self) -> dict:
+        """{field: value}: the parameters ``cadgrasp tools`` lists for this tool in its row (not its
+        name, type or free text; ``--json`` gives everything)."""
+        return {k: v for k, v in self.model_dump(exclude_none=True).items()
+                if k not in ("name", "type", *FREE_TEXT_KEYS)}
+
     def thesis_specifications(self) -> dict:
         """The ``specifications`` block of the thesis's export, in the export's units."""
         raise NotImplementedError

@@ -130,6 +130,27 @@ class SuctionArray(ToolSpec):
                 raise ValueError("outline_mm must be a polygon of finite points with an area")
         return self
 
+    def listing(self) -> dict:
+        """The frame as one row of ``cadgrasp tools``: its layout in words, each distinct cup's own
+        listing in parentheses (with the layout positions it sits at when there are several kinds),
+        then the frame's own fields."""
+        layout = self.layout
+        if layout.positions_mm is None:
+            shape = f"{layout.rows} x {layout.cols}, pitch {layout.pitch_mm[0]:g} x {layout.pitch_mm[1]:g} mm"
+        else:
+            shape = ", ".join(f"({x:g}, {y:g})" for x, y in layout.positions_mm) + " mm"
+        out = {"layout": shape}
+        kinds: dict[str, list[int]] = {}
+        for k, cup in enumerate(self.cup_specs):
+            text = "(" + ", ".join(f"{key} {value}" for key, value in cup.listing().items()) + ")"
+            kinds.setdefault(text, []).append(k)
+        if len(kinds) == 1:
+            out["cup"] = next(iter(kinds))
+        else:
+            out["cups"] = "; ".join(f"{', '.join(map(str, at))}: {text}" for text, at in kinds.items())
+        out.update({k: v for k, v in super().listing().items() if k not in ("cup", "cups", "layout")})
+        return out
+
     # --- the cups -----------------------------------------------------------------------------
 
     @property
