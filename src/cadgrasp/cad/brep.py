@@ -10,13 +10,13 @@ from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
 from OCP.BRepGProp import BRepGProp, BRepGProp_Face
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
-from OCP.GeomAbs import GeomAbs_Plane
+from OCP.GeomAbs import GeomAbs_Cone, GeomAbs_Cylinder, GeomAbs_Plane, GeomAbs_Sphere, GeomAbs_Torus
 from OCP.GeomLib import GeomLib_IsPlanarSurface
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
 from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
 from OCP.GProp import GProp_GProps
 from OCP.IntTools import IntTools_FClass2d
-from OCP.TopAbs import TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED, TopAbs_SOLID
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED, TopAbs_SOLID
 from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS
@@ -25,6 +25,12 @@ from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopToo
 from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as TopTools_IndexedMapOfShape
 from OCP.collections import List_TopoDS_Shape as TopTools_ListOfShape
 
+from cadgrasp.cad import classify
+
+#: Surfaces whose points ``FaceEvaluator._analytic_points`` computes in closed form, and the adaptor
+#: method that gives each one's shape.
+_ANALYTIC = {GeomAbs_Cylinder: "Cylinder", GeomAbs_Cone: "Cone", GeomAbs_Sphere: "Sphere", GeomAbs_Torus: "Torus"}
+
 
 @dataclass
 class MassProperties:
@@ -32,6 +38,7 @@ class MassProperties:
     centre_of_mass: np.ndarray    # (3,) mm
     inertia_per_density: np.ndarray  # (3, 3) mm^5, about the centre of mass; x density = mass * mm^2
     area: float                   # mm^2, total face area
+    face_areas: np.ndarray | None = None  # (F,) mm^2, each face's area, in the order of ``faces``
 
 
 def mass_properties(shape, faces: list | None = None) -> MassProperties:
@@ -45,12 +52,14 @@ def mass_properties(shape, faces: list | None = None) -> MassProperties:
     if volume < 0:  # a solid stored inside out: same body, reversed signs
         volume, inertia = -volume, -inertia
     area = 0.0
+    face_areas = []
     for face in faces_of(shape) if faces is None else faces:
         surface_props = GProp_GProps()
         BRepGProp.SurfaceProperties_s(face, surface_props)
-        area += surface_props.Mass()
+        face_areas.append(surface_props.Mass())
+        area += face_areas[-1]
     return MassProperties(volume=float(volume), centre_of_mass=np.array([com.X(), com.Y(), com.Z()]),
-                          inertia_per_density=inertia, area=float(area))
+                          inertia_per_density=inertia, area=float(area), face_areas=np.array(face_areas))
 
 
 def faces_of(shape) -> list:
@@ -84,37 +93,62 @@ def merged_body(solids: list):
     return (shape, faces) if faces else None
 
 
-def tessellate(shape, faces: list, linear_deflection: float, angular_deflection: float):
+@dataclass
+class FaceMesh:
+    """One face's triangulation: ``nodes`` (V, 3) mm in the part frame, their surface parameters
+    ``uv`` (V, 2) (None where not read: plane faces, whose UV are their in-plane coordinates), and
+    ``triangles`` (T, 3) node indices as OpenCASCADE wound them."""
+
+    nodes: np.ndarray
+    uv: np.ndarray | None
+    triangles: np.ndarray
+
+
+def tessellate(shape, faces: list, linear_deflection: float, angular_deflection: float, uv_faces=()):
     """Triangles of every face, wound so that normals point out of the material.
 
-    Returns vertices (V, 3) mm, triangles (T, 3) int, and the face index of each triangle (T,).
-    """
+    Returns vertices (V, 3) mm, triangles (T, 3) int, the face index of each triangle (T,), and each
+    face's FaceMesh (None for a face OpenCASCADE could not mesh), with the UV nodes of the faces
+    whose index is in ``uv_faces``."""
     BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, True)
-    vertex_blocks, triangle_blocks, face_blocks = [], [], []
+    uv_faces = set(uv_faces)
+    vertex_blocks, triangle_blocks, face_blocks, meshes = [], [], [], []
     offset = 0
     for index, face in enumerate(faces):
-        location = TopLoc_Location()
-        poly = BRep_Tool.Triangulation_s(face, location)
-        if poly is None:
+        mesh = _face_mesh(face, index in uv_faces)
+        meshes.append(mesh)
+        if mesh is None:
             continue
-        trsf = location.Transformation()
-        nodes = np.empty((poly.NbNodes(), 3))
-        for i in range(poly.NbNodes()):
-            p = poly.Node(i + 1).Transformed(trsf)
-            nodes[i] = (p.X(), p.Y(), p.Z())
-        tris = np.empty((poly.NbTriangles(), 3), dtype=np.int64)
-        for i in range(poly.NbTriangles()):
-            tris[i] = poly.Triangle(i + 1).Get()
-        tris -= 1
-        if face.Orientation() == TopAbs_REVERSED:
-            tris = tris[:, ::-1]
-        vertex_blocks.append(nodes)
+        tris = mesh.triangles[:, ::-1] if face.Orientation() == TopAbs_REVERSED else mesh.triangles
+        vertex_blocks.append(mesh.nodes)
         triangle_blocks.append(tris + offset)
         face_blocks.append(np.full(len(tris), index, dtype=np.int64))
-        offset += len(nodes)
+        offset += len(mesh.nodes)
     if not triangle_blocks:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.vstack(vertex_blocks), np.vstack(triangle_blocks), np.concatenate(face_blocks)
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64), meshes
+    return np.vstack(vertex_blocks), np.vstack(triangle_blocks), np.concatenate(face_blocks), meshes
+
+
+def _face_mesh(face, with_uv: bool) -> FaceMesh | None:
+    """The triangulation OpenCASCADE stored on ``face``, as arrays (one call per node and triangle)."""
+    location = TopLoc_Location()
+    poly = BRep_Tool.Triangulation_s(face, location)
+    if poly is None:
+        return None
+    count = poly.NbNodes()
+    node = poly.Node
+    if location.IsIdentity():
+        nodes = [node(i).Coord() for i in range(1, count + 1)]
+    else:
+        trsf = location.Transformation()
+        nodes = [node(i).Transformed(trsf).Coord() for i in range(1, count + 1)]
+    triangle = poly.Triangle
+    tris = np.array([triangle(i).Get() for i in range(1, poly.NbTriangles() + 1)], dtype=np.int64).reshape(-1, 3) - 1
+    uv = None
+    if with_uv and poly.HasUVNodes():
+        uv_node = poly.UVNode
+        uv = np.array([uv_node(i).Coord() for i in range(1, count + 1)], dtype=float).reshape(-1, 2)
+    return FaceMesh(np.array(nodes, dtype=float).reshape(-1, 3), uv, tris)
 
 
 @dataclass
@@ -141,8 +175,31 @@ class FaceEvaluator:
     def __init__(self, faces: list):
         self._faces = faces
         self._classifiers: dict[int, IntTools_FClass2d] = {}
+        self._geometries: dict[int, FaceGeometry] = {}
+        self._surface_evaluators: dict[int, BRepGProp_Face] = {}
+        self._outlines: classify.Outlines | None = None
+        #: Set when the shape is meshed and weighed (``use_mesh``, ``use_areas``): each face's
+        #: FaceMesh (or None), the mesh's chord tolerance (mm) and each face's area (mm^2). Without
+        #: them ``inside_grid`` asks the exact classifier about every point.
+        self.meshes: list | None = None
+        self.chord_mm: float = 0.0
+        self.face_areas: np.ndarray | None = None
+
+    def use_mesh(self, meshes: list, chord_mm: float) -> None:
+        """The faces' FaceMeshes (None where a face has none) and the mesh's chord tolerance, mm."""
+        self.meshes, self.chord_mm, self._outlines = meshes, chord_mm, None
+
+    def use_areas(self, face_areas: np.ndarray) -> None:
+        """The faces' areas (F,) mm^2."""
+        self.face_areas, self._outlines = face_areas, None
 
     def geometry(self, index: int) -> FaceGeometry:
+        """The face's FaceGeometry (made once)."""
+        if index not in self._geometries:
+            self._geometries[index] = self._geometry(index)
+        return self._geometries[index]
+
+    def _geometry(self, index: int) -> FaceGeometry:
         face = self._faces[index]
         u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
         adaptor = BRepAdaptor_Surface(face, True)
@@ -177,27 +234,119 @@ class FaceEvaluator:
         return np.array([uv.X(), uv.Y()])
 
     def inside(self, index: int, uv: np.ndarray) -> np.ndarray:
-        """True where a UV point lies inside the face's trimmed boundary (holes excluded)."""
+        """True where a UV point lies inside the face's trimmed boundary (holes excluded): the exact
+        classifier, one per face, made on first need."""
+        if len(uv) == 0:
+            return np.zeros(0, dtype=bool)
         classifier = self._classifiers.get(index)
         if classifier is None:
             classifier = self._classifiers[index] = IntTools_FClass2d(self._faces[index], 1e-7)
         return np.fromiter((classifier.Perform(gp_Pnt2d(u, v)) == TopAbs_IN for u, v in uv),
                            dtype=bool, count=len(uv))
 
+    def inside_grids(self, indices: list, grids: list) -> list:
+        """For faces ``indices`` and a UV grid ``(us (nu,), vs (nv,))`` (each increasing) of each:
+        ``inside`` at every grid point, (nu, nv) bool per face, the same answers: all faces' grids
+        at once against their mesh outlines (``classify.grids_inside``) where a point is clear of
+        its outline, the exact classifier near it and on faces without a usable mesh."""
+        out = [None] * len(indices)
+        outlined = [(k, outline) for k, outline in enumerate(self._outline(index) for index in indices) if outline]
+        classified = classify.grids_inside([grids[k] for k, _ in outlined], [outline for _, outline in outlined])
+        for (k, _), (inside, unsure) in zip(outlined, classified):
+            rows, cols = np.nonzero(unsure)
+            if len(rows):
+                us, vs = grids[k]
+                inside[rows, cols] = self.inside(indices[k], np.column_stack([us[rows], vs[cols]]))
+            out[k] = inside
+        for k, index in enumerate(indices):
+            if out[k] is None:
+                us, vs = grids[k]
+                uv = np.column_stack([np.repeat(us, len(vs)), np.tile(vs, len(us))])
+                out[k] = self.inside(index, uv).reshape(len(us), len(vs))
+        return out
+
+    def inside_points(self, index: int, uv: np.ndarray) -> np.ndarray:
+        """``inside`` for a few scattered UV points (K, 2): the same answers, from the mesh outline
+        where a point is clear of it."""
+        if len(uv) == 0:
+            return np.zeros(0, dtype=bool)
+        outline = self._outline(index)
+        if outline is None:
+            return self.inside(index, uv)
+        inside, unsure = classify.points_inside(uv, *outline)
+        if unsure.any():
+            inside[unsure] = self.inside(index, uv[unsure])
+        return inside
+
+    def _outline(self, index: int):
+        """The face's mesh outline in UV (S, 2, 2) and its band (2,), or None (``classify.Outlines``);
+        made for every face at once on first need."""
+        if self._outlines is None:
+            self._outlines = self._make_outlines()
+        return self._outlines.of(index)
+
+    def _make_outlines(self) -> classify.Outlines:
+        count = len(self._faces)
+        if self.meshes is None or self.face_areas is None:
+            return classify.outlines([None] * count, [None] * count, np.zeros(count, dtype=bool), np.zeros(count),
+                                     np.zeros(count), np.zeros((count, 2)))
+        geometries = [self.geometry(index) for index in range(count)]
+        uvs = []
+        for mesh, geometry in zip(self.meshes, geometries):
+            if mesh is not None and geometry.is_plane:  # a plane's parameters are its in-plane coordinates
+                uvs.append((mesh.nodes - geometry.plane_origin) @ np.column_stack([geometry.plane_u, geometry.plane_v]))
+            else:
+                uvs.append(None if mesh is None else mesh.uv)
+        tolerance = self.chord_mm + np.array([BRep_Tool.MaxTolerance_s(face, TopAbs_EDGE) for face in self._faces])
+        uv_size = np.array([[g.uv_bounds[1] - g.uv_bounds[0], g.uv_bounds[3] - g.uv_bounds[2]] for g in geometries])
+        plane = np.array([g.is_plane for g in geometries])
+        return classify.outlines(self.meshes, uvs, plane, tolerance, self.face_areas, uv_size)
+
     def points_normals(self, index: int, uv: np.ndarray):
         """Exact surface points (K, 3) and outward unit normals (K, 3) at UV parameters."""
-        evaluator = BRepGProp_Face(self._faces[index])
-        points = np.empty((len(uv), 3))
-        normals = np.empty((len(uv), 3))
+        if len(uv) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=bool)
+        evaluator = self._surface_evaluators.get(index)
+        if evaluator is None:
+            evaluator = self._surface_evaluators[index] = BRepGProp_Face(self._faces[index])
         p, n = gp_Pnt(), gp_Vec()
-        for k, (u, v) in enumerate(uv):
-            evaluator.Normal(u, v, p, n)
-            points[k] = (p.X(), p.Y(), p.Z())
-            normals[k] = (n.X(), n.Y(), n.Z())
+        normal, point_of, normal_of = evaluator.Normal, p.Coord, n.Coord
+        evaluated = []
+        for u, v in uv.tolist():
+            normal(u, v, p, n)
+            evaluated.append(point_of())
+            evaluated.append(normal_of())
+        evaluated = np.array(evaluated, dtype=float).reshape(len(uv), 2, 3)
+        points, normals = np.ascontiguousarray(evaluated[:, 0]), np.ascontiguousarray(evaluated[:, 1])
         length = np.linalg.norm(normals, axis=1)
         ok = length > 1e-12
         normals[ok] /= length[ok, None]
         return points, normals, ok
+
+    def _analytic_points(self, index: int, uv: np.ndarray) -> np.ndarray | None:
+        """Surface points (K, 3) at UV (K, 2) from the closed form of a cylinder, cone, sphere or
+        torus (OpenCASCADE's parametrisations), all at once; None for any other surface. They
+        match OpenCASCADE's points to a few units of the last digit: good for lengths, not for
+        samples, which take OpenCASCADE's own (``points_normals``)."""
+        adaptor = BRepAdaptor_Surface(self._faces[index], False)
+        kind = adaptor.GetType()
+        if kind not in _ANALYTIC:
+            return None
+        shape = getattr(adaptor, _ANALYTIC[kind])()
+        frame = shape.Position()
+        axes = [np.array(d.Coord()) for d in (frame.XDirection(), frame.YDirection(), frame.Direction())]
+        u, v = uv[:, :1], uv[:, 1:]
+        around = np.cos(u) * axes[0] + np.sin(u) * axes[1]
+        if kind == GeomAbs_Cylinder:
+            offset = shape.Radius() * around + v * axes[2]
+        elif kind == GeomAbs_Cone:
+            angle = shape.SemiAngle()
+            offset = (shape.RefRadius() + v * np.sin(angle)) * around + v * np.cos(angle) * axes[2]
+        elif kind == GeomAbs_Sphere:
+            offset = shape.Radius() * (np.cos(v) * around + np.sin(v) * axes[2])
+        else:
+            offset = (shape.MajorRadius() + shape.MinorRadius() * np.cos(v)) * around + shape.MinorRadius() * np.sin(v) * axes[2]
+        return np.array(frame.Location().Coord()) + offset
 
     def iso_lengths(self, index: int, lines: int = 5, points: int = 9):
         """Mean 3D lengths (mm) of the face's u and v iso-lines, taken at the centres of ``lines``
@@ -205,15 +354,12 @@ class FaceEvaluator:
         u0, u1, v0, v1 = BRepTools.UVBounds_s(self._faces[index])
         centres = (np.arange(lines) + 0.5) / lines
         along = np.linspace(0.0, 1.0, points)
-        lengths = []
-        for fixed_u in (False, True):
-            a, b = np.meshgrid(centres, along, indexing="ij")  # a: which line, b: position along it
-            if fixed_u:
-                uv = np.column_stack([u0 + a.ravel() * (u1 - u0), v0 + b.ravel() * (v1 - v0)])
-            else:
-                uv = np.column_stack([u0 + b.ravel() * (u1 - u0), v0 + a.ravel() * (v1 - v0)])
+        a, b = (x.ravel() for x in np.meshgrid(centres, along, indexing="ij"))  # a: which line, b: where on it
+        uv = np.vstack([np.column_stack([u0 + b * (u1 - u0), v0 + a * (v1 - v0)]),    # u iso-lines (v fixed)
+                        np.column_stack([u0 + a * (u1 - u0), v0 + b * (v1 - v0)])])   # v iso-lines (u fixed)
+        pts = self._analytic_points(index, uv)
+        if pts is None:
             pts, _, _ = self.points_normals(index, uv)
-            grid = pts.reshape(lines, points, 3)
-            lengths.append(float(np.linalg.norm(np.diff(grid, axis=1), axis=2).sum(axis=1).mean()))
-        along_u, along_v = lengths
+        grid = pts.reshape(2, lines, points, 3)
+        along_u, along_v = (float(x) for x in np.linalg.norm(np.diff(grid, axis=2), axis=3).sum(axis=2).mean(axis=1))
         return along_u, along_v

@@ -33,10 +33,18 @@ class BRepHandle:
         self.n_faces = len(self._faces)
 
     def mass_properties(self):
-        return mass_properties(self._shape, self._faces)
+        props = mass_properties(self._shape, self._faces)
+        self.evaluator.use_areas(props.face_areas)
+        return props
 
     def tessellate(self, linear_deflection: float, angular_deflection: float):
-        return tessellate(self._shape, self._faces, linear_deflection, angular_deflection)
+        """Vertices (V, 3) mm, triangles (T, 3) and each triangle's face (T,); the faces' meshes
+        (with the UV nodes of the faces that are not planes) stay with the evaluator."""
+        curved = [i for i in range(self.n_faces) if not self.evaluator.geometry(i).is_plane]
+        vertices, triangles, triangle_face, meshes = tessellate(self._shape, self._faces, linear_deflection,
+                                                                angular_deflection, curved)
+        self.evaluator.use_mesh(meshes, linear_deflection)
+        return vertices, triangles, triangle_face
 
 
 def open_step(path: str, unit_override: str | None = None, allow_assembly: bool = False) -> BRepHandle:

@@ -14,8 +14,8 @@ import numpy as np
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakePolygon, BRepBuilderAPI_NurbsConvert, \
     BRepBuilderAPI_Transform
-from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder, BRepPrimAPI_MakePrism, \
-    BRepPrimAPI_MakeSphere
+from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCone, BRepPrimAPI_MakeCylinder, \
+    BRepPrimAPI_MakePrism, BRepPrimAPI_MakeSphere, BRepPrimAPI_MakeTorus
 from OCP.IFSelect import IFSelect_RetDone
 from OCP.Interface import Interface_Static
 from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec
@@ -55,6 +55,16 @@ def tube(outer_radius: float, inner_radius: float, height: float, base=(0.0, 0.0
 
 def sphere(radius: float, centre=(0.0, 0.0, 0.0)):
     return BRepPrimAPI_MakeSphere(gp_Pnt(*centre), radius).Shape()
+
+
+def cone(bottom_radius: float, top_radius: float, height: float, base=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
+    """A cone (a frustum when both radii are positive) standing on ``base`` along ``axis``."""
+    return BRepPrimAPI_MakeCone(gp_Ax2(gp_Pnt(*base), gp_Dir(*axis)), bottom_radius, top_radius, height).Shape()
+
+
+def torus(major_radius: float, minor_radius: float, centre=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
+    """A ring torus about ``axis`` through ``centre``."""
+    return BRepPrimAPI_MakeTorus(gp_Ax2(gp_Pnt(*centre), gp_Dir(*axis)), major_radius, minor_radius).Shape()
 
 
 def prism(polygon_xy, height: float, z: float = 0.0):

@@ -1,6 +1,7 @@
 """Stage 1, load part: a STEP file becomes a Part (mesh, mass properties, face ids), all in mm and g."""
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 
@@ -52,7 +53,18 @@ class Part:
 
     def face_corners(self, index: int) -> np.ndarray:
         """(k, 3, 3) mm: the corners of the mesh triangles of B-rep face ``index``."""
-        return self.mesh.vertices[self.mesh.faces[self.triangle_face == index]]
+        order, starts = self._triangles_by_face
+        if not 0 <= index < len(starts) - 1:
+            return np.zeros((0, 3, 3))
+        return self.mesh.vertices[self.mesh.faces[order[starts[index]:starts[index + 1]]]]
+
+    @functools.cached_property
+    def _triangles_by_face(self) -> tuple[np.ndarray, np.ndarray]:
+        """The triangles sorted by face (keeping their order within a face), and where each face's
+        run starts: face f's triangles are order[starts[f]:starts[f + 1]]."""
+        order = np.argsort(self.triangle_face, kind="stable")
+        faces = int(self.triangle_face.max()) + 1 if len(self.triangle_face) else 0
+        return order, np.searchsorted(self.triangle_face[order], np.arange(faces + 1))
 
 
 @dataclass

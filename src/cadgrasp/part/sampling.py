@@ -2,11 +2,13 @@
 
 Each face gets a grid in its UV parameters whose steps are ``spacing`` mm long on the surface
 (from the face's mean iso-line lengths), cell-centred, so a face of area A gets about A / spacing^2
-points. Points outside the face's trimmed boundary (holes, cut-outs) are dropped by OpenCASCADE's
-classifier. On each flat face the foot of the centre of mass is added when it lies on the face: that
-is where suction torque is least, so the best grasp is never lost between grid points. On each plane
-face the pole of inaccessibility of its outline (the centre of the largest circle inside it) is
-added too: the point with the most room for a cup, which grid points on a small boss or pad miss.
+points. Points outside the face's trimmed boundary (holes, cut-outs) are dropped: all faces' grids
+at once against their mesh outlines, OpenCASCADE's classifier for the few points near an outline
+(the classifier's answers throughout: ``cad.classify``). On each flat face the foot of the centre
+of mass is added when it lies on the face: that is where suction torque is least, so the best grasp
+is never lost between grid points. On each plane face the pole of inaccessibility of its outline
+(the centre of the largest circle inside it, ``polygon_pole``) is added too: the point with the most
+room for a cup, which grid points on a small boss or pad miss.
 A face smaller than ``SMALL_FACE_CELLS`` spacings across both ways is sampled that much finer.
 """
 from __future__ import annotations
@@ -26,8 +28,13 @@ _MAX_GRID_PER_FACE = 250_000
 #: A face less than this many spacings across (both ways) is sampled at its size / this, at most this
 #: many times finer than the part's spacing: up to this many squared points, wherever the face is small.
 SMALL_FACE_CELLS = 4
-#: polylabel stops when the largest inscribed circle is known to this (mm).
+#: The pole of a face is located to this (mm) on faces up to POLE_CELLS of it long; a longer face's
+#: search stops at its length / POLE_CELLS, and the point found climbs to a local peak of the room
+#: to POLE_STEP_MM (see ``polygon_pole``).
 POLE_TOLERANCE_MM = 0.01
+POLE_CELLS = 500
+POLE_STEP_MM = 0.005
+_COMPASS = np.array([(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4])
 
 
 @dataclass
@@ -79,14 +86,22 @@ def face_polygon(part: Part, index: int, e1: np.ndarray, e2: np.ndarray, origin=
         return shapely.Polygon()
     corners = corners - (0.0 if origin is None else np.asarray(origin, float))
     flat = np.stack([corners @ np.asarray(e1, float), corners @ np.asarray(e2, float)], axis=-1)  # (T, 3, 2)
-    return shapely.union_all(shapely.polygons(flat)).buffer(0)
+    triangles = shapely.polygons(flat)
+    # The triangles of one face tile it edge to edge: a coverage, whose union is many times cheaper
+    # than an overlay's. A tiling that is not one (its union loses or gains area) is overlaid.
+    area = float(shapely.area(triangles).sum())
+    try:
+        region = shapely.coverage_union_all(triangles)
+    except shapely.errors.GEOSException:
+        region = None
+    if region is None or abs(region.area - area) > 1e-9 * max(area, 1.0) or not region.is_valid:
+        region = shapely.union_all(triangles)
+    return region.buffer(0)
 
 
 def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
     """(0 or 1, 2) in-plane coordinates of the pole of inaccessibility of a plane face (of its largest
-    piece): the centre of the largest circle inside its outline."""
-    from shapely.ops import polylabel
-
+    piece): the centre of the largest circle inside its outline (``polygon_pole``)."""
     region = face_polygon(part, index, e1, e2, origin)
     if region.is_empty:
         return np.zeros((0, 2))
@@ -94,8 +109,40 @@ def plane_face_pole(part: Part, index: int, origin, e1, e2) -> np.ndarray:
     largest = max(pieces, key=lambda g: g.area)
     if largest.area <= 0:
         return np.zeros((0, 2))
-    pole = polylabel(largest, tolerance=POLE_TOLERANCE_MM)
-    return np.array([[pole.x, pole.y]])
+    return polygon_pole(largest)[None]
+
+
+def polygon_pole(polygon) -> np.ndarray:
+    """(2,) a point of ``polygon`` with about the most room (distance to its outline), mm.
+
+    GEOS's branch and bound (shapely's ``polylabel``) finds the largest room to within a
+    tolerance, at a cost of the polygon's length over the tolerance: POLE_TOLERANCE_MM on a polygon
+    up to POLE_CELLS of it long; on a longer one the tolerance is its length / POLE_CELLS, and the
+    point found then climbs by compass steps, halved down to POLE_STEP_MM, while the room grows: the
+    local peak it reaches holds the room to about POLE_STEP_MM, as on a small face (a strip's
+    centre line, a boss's centre)."""
+    import shapely
+    from shapely.ops import polylabel
+
+    minx, miny, maxx, maxy = polygon.bounds
+    tolerance = max(POLE_TOLERANCE_MM, max(maxx - minx, maxy - miny) / POLE_CELLS)
+    found = polylabel(polygon, tolerance=tolerance)
+    point = np.array([found.x, found.y])
+    if tolerance == POLE_TOLERANCE_MM:
+        return point
+    boundary = polygon.boundary
+    shapely.prepare(polygon)
+    room, step = boundary.distance(found), tolerance
+    while step > POLE_STEP_MM:
+        trial = point + step * _COMPASS
+        rooms = shapely.distance(boundary, shapely.points(trial))
+        rooms[~shapely.contains_xy(polygon, trial[:, 0], trial[:, 1])] = -np.inf
+        best = int(np.argmax(rooms))
+        if rooms[best] > room:
+            point, room = trial[best], rooms[best]
+        else:
+            step /= 2.0
+    return point
 
 
 def face_survey(brep) -> list[tuple]:
@@ -136,24 +183,14 @@ def face_samples(part, survey: list, spacing: float, faces) -> dict:
     samples. ``part`` gives the B-rep (``brep``) and ``centre_of_mass``; plane faces also need its
     mesh (``face_corners``: their pole), other faces do not."""
     evaluator = part.brep.evaluator
+    faces = list(faces)
+    grids = [face_grid(survey[index][0], survey[index][1], spacing) for index in faces]
     blocks = {}
-    for index in faces:
-        geometry, (length_u, length_v) = survey[index]
-        u0, u1, v0, v1 = geometry.uv_bounds
-        face_spacing = small_face_spacing(spacing, length_u, length_v)
-        if length_u * length_v / face_spacing ** 2 > _MAX_GRID_PER_FACE:
-            scale = np.sqrt(length_u * length_v / face_spacing ** 2 / _MAX_GRID_PER_FACE)
-            length_u, length_v = length_u / scale, length_v / scale
-        uu, vv = np.meshgrid(_axis_centres(u0, u1, length_u, face_spacing),
-                             _axis_centres(v0, v1, length_v, face_spacing), indexing="ij")
-        uv = np.column_stack([uu.ravel(), vv.ravel()])
-        if geometry.is_plane:
-            foot = part.centre_of_mass - geometry.plane_origin
-            uv = np.vstack([uv, [[foot @ geometry.plane_u, foot @ geometry.plane_v]],
-                            plane_face_pole(part, index, geometry.plane_origin, geometry.plane_u, geometry.plane_v)])
-        elif geometry.is_flat:
-            uv = np.vstack([uv, evaluator.uv_of(index, part.centre_of_mass)[None]])
-        uv = uv[evaluator.inside(index, uv)]
+    for index, (us, vs), grid_inside in zip(faces, grids, evaluator.inside_grids(faces, grids)):
+        geometry = survey[index][0]
+        grid = np.column_stack([np.repeat(us, len(vs)), np.tile(vs, len(us))])
+        extra = _extra_uv(part, index, geometry)
+        uv = np.vstack([grid[grid_inside.ravel()], extra[evaluator.inside_points(index, extra)]])
         if len(uv) == 0:
             continue
         if geometry.is_plane:
@@ -166,6 +203,30 @@ def face_samples(part, survey: list, spacing: float, faces) -> dict:
                 normals = np.broadcast_to(geometry.flat_normal, points.shape).copy()
         blocks[index] = (points, normals, geometry.is_flat)
     return blocks
+
+
+def face_grid(geometry, lengths: tuple, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cell-centred UV grid of one face at ``spacing`` mm (``small_face_spacing``; at most
+    ``_MAX_GRID_PER_FACE`` points): its u values (nu,) and v values (nv,), each increasing."""
+    length_u, length_v = lengths
+    u0, u1, v0, v1 = geometry.uv_bounds
+    face_spacing = small_face_spacing(spacing, length_u, length_v)
+    if length_u * length_v / face_spacing ** 2 > _MAX_GRID_PER_FACE:
+        scale = np.sqrt(length_u * length_v / face_spacing ** 2 / _MAX_GRID_PER_FACE)
+        length_u, length_v = length_u / scale, length_v / scale
+    return _axis_centres(u0, u1, length_u, face_spacing), _axis_centres(v0, v1, length_v, face_spacing)
+
+
+def _extra_uv(part, index: int, geometry) -> np.ndarray:
+    """(0..2, 2) UV points sampled on a flat face besides its grid: the foot of the centre of mass
+    and, on a plane face, the pole of its outline."""
+    if geometry.is_plane:
+        foot = part.centre_of_mass - geometry.plane_origin
+        return np.vstack([[[foot @ geometry.plane_u, foot @ geometry.plane_v]],
+                          plane_face_pole(part, index, geometry.plane_origin, geometry.plane_u, geometry.plane_v)])
+    if geometry.is_flat:
+        return part.brep.evaluator.uv_of(index, part.centre_of_mass)[None]
+    return np.zeros((0, 2))
 
 
 #: Relative cost of a sample on a curved face (its classification and exact normal) to one on a
