@@ -69,8 +69,10 @@ def plane_groups(points: np.ndarray, normals: np.ndarray, index: np.ndarray):
 
 
 def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, offset: float,
-              reach: float, h: float) -> PlaneMap:
-    """Cast one lattice of rays covering every point of a plane group to ``reach`` mm around it."""
+              reach: float, h: float, below_mm: float | None = None) -> PlaneMap:
+    """Cast one lattice of rays covering every point of a plane group to ``reach`` mm around it.
+    ``below_mm``: the rays end that far under the plane (a little deeper: float32 ray ends), so
+    lower surfaces read -inf, for a caller to whom they are all alike."""
     e1, e2 = tangent_frames(normal[None])
     e1, e2 = e1[0], e2[0]
     ab = np.column_stack([plane_points @ e1, plane_points @ e2])
@@ -83,7 +85,8 @@ def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, o
     top = float((caster.mesh.vertices @ normal).max()) + 1.0
     origins = a[:, None, None] * e1 + b[None, :, None] * e2   # (na, nb, 3)
     origins += top * normal
-    distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal)
+    distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal,
+                                   max_distance=None if below_mm is None else top - offset + below_mm)
     heights = (top - distance) - offset
     return PlaneMap(normal=normal, e1=e1, e2=e2, offset=offset, a0=float(lo[0]), b0=float(lo[1]), h=h,
                     heights=heights.reshape(na, nb))

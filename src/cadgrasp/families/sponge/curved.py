@@ -114,6 +114,7 @@ class _CurvedLattice:
     offsets: np.ndarray
     in_disk: np.ndarray
     index_maps: list
+    below_mm: float | None
 
     @classmethod
     def of(cls, pad: FoamPad, options, angles_deg) -> "_CurvedLattice":
@@ -128,7 +129,12 @@ class _CurvedLattice:
         uu = (np.arange(gu) - (gu - 1) / 2.0)[:, None] * h
         vv = (np.arange(gv) - (gv - 1) / 2.0)[None, :] * h
         index_maps = [_rotated_index(uu, vv, angle, h, n, side) for angle in np.radians(angles_deg)]
-        return cls(h, nw, nh, pad_nodes, radii, rings, n, side, offsets, in_disk, index_maps)
+        # Every window read here, shifted or not, holds the sample's own node (height 0), so its peak
+        # is at least 0 and no node lower than d_p below the sample is ever covered: the rays end
+        # there (a little deeper: float32 ray ends), unless a shift can take the window off the sample.
+        holds_sample = min(nw, nh) // 2 > pad_nodes
+        below = pad.planned_depth_mm + TOL_MM + _RAY_SLACK_MM if holds_sample else None
+        return cls(h, nw, nh, pad_nodes, radii, rings, n, side, offsets, in_disk, index_maps, below)
 
 
 def evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift: float) -> Windows:
@@ -148,13 +154,27 @@ def evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift
     x0, _ = tangent_frames(nrm)
     for start in range(0, len(alive), _CURVED_CHUNK):
         chunk = alive[start:start + _CURVED_CHUNK]
-        local = np.full((len(chunk), lattice.side * lattice.side), -np.inf)
-        local[:, lattice.in_disk] = local_heights(ctx.caster, pts[chunk], nrm[chunk], lattice.offsets[lattice.in_disk],
-                                                  x_axes=x0[chunk])
-        local = local.reshape(len(chunk), lattice.side, lattice.side)
+        local = _local_lattices(ctx, lattice, pts[chunk], nrm[chunk], x0[chunk])
         _rotations(pad, lattice, local, chunk, out)
         _best_rotation_margins(pad, lattice, local, chunk, out, need_shift)
     return out
+
+
+def _local_lattices(ctx, lattice: _CurvedLattice, pts, nrm, x0) -> np.ndarray:
+    """(B, side, side) heights of the local lattices of B samples; misses and nodes past the
+    lattice's disk -inf. Rays end ``lattice.below_mm`` under the sample's plane, except for a
+    sample whose own ray comes back lower than the sample (it slipped past an edge): its windows'
+    peaks are then not bounded below, and its lattice is cast whole."""
+    offsets = lattice.offsets[lattice.in_disk]
+    local = np.full((len(pts), lattice.side * lattice.side), -np.inf)
+    local[:, lattice.in_disk] = local_heights(ctx.caster, pts, nrm, offsets, x_axes=x0, below_mm=lattice.below_mm)
+    if lattice.below_mm is not None:
+        own = local[:, lattice.n * lattice.side + lattice.n]
+        again = np.flatnonzero(~(own >= -0.5 * _RAY_SLACK_MM))
+        if len(again):
+            local[np.ix_(again, np.flatnonzero(lattice.in_disk))] = local_heights(ctx.caster, pts[again], nrm[again],
+                                                                                 offsets, x_axes=x0[again])
+    return local.reshape(len(pts), lattice.side, lattice.side)
 
 
 def _rotations(pad: FoamPad, lattice: _CurvedLattice, local: np.ndarray, chunk: np.ndarray, out: Windows) -> None:

@@ -74,48 +74,98 @@ def levels(peaks: np.ndarray) -> np.ndarray:
 
 class CoverageCounter:
     """Covered cells of nw x nh windows of one lattice of heights, at given peak levels: a cell is
-    covered at level L when its height is >= L - d_p. One summed-area table per level, over the
-    block of the lattice that the windows asked for span, widened by ``spread`` nodes (the shifted
-    windows asked for next lie there); a later window outside it makes the table again, larger."""
+    covered at level L when its height is >= L - d_p. One summed-area table per distinct covered
+    set, over the block of the lattice that the windows asked for span, widened by ``spread`` nodes
+    (the shifted windows asked for next lie there); a later window outside it makes the table again,
+    larger. Levels that differ only by float noise (a plane's heights are ray hits in float32) leave
+    the same cells covered, so they share one table: a threshold's covered set is that of the
+    lowest height at or above it."""
 
     def __init__(self, heights: np.ndarray, nw: int, nh: int, dp: float, spread: int):
         self.heights, self.nw, self.nh, self.dp, self.spread = heights, nw, nh, dp, spread
         self.tables: dict = {}
+        #: (floor, per window start its lowest height at or above floor (+inf: none), the table of
+        #: those heights): the heights below floor count as misses.
+        self._lowest: tuple | None = None
 
     def coverage(self, starts: np.ndarray, level: np.ndarray) -> np.ndarray:
-        """(K,) share of covered cells of the windows starting at ``starts`` (K, 2), at ``level`` (K,)."""
+        """(K,) share of covered cells of the windows starting at ``starts`` (K, 2), at ``level`` (K,).
+
+        A window none of whose hits lies below its threshold covers exactly its hits: one table of
+        the lattice's hits serves every such window, at any level; the others are counted level
+        by level."""
         out = np.zeros(len(starts))
         if len(starts) == 0:
             return out
-        values, inverse = np.unique(level, return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        bounds = np.searchsorted(inverse[order], np.arange(len(values) + 1))
-        nw, nh = self.nw, self.nh
-        for value, lo, hi in zip(values, bounds[:-1], bounds[1:]):
-            rows = order[lo:hi]
-            i, j = starts[rows, 0], starts[rows, 1]
-            i0, j0, table = self._table(float(value), i.min(), j.min(), i.max() + nw, j.max() + nh)
-            a, b = i - i0, j - j0
-            count = table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]
-            out[rows] = count / float(nw * nh)
+        threshold = level - self.dp - TOL_MM
+        floor = float(threshold.min())
+        if self._lowest is None or self._lowest[0] > floor:
+            # Hits below every threshold asked for are never covered: they count as misses.
+            hits = self.heights >= floor
+            self._lowest = (floor, -window_max(-np.where(hits, self.heights, np.inf), self.nw, self.nh), _summed(hits))
+        _, lowest, table = self._lowest
+        every_hit = lowest[starts[:, 0], starts[:, 1]] >= threshold
+        out[every_hit] = self._counts(table, starts[every_hit], 0, 0)
+        rest = np.flatnonzero(~every_hit)
+        if len(rest):
+            out[rest] = self._by_level(starts[rest], level[rest])
         return out
 
-    def _table(self, value: float, i0: int, j0: int, i1: int, j1: int):
-        """The table of ``value`` covering rows i0:i1 and columns j0:j1 of the lattice."""
-        if value in self.tables:
-            block, table = self.tables[value]
+    def _counts(self, table: np.ndarray, starts: np.ndarray, i0: int, j0: int) -> np.ndarray:
+        """Covered shares of the windows at ``starts`` from a summed-area ``table`` whose first
+        cell is lattice node (i0, j0)."""
+        nw, nh = self.nw, self.nh
+        a, b = starts[:, 0] - i0, starts[:, 1] - j0
+        return (table[a + nw, b + nh] - table[a, b + nh] - table[a + nw, b] + table[a, b]) / float(nw * nh)
+
+    def _by_level(self, starts: np.ndarray, level: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(starts))
+        values, inverse = np.unique(level, return_inverse=True)
+        # Only the cells of these windows decide which levels cover alike.
+        block = self.heights[starts[:, 0].min():starts[:, 0].max() + self.nw, starts[:, 1].min():starts[:, 1].max() + self.nh]
+        keys = self._covering_heights(block, values - self.dp - TOL_MM)
+        keys, inverse = np.unique(keys[inverse], return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
+        nw, nh = self.nw, self.nh
+        for key, lo, hi in zip(keys, bounds[:-1], bounds[1:]):
+            rows = order[lo:hi]
+            i, j = starts[rows, 0], starts[rows, 1]
+            i0, j0, table = self._table(float(key), i.min(), j.min(), i.max() + nw, j.max() + nh)
+            out[rows] = self._counts(table, starts[rows], i0, j0)
+        return out
+
+    @staticmethod
+    def _covering_heights(heights: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+        """(T,) for increasing ``thresholds``: the lowest of ``heights`` at or above each (inf when
+        none is); of those heights, the ones >= it are exactly the ones >= the threshold."""
+        low, high = thresholds[0], thresholds[-1]
+        between = heights[(heights >= low) & (heights < high)]
+        above = heights[heights >= high]
+        candidates = np.unique(np.concatenate([between, [above.min() if len(above) else np.inf]]))
+        return candidates[np.minimum(np.searchsorted(candidates, thresholds, side="left"), len(candidates) - 1)]
+
+    def _table(self, key: float, i0: int, j0: int, i1: int, j1: int):
+        """The table of cells at or above height ``key`` covering rows i0:i1 and columns j0:j1."""
+        if key in self.tables:
+            block, table = self.tables[key]
             if block[0] <= i0 and block[1] <= j0 and block[2] >= i1 and block[3] >= j1:
                 return block[0], block[1], table
             i0, j0, i1, j1 = min(i0, block[0]), min(j0, block[1]), max(i1, block[2]), max(j1, block[3])
         gu, gv = self.heights.shape
         i0, j0 = max(0, i0 - self.spread), max(0, j0 - self.spread)
         i1, j1 = min(gu, i1 + self.spread), min(gv, j1 + self.spread)
-        covered = self.heights[i0:i1, j0:j1] >= value - self.dp - TOL_MM
-        table = np.zeros((i1 - i0 + 1, j1 - j0 + 1), dtype=np.int32)
-        np.cumsum(covered, axis=0, dtype=np.int32, out=table[1:, 1:])
-        np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
-        self.tables[value] = ((i0, j0, i1, j1), table)
+        table = _summed(self.heights[i0:i1, j0:j1] >= key)
+        self.tables[key] = ((i0, j0, i1, j1), table)
         return i0, j0, table
+
+
+def _summed(mask: np.ndarray) -> np.ndarray:
+    """The summed-area table of a (m, n) bool lattice: (m + 1, n + 1) int32, zero first row and column."""
+    table = np.zeros((mask.shape[0] + 1, mask.shape[1] + 1), dtype=np.int32)
+    np.cumsum(mask, axis=0, dtype=np.int32, out=table[1:, 1:])
+    np.cumsum(table[1:, 1:], axis=1, dtype=np.int32, out=table[1:, 1:])
+    return table
 
 
 def margins(ring_pass: np.ndarray, radii: np.ndarray) -> np.ndarray:

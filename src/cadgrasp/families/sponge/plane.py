@@ -22,18 +22,38 @@ import numpy as np
 
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.sponge.lattice import (
-    TOL_MM, CoverageCounter, Windows, cells, levels, margins, shift_rings, window_max
+    TOL_MM, CoverageCounter, Windows, cells, levels, margins, safe_coverage, shift_rings, window_max
 )
 from cadgrasp.families.sponge.spec import FoamPad
 from cadgrasp.geometry.heightmap import PlaneMap, plane_groups, plane_map
 
 
+#: Plane lattices cut short end their rays this far (mm) below the deepest d_p (float32 ray ends).
+RAY_SLACK_MM = 1.0
+
+
 @dataclass
 class PlaneGroup:
-    """The samples of one plane (indices into the plan's samples) and the plane's height lattice."""
+    """The samples of one plane (indices into the plan's samples) and the plane's height lattice,
+    cast ``reach`` mm around them; ``below_mm``: its rays end that far under the plane (None: they
+    run through the part)."""
 
     members: np.ndarray
     pmap: PlaneMap
+    reach: float
+    below_mm: float | None = None
+
+    def whole(self, ctx) -> "PlaneGroup":
+        """The same group with its rays cast through the part."""
+        if self.below_mm is None:
+            return self
+        pts = ctx.samples.points[self.members]
+        return PlaneGroup(self.members, plane_map(ctx.caster, pts, self.pmap.normal, self.pmap.offset, self.reach,
+                                                  self.pmap.h), self.reach)
+
+
+class CutTooShallow(Exception):
+    """A window read on a lattice cut short peaks so low that a height cut off could count."""
 
 
 @dataclass(frozen=True)
@@ -48,12 +68,21 @@ class LatticeSpan:
 
 
 def plane_maps(ctx: PlanContext, pads: list[FoamPad]) -> list[PlaneGroup]:
-    """The plane groups of the plane samples, each with a lattice wide enough for every pad of ``pads``."""
+    """The plane groups of the plane samples, each with a lattice wide enough for every pad of ``pads``.
+
+    A window holds its own sample's cell, whose height is 0, wherever a margin shift takes it when
+    the pad is wider than twice the shifts: its peak is then at least about 0, and no cell lower
+    than d_p under the plane is ever covered, so the rays end there (``PlaneEvaluation`` checks the
+    peaks, and a group whose windows peak lower is cast again whole)."""
     h = ctx.options.resolution_mm
     reach = max(pad.footprint_radius_mm() for pad in pads) + ctx.options.margin_cap_mm + 3 * h
     pts, nrm = ctx.samples.points, ctx.samples.normals
     index = np.flatnonzero(ctx.samples.planar)
-    return [PlaneGroup(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h))
+    _, rings = shift_rings(h, ctx.options.margin_cap_mm)
+    pad_nodes = int(np.abs(rings).max()) + 2 if len(rings) else 2
+    holds = all(min(cells(pad, h)) // 2 > pad_nodes for pad in pads)
+    below = max(pad.planned_depth_mm for pad in pads) + TOL_MM + RAY_SLACK_MM if holds else None
+    return [PlaneGroup(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h, below), reach, below)
             for members, normal, offset in plane_groups(pts, nrm, index)]
 
 
@@ -148,11 +177,19 @@ class PlaneEvaluation:
     pad's lattice is a block of it (the same nodes, checked). ``passing_only``: see
     ``planner.evaluate_pads``; where a lattice has fewer hits than a passing window must cover, only
     the peaks of samples whose peak has not yet passed at another rotation are measured, on the
-    block their windows span."""
+    block their windows span.
+
+    ``settle`` (per pad, for ``plan``: the coverage slack of a pad whose score at a rotation depends
+    on its margin alone, else None): rotations are tried smallest angle first, and a sample whose pad
+    passed at one with the full margin is settled there (no later rotation scores higher, and ties
+    go to the smaller angle), so later rotations leave it out: peak +inf, coverage and margin 0."""
 
     def __init__(self, ctx, pads: list[FoamPad], pmap: PlaneMap, ab: np.ndarray, need_shifts: list[float],
-                 passing_only: bool = False):
+                 passing_only: bool = False, settle: list | None = None, cut_short: bool = False):
         self.pads, self.pmap, self.need_shifts, self.passing_only = pads, pmap, need_shifts, passing_only
+        self.settle = settle or [None] * len(pads)
+        #: On a lattice cut short (``cut_short``), the lowest peak a counted window may have (mm).
+        self.floor = -0.5 * RAY_SLACK_MM if cut_short else None
         self.h = h = ctx.options.resolution_mm
         self.k = len(ab)
         self.radii, rings = shift_rings(h, ctx.options.margin_cap_mm)
@@ -175,27 +212,35 @@ class PlaneEvaluation:
     def run(self) -> list[Windows]:
         """Per pad: its Windows (K, R) on this plane group."""
         k = self.k
-        out = [Windows(*(np.empty((k, len(c))) for _ in range(3))) for c in self.columns]
+        out = [Windows(np.full((k, len(c)), np.inf), np.zeros((k, len(c))), np.zeros((k, len(c))))
+               for c in self.columns]
         peak_seen = [np.zeros(k, dtype=bool) for _ in self.pads]   # the sample's peak passed at some rotation
+        settled = [np.zeros(k, dtype=bool) for _ in self.pads]     # passed with the full margin
+        full = self.radii[-1] if len(self.radii) else 0.0
         for turn in self.turns:
             self._wide_grid = None
             for p, pad in enumerate(self.pads):
                 column = self.columns[p].get(turn.degrees)
-                if column is None:
+                rows = np.flatnonzero(~settled[p])
+                if column is None or len(rows) == 0:
                     continue
-                result = self._pad_at(turn, p, ~peak_seen[p])
-                peak_seen[p] |= result.peak <= pad.planned_depth_mm + TOL_MM
-                out[p].peak[:, column] = result.peak
-                out[p].coverage[:, column] = result.coverage
-                out[p].margin[:, column] = result.margin
+                result = self._pad_at(turn, p, ~peak_seen[p][rows], rows)
+                peak_seen[p][rows] |= result.peak <= pad.planned_depth_mm + TOL_MM
+                out[p].peak[rows, column] = result.peak
+                out[p].coverage[rows, column] = result.coverage
+                out[p].margin[rows, column] = result.margin
+                if self.settle[p] is not None:
+                    settled[p][rows] |= ((result.peak <= pad.planned_depth_mm + TOL_MM) & (result.margin >= full)
+                                         & (safe_coverage(result.coverage, self.settle[p]) >= pad.min_coverage - 1e-9))
         return out
 
-    def _pad_at(self, turn: _Turn, p: int, open_peaks: np.ndarray) -> Windows:
-        """Pad p at one turn, per sample (K,): the full windows, or only whether the samples whose
-        peak is still open (``open_peaks``) are obstructed, where no window can pass."""
+    def _pad_at(self, turn: _Turn, p: int, open_peaks: np.ndarray, rows: np.ndarray) -> Windows:
+        """Pad p at one turn, per sample ``rows`` (K,): the full windows, or only whether the samples
+        whose peak is still open (``open_peaks``) are obstructed, where no window can pass."""
         pad, h = self.pads[p], self.h
         span = turn.lattice(self.reaches[p])
-        u, v = (turn.u - span.u_lo) / h, (turn.v - span.v_lo) / h
+        u_all, v_all = (turn.u - span.u_lo) / h, (turn.v - span.v_lo) / h
+        u, v = u_all[rows], v_all[rows]
         nw, nh = self.cells[p]
         need = (pad.min_coverage - 1e-9) * nw * nh
         if self.passing_only and turn.multiplicity(self.exact_nodes) * self.hits < need:
@@ -207,7 +252,8 @@ class PlaneEvaluation:
         if self.passing_only and np.isfinite(grid).sum() < need:
             return _obstruction_only(lambda rows, cols: grid[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1], span,
                                      u, v, self.cells[p], pad.planned_depth_mm, open_peaks)
-        return _plane_windows(grid, u, v, self.cells[p], self.shifts, pad, self.radii, self.need_shifts[p])
+        return _plane_windows(grid, u_all, v_all, self.cells[p], self.shifts, pad, self.radii, self.need_shifts[p],
+                              rows, self.floor)
 
     def _block(self, turn: _Turn, p: int, span: LatticeSpan, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Heights of nodes ``rows`` x ``cols`` (consecutive) of pad p's lattice at this turn."""
@@ -266,22 +312,28 @@ def _obstruction_only(block, span: LatticeSpan, u: np.ndarray, v: np.ndarray, fo
 
 
 def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, footprint, shifts: np.ndarray, pad: FoamPad,
-                   radii: np.ndarray, need_shift: float) -> Windows:
-    """Per sample (K,), at lattice coordinates u, v (in nodes) of ``grid``: peak (mm), coverage and
-    margin (mm) of the pad's nw x nh window, shifted by ``shifts`` (S, 2) nodes for the margin (first
-    row: unshifted). Shifted windows are counted only where the unshifted one passes."""
+                   radii: np.ndarray, need_shift: float, rows: np.ndarray, floor: float | None = None) -> Windows:
+    """Per sample ``rows`` (K,) of those at lattice coordinates u, v (in nodes) of ``grid``: peak
+    (mm), coverage and margin (mm) of the pad's nw x nh window, shifted by ``shifts`` (S, 2) nodes
+    for the margin (first row: unshifted). Shifted windows are counted only where the unshifted one
+    passes. The peaks of every sample set the counting levels (``levels``), so which samples are
+    measured changes no count. ``floor``: on a lattice cut short, CutTooShallow when a counted
+    window peaks lower."""
     nw, nh = footprint
     dp = pad.planned_depth_mm
-    k = len(u)
     base = _base_nodes(u, v, nw, nh)
     peaks_map = window_max(grid, nw, nh)
     starts = base[:, None, :] + shifts[None]
     np.clip(starts[..., 0], 0, peaks_map.shape[0] - 1, out=starts[..., 0])
     np.clip(starts[..., 1], 0, peaks_map.shape[1] - 1, out=starts[..., 1])
-    peaks = peaks_map[starts[..., 0], starts[..., 1]]                       # (K, S)
+    peaks = peaks_map[starts[..., 0], starts[..., 1]]                       # (all samples, S)
     live = np.isfinite(peaks) & (peaks <= dp + TOL_MM)
     level = np.zeros(peaks.shape)
     level[live] = levels(peaks[live])
+    peaks, live, level, starts = peaks[rows], live[rows], level[rows], starts[rows]
+    if floor is not None and np.any(live & (peaks < floor)):
+        raise CutTooShallow
+    k = len(rows)
     candidates = live & live[:, :1]
     counter = CoverageCounter(grid, nw, nh, dp, int(np.abs(shifts).max()))
     coverage = np.zeros(peaks.shape)

@@ -42,7 +42,7 @@ from cadgrasp.families import loads
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.sponge.curved import curved_step, evaluate_curved
 from cadgrasp.families.sponge.lattice import TOL_MM, cells, coverage_slack, most_covered_share, safe_coverage
-from cadgrasp.families.sponge.plane import PlaneEvaluation, PlaneGroup, plane_maps
+from cadgrasp.families.sponge.plane import CutTooShallow, PlaneEvaluation, PlaneGroup, plane_maps
 from cadgrasp.families.sponge.spec import FoamPad
 from cadgrasp.geometry.heightmap import local_heights
 
@@ -98,10 +98,21 @@ def evaluate_pads(ctx: PlanContext, pads: list[FoamPad], groups: list[PlaneGroup
         results.append(PadEvaluation(pad.rotations_deg(), np.full((n, r), -np.inf), np.zeros((n, r)), np.zeros((n, r))))
     need_shift = [max(pad.min_coverage, _force_coverage(ctx, pad)) for pad in pads]
     plane_slack = [coverage_slack(pad, h) for pad in pads]
+    # What ``plan`` reads of a pad whose force is fixed is settled by its first rotation that passes
+    # with the full margin (``PlaneEvaluation``); a vacuum pad's force, and so its score, follows
+    # its coverage at every rotation.
+    settle = [slack if passing_only and (pad.rated_force_n is not None or pad.vacuum_kpa is None) else None
+              for pad, slack in zip(pads, plane_slack)]
+    needs = [need + slack for need, slack in zip(need_shift, plane_slack)]
     for group in groups:
         members, pmap = group.members, group.pmap
-        planes = PlaneEvaluation(ctx, pads, pmap, pmap.coords(samples.points[members]),
-                                 [need + slack for need, slack in zip(need_shift, plane_slack)], passing_only).run()
+        try:
+            planes = PlaneEvaluation(ctx, pads, pmap, pmap.coords(samples.points[members]), needs, passing_only,
+                                     settle, group.below_mm is not None).run()
+        except CutTooShallow:
+            pmap = group.whole(ctx).pmap
+            planes = PlaneEvaluation(ctx, pads, pmap, pmap.coords(samples.points[members]), needs, passing_only,
+                                     settle).run()
         for result, windows, slack in zip(results, planes, plane_slack):
             result.peak[members] = windows.peak
             result.coverage[members] = safe_coverage(windows.coverage, slack)
