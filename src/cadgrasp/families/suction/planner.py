@@ -36,6 +36,7 @@ _CHUNK = 1500
 _VERIFY_CHUNK = 64
 #: Float32 ray noise on plane heights is ~1e-4 mm; a surface exactly d_p away still counts.
 _VERIFY_TOL_MM = 1e-3
+_RAY_SLACK_MM = 1.0   # rays end this far beyond the deepest height that matters (float32 ray ends)
 _EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 
 
@@ -84,8 +85,11 @@ def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
     pts, nrm = ctx.samples.points, ctx.samples.normals
     out = {dp: np.full(len(pts), np.inf) for dp in penetrations}
     room = {dp: np.full(len(pts), -np.inf) for dp in penetrations}
+    # A cup cell is bad when it lies more than d_p off the plane, above or below, so the rays end
+    # just under the deepest d_p: what lies lower is as bad as a miss.
+    below = max(penetrations) + _RAY_SLACK_MM
     for members, normal, offset in plane_groups(pts, nrm, index):
-        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h)
+        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h, below)
         ab = pmap.coords(pts[members])
         for dp, exact in _outline_room(ctx, members, pmap, ab, penetrations).items():
             room[dp][members] = exact
@@ -137,9 +141,10 @@ def local_bad_distance(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, r
     inner = max(r_min - h, 0.0)
     coarse = disk_offsets(inner, max(h, inner / 4.0)) if inner > 0 else np.zeros((1, 2))
     loosest = max(penetrations)
+    below = loosest + _RAY_SLACK_MM  # a cell deeper than every d_p is bad however deep: the rays end there
     for start in range(0, len(points), _CHUNK):
         chunk = np.arange(start, min(start + _CHUNK, len(points)))
-        rough = local_heights(ctx.caster, points[chunk], axes[chunk], coarse)
+        rough = local_heights(ctx.caster, points[chunk], axes[chunk], coarse, below_mm=below)
         alive = np.all(np.abs(rough) <= loosest, axis=1)
         for dp in penetrations:
             out[dp][chunk[~alive]] = 0.0
@@ -149,13 +154,13 @@ def local_bad_distance(ctx: PlanContext, points: np.ndarray, axes: np.ndarray, r
         # Near cells first: a bad cell within the smallest cup's reach gives the exact distance,
         # and most curved samples have one, so only the rest need the far ring of the map.
         near = radii <= r_min + ctx.options.margin_cap_mm + 2 * h
-        heights = local_heights(ctx.caster, points[chunk], axes[chunk], offsets[near])
+        heights = local_heights(ctx.caster, points[chunk], axes[chunk], offsets[near], below_mm=below)
         distance = {dp: np.where(~(np.abs(heights) <= dp), radii[near][None, :], np.inf).min(axis=1)
                     for dp in penetrations}
         # The loosest d_p has the fewest bad cells: where it found one, every stricter d_p did too.
         far = np.flatnonzero(np.isinf(distance[loosest]))
         if len(far) and (~near).any():
-            outer = local_heights(ctx.caster, points[chunk[far]], axes[chunk[far]], offsets[~near])
+            outer = local_heights(ctx.caster, points[chunk[far]], axes[chunk[far]], offsets[~near], below_mm=below)
             for dp in penetrations:
                 ring = np.where(~(np.abs(outer) <= dp), radii[~near][None, :], np.inf).min(axis=1)
                 distance[dp][far] = np.minimum(distance[dp][far], ring)
