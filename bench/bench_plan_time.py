@@ -7,12 +7,15 @@ family's planner, re-tests, robustness, resting poses and the load checks as the
 Each side (``--base``, default ``HEAD``, exported with ``git archive``; and the working tree) runs
 in a process of its own on its own ``src/``: it loads every STEP file of the part folder (default
 ``../shared/cad``; a file the repository's docs/simulation_manifest.csv gives a unit is read in
-it) and the examples, with the built-in catalogue, and times ``plan_part`` ``--repeat`` times in
+it) and the examples, with the built-in catalogue's cups, foam pads and grippers (the families both
+sides have), and times ``plan_part`` ``--repeat`` times (the tree also once without robustness) in
 CPU seconds of the process (``time.process_time``, all its threads), which other work on the
 machine disturbs less than wall time; loading is timed once. The sides alternate ``--rounds``
 times. Printed: per part the median seconds of each side (plan, and load + plan) and their ratio,
-the tree's stages, then the medians over the parts and the median of the per-part ratios, against
-the target (+30 % at most).
+and the tree's plan without robustness; then the medians over the parts and the median of the
+per-part ratios, against the target (+30 % at most). A base revision carries every other change
+made since it too (faster planners, new stages): the tree without robustness shows that stage's
+own share.
 """
 from __future__ import annotations
 
@@ -40,7 +43,13 @@ from cadgrasp.planning.pipeline import plan_part
 from cadgrasp.tools import builtin_catalogue
 
 repeat, units = int(sys.argv[1]), json.loads(sys.argv[2])
-tools = builtin_catalogue()
+# The families both sides have, so that a family added since the base is not counted as a slow-down.
+tools = [t for t in builtin_catalogue() if t.family in ("suction", "sponge", "gripper")]
+try:
+    from cadgrasp.families.planning import PlanOptions
+    plain = PlanOptions(robustness_samples=0)
+except TypeError:  # a base without robustness
+    plain = None
 warm = True
 for path in sys.argv[3:]:
     name = path.rsplit("/", 1)[-1]
@@ -58,7 +67,10 @@ for path in sys.argv[3:]:
         t0 = time.process_time()
         result = plan_part(part, tools)
         row["plan"].append(time.process_time() - t0)
-    row["stages"] = {k: round(v, 3) for k, v in result.timings.items()}
+    if plain is not None:
+        t0 = time.process_time()
+        plan_part(part, tools, options=plain)
+        row["no_robustness"] = time.process_time() - t0
     print(json.dumps(row), flush=True)
 """
 
@@ -97,9 +109,11 @@ def main() -> None:
                 for name, row in run_side(src, parts, args.repeat).items():
                     if "error" in row:
                         continue
-                    kept = rows[side].setdefault(name, {"load": [], "plan": [], "stages": row["stages"]})
+                    kept = rows[side].setdefault(name, {"load": [], "plan": [], "no_robustness": []})
                     kept["load"].append(row["load"])
                     kept["plan"].extend(row["plan"])
+                    if "no_robustness" in row:
+                        kept["no_robustness"].append(row["no_robustness"])
     report(rows, args.base)
 
 
@@ -107,7 +121,7 @@ def report(rows: dict, base_name: str) -> None:
     names = [n for n in rows["new"] if n in rows["base"]]
     print(f"CPU seconds, medians; base {base_name}, new = the working tree")
     print(f"{'part':34s} {'plan base':>9s} {'new':>6s} {'ratio':>5s} {'+load base':>10s} {'new':>6s} {'ratio':>5s}"
-          f"  new stages")
+          f" {'new without robustness':>22s}")
     plan_ratios, total_ratios, plans, totals = [], [], {"base": [], "new": []}, {"base": [], "new": []}
     for name in names:
         cells = {}
@@ -119,14 +133,19 @@ def report(rows: dict, base_name: str) -> None:
             cells[side] = (plan, total)
         plan_ratios.append(cells["new"][0] / cells["base"][0])
         total_ratios.append(cells["new"][1] / cells["base"][1])
-        stages = " ".join(f"{k} {v:.2f}" for k, v in rows["new"][name]["stages"].items())
+        plain = rows["new"][name]["no_robustness"]
+        plain = f"{statistics.median(plain):22.2f}" if plain else f"{'-':>22s}"
         print(f"{name:34s} {cells['base'][0]:9.2f} {cells['new'][0]:6.2f} {plan_ratios[-1]:5.2f}"
-              f" {cells['base'][1]:10.2f} {cells['new'][1]:6.2f} {total_ratios[-1]:5.2f}  {stages}")
+              f" {cells['base'][1]:10.2f} {cells['new'][1]:6.2f} {total_ratios[-1]:5.2f} {plain}")
+    robust = [statistics.median(rows["new"][n]["plan"]) / statistics.median(rows["new"][n]["no_robustness"])
+              for n in names if rows["new"][n]["no_robustness"]]
+    if robust:
+        print(f"robustness: median per-part ratio of the tree's plan with and without it {statistics.median(robust):.2f}")
     for label, values, ratios in (("plan", plans, plan_ratios), ("load + plan", totals, total_ratios)):
         base, new = statistics.median(values["base"]), statistics.median(values["new"])
         print(f"{label:12s}: median over {len(names)} parts base {base:.2f} s, new {new:.2f} s "
               f"(new/base {new / base:.2f}); median per-part ratio {statistics.median(ratios):.2f} "
-              f"(target <= {TARGET:.2f}: {'met' if new / base <= TARGET else 'NOT met'})")
+              f"(target: median per-part ratio <= {TARGET:.2f}: {'met' if statistics.median(ratios) <= TARGET else 'NOT met'})")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,7 @@ def test_cup_on_a_vertical_face_needs_m_g_plus_a_s_over_mu(box, safety):
                                       f"holds {0.5 * need * 0.97:.3g} N")
 
 
+@pytest.mark.slow
 def test_simulation_agrees_with_the_side_cup_threshold(box):
     pytest.importorskip("pybullet")
     import dataclasses

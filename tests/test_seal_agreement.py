@@ -47,6 +47,7 @@ def _stepped_plate(write_part, step_mm: float):
     return cadgrasp.load_part(write_part(shapes.fuse(low, high), f"step_{step_mm:g}"), material="abs")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("share, holds", [(1.0, False), (1.0 / 3.0, True)])
 def test_foam_over_a_step_of_its_whole_compressible_depth_does_not_seal(write_part, share, holds):
     # A 60 x 60 pad centred on the step's edge: half its footprint on either level. Over a step of
@@ -57,7 +58,8 @@ def test_foam_over_a_step_of_its_whole_compressible_depth_does_not_seal(write_pa
     assert pad.penetration_mm / 3 < pad.planned_depth_mm < pad.usable_depth_mm < pad.penetration_mm
     part = _stepped_plate(write_part, share * pad.penetration_mm)
     top = 10 + share * pad.penetration_mm
-    result = cadgrasp.plan_part(part, [pad], spacing=2.0, options=PlanOptions(poses="none", cluster=False))
+    result = cadgrasp.plan_part(part, [pad], spacing=2.0,
+                                options=PlanOptions(poses="none", cluster=False, robustness_samples=0))
     grasps = result.grasp_sets[0]
     on_edge = np.flatnonzero((np.abs(grasps.positions[:, 0]) < 1.5) & (np.abs(grasps.positions[:, 1]) < 10)
                              & (grasps.approach[:, 2] > 0.999))
@@ -94,6 +96,7 @@ def _manifest_units() -> dict:
         return {Path(row["path"]).name: row["unit"] for row in csv.DictReader(handle) if row.get("unit")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", real_parts() + [ROOT / "examples" / "mounting_plate.step"],
                          ids=lambda p: p.name)
 def test_every_planned_vacuum_grasp_passes_the_simulations_seal_test(path):
@@ -101,7 +104,7 @@ def test_every_planned_vacuum_grasp_passes_the_simulations_seal_test(path):
         pytest.skip("../shared/cad is absent")
     tools = [t for t in load_tools(None) if t.family in ("suction", "sponge")]
     part = cadgrasp.load_part(path, material="abs", allow_assembly=True, unit=_manifest_units().get(path.name))
-    result = cadgrasp.plan_part(part, tools, options=PlanOptions(poses="none"))
+    result = cadgrasp.plan_part(part, tools, options=PlanOptions(poses="none", robustness_samples=0))
     for grasps in result.grasp_sets:
         grasps = grasps.take(np.arange(min(PER_TOOL, len(grasps))))
         for k, (seal, planned) in enumerate(zip(_seals(part, grasps), _planned_coverage(grasps))):

@@ -127,7 +127,9 @@ def _friction_term(lateral_need, twist_need, capacity_n, twist_mm):
     with np.errstate(divide="ignore", invalid="ignore"):
         shear = np.where(lateral_need > _TINY, lateral_need / capacity, 0.0)
         twist = np.where(twist_need > _TINY, twist_need / (capacity * np.maximum(twist_mm, 0.0) / 1000.0), 0.0)
-    return np.hypot(np.nan_to_num(shear, nan=np.inf), np.nan_to_num(twist, nan=np.inf)), shear, twist
+    with np.errstate(over="ignore"):
+        combined = np.hypot(np.nan_to_num(shear, nan=np.inf), np.nan_to_num(twist, nan=np.inf))
+    return combined, shear, twist
 
 
 def _verdict(checks: list) -> Holding:
