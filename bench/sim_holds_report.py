@@ -39,7 +39,7 @@ SIDES = ("base", "new")
 EXAMPLE = ROOT / "examples" / "mounting_plate.step"
 EXAMPLE_MATERIAL = "aluminium"
 TARGET_LIFT, TARGET_NOISY = 98.0, 95.0
-FAMILY_NAMES = {"gripper": "gripper", "sponge": "foam", "suction": "suction"}
+FAMILY_NAMES = {"gripper": "gripper", "sponge": "foam", "suction": "suction", "suction_array": "cup array"}
 
 
 def manifest_units() -> dict:
@@ -83,9 +83,11 @@ def plan_all(work: Path, trees: dict, parts: list[Path]) -> None:
 def simulate_all(work: Path, trees: dict, parts: list[Path], max_grasps: int, jobs: int) -> None:
     """Each side's reachable grasps in poses 0 and 1 of every part and material, simulated by this
     tree; the example part's every grasp as well. Runs already written are kept."""
-    runs = [(side, material, pose, part, ["--max-grasps", max_grasps, "--pose", pose])
-            for side in SIDES for material in MATERIALS for pose in POSES for part in parts]
-    for side in SIDES:
+    runs = []
+    # This tree's side first: its failures are what the report is run for.
+    for side in reversed(SIDES):
+        runs += [(side, material, pose, part, ["--max-grasps", max_grasps, "--pose", pose])
+                 for material in MATERIALS for pose in POSES for part in parts]
         runs.append((side, EXAMPLE_MATERIAL, "axis", EXAMPLE, ["--max-grasps", "all", "--no-noise", "--random", 0]))
         runs += [(side, EXAMPLE_MATERIAL, pose, EXAMPLE, ["--max-grasps", "all", "--pose", pose]) for pose in POSES]
     for side, material, pose, part, options in runs:
@@ -154,6 +156,22 @@ def removals(work: Path) -> dict:
             for (family, material), c in sorted(counts.items())}
 
 
+def failure_codes(work: Path) -> dict:
+    """Per side, family, material and pose: the failure codes of the trials that did not lift
+    (ours and noisy), counted, from the trial tables."""
+    counts: dict = defaultdict(lambda: defaultdict(int))
+    for side in SIDES:
+        for material in MATERIALS:
+            for pose in POSES:
+                for path in sorted((work / "sim" / f"{side}_{material}_{pose}").glob("*_trials.csv")):
+                    with open(path, encoding="utf-8", newline="") as handle:
+                        for trial in csv.DictReader(handle):
+                            if trial["kind"] in ("ours", "noisy") and trial["lift_code"] != "success":
+                                family = FAMILY_NAMES.get(trial["family"], trial["family"])
+                                counts[f"{side} {family} {material} {pose}"][f"{trial['kind']} {trial['lift_code']}"] += 1
+    return {key: dict(sorted(c.items())) for key, c in sorted(counts.items())}
+
+
 def example_check(work: Path) -> dict:
     """The example part: per side and run (axis, poses 0, 1) trials of every tool and how many lifted."""
     out = {}
@@ -170,7 +188,7 @@ def _pct(value) -> str:
     return "-" if value is None else f"{value:.1f}"
 
 
-def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int) -> str:
+def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int, failures: dict) -> str:
     lines = [f"Best {max_grasps} reachable grasps per tool and pose, each with one noisy copy (2 mm / 3 deg).", "",
              "| material | pose | family | before N | lift % | +push % | noisy % | after N | lift % | +push % | noisy % |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -189,6 +207,9 @@ def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int) -
     for run in ("axis", *POSES):
         b, a = example[f"base {run}"], example[f"new {run}"]
         lines.append(f"| {run} | {b['n']} | {_pct(b['lift'])} | {a['n']} | {_pct(a['lift'])} |")
+    lines += ["", "| side, family, material, pose | trials that did not lift, by failure code |", "|---|---|"]
+    for key, codes in failures.items():
+        lines.append(f"| {key} | {', '.join(f'{code} {n}' for code, n in codes.items())} |")
     return "\n".join(lines) + "\n"
 
 
@@ -207,6 +228,13 @@ def targets(table: list[dict], example: dict) -> list[str]:
     out.append(f"{'met    ' if axis['lift'] == 100 else 'NOT met'} example: every grasp of every tool lifts "
                f"({_pct(axis['lift'])} % of {axis['n']}) {'; '.join(axis['failing'])}")
     return out
+
+
+def page_text(report: dict) -> str:
+    """The tables and the target lines of a report (``--write``'s JSON), as ``docs/simulation_poses.md``
+    quotes them."""
+    text = markdown(report["families"], report["removed"], report["example"], report["max_grasps"], report["failures"])
+    return text + "\n" + "".join(f"    {line}\n" for line in targets(report["families"], report["example"]))
 
 
 def main() -> int:
@@ -230,13 +258,12 @@ def main() -> int:
                 export_tree(revision, work / "trees" / side)
         plan_all(work, trees, parts)
         simulate_all(work, trees, parts, args.max_grasps, args.jobs)
-    table, removed, example = family_table(work), removals(work), example_check(work)
-    text = markdown(table, removed, example, args.max_grasps)
+    report = {"max_grasps": args.max_grasps, "families": family_table(work), "removed": removals(work),
+              "example": example_check(work), "failures": failure_codes(work)}
+    text = page_text(report)
     print(text)
-    print("\n".join(targets(table, example)))
     if args.write:
-        Path(args.write + ".json").write_text(json.dumps({"families": table, "removed": removed,
-                                                          "example": example}, indent=1) + "\n")
+        Path(args.write + ".json").write_text(json.dumps(report, indent=1) + "\n")
         Path(args.write + ".md").write_text(text)
     return 0
 

@@ -8,12 +8,15 @@ import pytest
 import cadgrasp
 from cadgrasp.cad import shapes
 from cadgrasp.core.frames import matrices_from_quaternions
+from cadgrasp.families import family
 from cadgrasp.families.gripper.spec import ParallelGripper
 from cadgrasp.families.planning import PlanContext, PlanOptions
 from cadgrasp.families.sponge.spec import FoamPad
 from cadgrasp.families.suction.spec import SuctionCup
 from cadgrasp.geometry.raycast import RayCaster
 from cadgrasp.planning import reach, robust
+from cadgrasp.sim import vacuum
+from cadgrasp.sim.world import SimOptions
 
 CUP = SuctionCup(name="cup 20", diameter_mm=20, penetration_mm=0.5, rated_force_n=50, rated_torque_nm=2.0)
 
@@ -131,3 +134,30 @@ def test_gripper_robustness_sees_a_pad_sliding_off_the_end_of_a_rib(write_part, 
         assert np.all((robustness > 0.2) & (robustness < 0.9)), robustness
     else:
         assert np.all(robustness == 1.0), robustness
+
+
+def test_cup_robustness_sees_an_edge_under_the_last_tenths_of_its_lip(write_part):
+    # A 15 mm cup centred on a round boss 1 mm wider all round: a placement keeps it sealed exactly
+    # when its centre stays within 1 mm of the boss's axis. The height map's 1 mm lattice reaches
+    # only 7.0 mm of the 7.5 mm radius along the axes, so without the rim the planner passes
+    # placements whose lip hangs up to 0.5 mm over the edge, which the simulation's seal fails.
+    cup = SuctionCup(name="cup 15", diameter_mm=15, penetration_mm=0.5, rated_force_n=50, rated_torque_nm=2.0)
+    shape = shapes.fuse(shapes.box(120, 120, 10, -60, -60, 0), shapes.cylinder(8.5, 5.0, base=(30.0, 30.0, 10.0)))
+    part = cadgrasp.load_part(write_part(shape, "boss_15"), material="aluminium")
+    result = _robustness_of(part, [cup], cluster=False, robustness_samples=0)
+    cups = result.grasp_sets[0]
+    on_boss = np.flatnonzero((cups.approach[:, 2] > 0.999) & np.isclose(cups.positions[:, 2], 15.0))
+    pole = cups.take(on_boss[[np.argmin(np.linalg.norm(cups.positions[on_boss, :2] - [30.0, 30.0], axis=1))]])
+    noise = robust.placement_noise(96, 2.0, 3.0, seed=3)
+    positions, axes, x_axes = robust.perturbed_poses(pole, noise)
+    ctx = PlanContext(part=part, samples=result.samples, caster=RayCaster(part.mesh), options=result.options)
+    passed = family("suction").perturbed_pass(ctx, pole, positions, axes, x_axes)[0]
+    off_axis = np.linalg.norm(positions[0, :, :2] - [30.0, 30.0], axis=1)
+    clear = np.abs(off_axis - 1.0) > 0.05          # the mesh's chords blur the boss's rim by a few 1e-2 mm
+    assert clear.sum() > 80 and (off_axis[clear] > 1.0).sum() > 20
+    assert np.array_equal(passed[clear], off_axis[clear] < 1.0)
+    # The simulation's own seal test agrees placement by placement.
+    sim_tool = family("suction").simulation(cup).tool
+    sealed = [vacuum.evaluate_seal(ctx.caster, part.mesh, sim_tool, positions[0, j], axes[0, j], x_axes[0, j],
+                                   SimOptions()).sealed for j in range(len(passed))]
+    assert np.array_equal(passed, sealed)

@@ -252,6 +252,16 @@ def cup_offsets(radius_mm: float, resolution_mm: float) -> np.ndarray:
     return np.vstack([grid, rim])
 
 
+def _lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
+    """(n, 2) mm: the height map's lattice points within the disk and its rim 1 um inside the circle
+    at the same spacing. The lattice alone stops up to ~0.4 h short of the rim (a 15 mm cup reads
+    no point beyond r = 7.07 mm diagonally at h = 1 mm), so an edge under the last few tenths of the
+    lip, where the simulation's lip seals or not, is seen only by the rim points."""
+    angles = np.linspace(0.0, 2.0 * np.pi, max(24, int(np.ceil(2.0 * np.pi * radius_mm / h))), endpoint=False)
+    rim = (radius_mm - 1e-3) * np.column_stack([np.cos(angles), np.sin(angles)])
+    return np.vstack([disk_offsets(radius_mm, h), rim])
+
+
 def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
                    x_axes: np.ndarray) -> np.ndarray:
     """(K, M) bool: which of M perturbed placements (positions (K, M, 3) mm, approach axes (K, M, 3),
@@ -281,7 +291,7 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
     if len(todo):
         corner_normals = surface.face_vertex_normals(ctx.part.mesh, ctx.part.triangle_face)
         seal_normal = surface.smooth_normals(ctx.part.mesh, corner_normals, triangles[todo], contacts[todo])
-        cells = disk_offsets(tool.radius_mm, ctx.options.resolution_mm)
+        cells = _lattice_and_rim(tool.radius_mm, ctx.options.resolution_mm)
         for start in range(0, len(todo), _VERIFY_CHUNK * 4):
             rows = todo[start:start + _VERIFY_CHUNK * 4]
             heights = local_heights(ctx.caster, contacts[rows], seal_normal[start:start + len(rows)], cells)
