@@ -119,21 +119,44 @@ def _cup_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, pmap, 
             margin[r, c] = _map_distance(shifted, batch.ab[r, c], dp, reach, needs + opts.min_margin_mm,
                                          needs + opts.margin_cap_mm) - radii[c]
             on_map[r, c] = True
-    rows, cols = np.nonzero(reaches & ~on_map)
-    if len(rows):
-        placed, slot = np.unique(rows, return_inverse=True)
-        centres = batch.cups(tool.offsets_mm, placed)[slot.ravel(), cols]
-        landing = centres + batch.heights[rows, cols, None] * batch.z[rows]
-        # Four rays on each lip's rim first: a rim point off the lip's band fails the cup whatever
-        # the rest of its map holds (it lies within the disk the test requires clear).
-        keep = _rims_level(ctx, landing, batch.z[rows], batch.x[rows], radii[cols], dp_left[rows, cols])
-        rows, cols, landing = rows[keep], cols[keep], landing[keep]
-    if len(rows):
-        levels = sorted(set(dp_left[rows, cols].tolist()))
-        distance = local_bad_distance(ctx, landing, batch.z[rows], reach, levels, float(radii.min()))
-        stacked = np.stack([distance[v] for v in levels])
-        margin[rows, cols] = stacked[np.searchsorted(levels, dp_left[rows, cols]), np.arange(len(rows))] - radii[cols]
+    sealed = on_map & (margin - edge_slack(h) >= opts.min_margin_mm)
+    _local_margins(ctx, tool, batch, margin, sealed, reaches & ~on_map, dp_left)
     return margin - edge_slack(h), on_map
+
+
+def _still_needed(tool: SuctionArray, sealed: np.ndarray, pending: np.ndarray) -> np.ndarray:
+    """(M, n) bool: the cups of ``pending`` (M, n) worth testing: those of placements where the cups
+    already ``sealed`` (M, n) and all of the pending ones together could make the holding set (the
+    others fail whatever the tests say, so their cups' rays are not cast)."""
+    return pending & (sealed.sum(axis=1) + pending.sum(axis=1) >= tool.needed)[:, None]
+
+
+def _local_margins(ctx: PlanContext, tool: SuctionArray, batch: Placements, margin, sealed, pending,
+                   dp_left) -> None:
+    """Fill ``margin`` (M, n) mm (before the edge slack) of the ``pending`` (M, n) cups from local
+    maps of their own, cast down the approach at each cup's landing, for the placements where they
+    and the cups already ``sealed`` (M, n) could still make the holding set (``_still_needed``)."""
+    radii = tool.radii_mm
+    reach = placements.cup_reach(tool, ctx.options)
+    pending = _still_needed(tool, sealed, pending)
+    rows, cols = np.nonzero(pending)
+    if len(rows) == 0:
+        return
+    placed, slot = np.unique(rows, return_inverse=True)
+    centres = batch.cups(tool.offsets_mm, placed)[slot.ravel(), cols]
+    landing = centres + batch.heights[rows, cols, None] * batch.z[rows]
+    # Four rays on each lip's rim first: a rim point off the lip's band fails the cup whatever the
+    # rest of its map holds (it lies within the disk the test requires clear).
+    keep = _rims_level(ctx, landing, batch.z[rows], batch.x[rows], radii[cols], dp_left[rows, cols])
+    pending[rows[~keep], cols[~keep]] = False
+    keep = _still_needed(tool, sealed, pending)[rows, cols]
+    rows, cols, landing = rows[keep], cols[keep], landing[keep]
+    if len(rows) == 0:
+        return
+    levels = sorted(set(dp_left[rows, cols].tolist()))
+    distance = local_bad_distance(ctx, landing, batch.z[rows], reach, levels, float(radii.min()))
+    stacked = np.stack([distance[v] for v in levels])
+    margin[rows, cols] = stacked[np.searchsorted(levels, dp_left[rows, cols]), np.arange(len(rows))] - radii[cols]
 
 
 def _rims_level(ctx: PlanContext, landing, z, x, radii, dp) -> np.ndarray:
