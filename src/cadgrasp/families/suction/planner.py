@@ -252,7 +252,7 @@ def cup_offsets(radius_mm: float, resolution_mm: float) -> np.ndarray:
     return np.vstack([grid, rim])
 
 
-def _lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
+def lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
     """(n, 2) mm: the height map's lattice points within the disk and its rim 1 um inside the circle
     at the same spacing. The lattice alone stops up to ~0.4 h short of the rim (a 15 mm cup reads
     no point beyond r = 7.07 mm diagonally at h = 1 mm), so an edge under the last few tenths of the
@@ -291,7 +291,7 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
     if len(todo):
         corner_normals = surface.face_vertex_normals(ctx.part.mesh, ctx.part.triangle_face)
         seal_normal = surface.smooth_normals(ctx.part.mesh, corner_normals, triangles[todo], contacts[todo])
-        cells = _lattice_and_rim(tool.radius_mm, ctx.options.resolution_mm)
+        cells = lattice_and_rim(tool.radius_mm, ctx.options.resolution_mm)
         for start in range(0, len(todo), _VERIFY_CHUNK * 4):
             rows = todo[start:start + _VERIFY_CHUNK * 4]
             heights = local_heights(ctx.caster, contacts[rows], seal_normal[start:start + len(rows)], cells)

@@ -10,11 +10,12 @@ approach, its axis tilted, every cup with it. There, as in the planner (``planne
   frame of cups a span s apart needs about s tan t of stroke: a rigid frame tilted loses its far
   cups, as a real one does;
 * the lip: each reached cup's lip settles on the surface where its centre lands (the suction
-  family's rule, ``suction.planner.perturbed_pass``): every lattice cell under its disk lies within
-  its d_p of the tangent plane there. A cup the grasp sealed, landing on its planned lip's own
-  plane (a plane face, or a slide along a straight line of a curved one) and slid across less than
-  the grasp's margin, with its whole d_p, seals without rays: the margin is the distance the
-  planner measured from its centre to the nearest cell off that plane, and distance is 1-Lipschitz;
+  family's rule, ``suction.planner.perturbed_pass``): every lattice point under its disk and its
+  rim (``suction.planner.lattice_and_rim``) lies within its d_p of the tangent plane there. A
+  cup the grasp sealed, landing on its planned lip's own plane (a plane face, or a slide along a
+  straight line of a curved one) and slid across less than the grasp's margin, with its whole
+  d_p, seals without rays: the margin is the distance the planner measured from its centre to the
+  nearest cell off that plane, and distance is 1-Lipschitz;
 * the holding set is the sealed cups (``valve_per_cup``: at least ``min_sealed``) or all of them
   (``shared``); no cup that does not seal pushes its plunger above the frame's stroke (the highest
   point under its lip, ``clearance.lip_tops``); the frame clears the part (``clearance.frame_clears``,
@@ -32,7 +33,8 @@ from cadgrasp.core.grasps import GraspSet
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction_array import clearance, planner
 from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
-from cadgrasp.geometry.heightmap import disk_offsets, local_heights
+from cadgrasp.families.suction.planner import lattice_and_rim
+from cadgrasp.geometry.heightmap import local_heights
 
 #: Lips whose disk is cast at once (each a disk of rays one cell apart).
 _DISK_CHUNK = 256
@@ -163,7 +165,7 @@ def _lips_seal(ctx: PlanContext, tool, landing: np.ndarray, axes: np.ndarray, dp
                cups: np.ndarray) -> np.ndarray:
     """(c,) bool: each lip of cup ``cups`` (c,) (layout index), its centre landing at ``landing``
     (c, 3) mm coming down along ``axes`` (c, 3), settled on the tangent plane there, finds every
-    cell under its disk within ``dp`` (c,) mm of that plane."""
+    lattice point under its disk and its rim within ``dp`` (c,) mm of that plane."""
     from cadgrasp.geometry import surface
 
     ok = np.zeros(len(landing), dtype=bool)
@@ -177,7 +179,7 @@ def _lips_seal(ctx: PlanContext, tool, landing: np.ndarray, axes: np.ndarray, dp
     radii = tool.radii_mm[cups]
     for radius in np.unique(radii[hit]):
         lips = hit[radii[hit] == radius]
-        disk = disk_offsets(radius, ctx.options.resolution_mm)
+        disk = lattice_and_rim(radius, ctx.options.resolution_mm)
         for start in range(0, len(lips), _DISK_CHUNK):
             rows = lips[start:start + _DISK_CHUNK]
             heights = local_heights(ctx.caster, landing[rows], normals[rows], disk)
