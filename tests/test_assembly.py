@@ -68,6 +68,23 @@ def assert_same_mass_properties(part, props, rtol=1e-6):
     np.testing.assert_allclose(part.inertia, inertia, atol=rtol * np.abs(inertia).max() * 10)
 
 
+def moved_poles(samples, reference, mm: float = 2.0) -> list:
+    """The points (mm) of ``samples`` and ``reference`` that are not in the other, after checking
+    that they pair up as one plane face's pole on either side: the same plane and normal, within
+    ``mm`` of each other. Everything else must be identical. A pole lies anywhere on a plateau of
+    the face's room (a rectangle's middle segment), and the face outlines of an assembly and of its
+    fused solid come from different meshes, so the search may end at another point of it."""
+    key = lambda s: set(map(tuple, np.round(np.column_stack([s.points, s.normals]), 6)))  # noqa: E731
+    mine, theirs = key(samples), key(reference)
+    only_mine, only_theirs = sorted(mine - theirs), sorted(theirs - mine)
+    assert len(only_mine) == len(only_theirs)
+    for a in map(np.array, only_mine):
+        partners = [b for b in map(np.array, only_theirs) if np.allclose(a[3:], b[3:], atol=1e-6)
+                    and abs(a[:3] @ a[3:] - b[:3] @ b[3:]) < 1e-6 and np.linalg.norm(a[:3] - b[:3]) < mm]
+        assert partners, f"sample {a} of the assembly has no pole partner in the fused solid"
+    return [p[:3] for p in only_mine + only_theirs]
+
+
 # --------------------------------------------------------------------------- assemblies built here
 
 BASE = (60.0, 40.0, 10.0)
@@ -168,8 +185,8 @@ def test_two_boxes_weigh_and_sample_like_their_fused_solid(two_boxes):
     under_block = (np.abs(local[:, 0]) < BLOCK[0] / 2) & (np.abs(local[:, 1]) < BLOCK[1] / 2)
     assert not np.any(under_block & (np.abs(samples.points[:, 2] - BASE[2]) < 1e-6))
     reference = sample_surface(fused)
-    key = lambda s: np.round(np.column_stack([s.points, s.normals]), 6)  # noqa: E731
-    assert sorted(map(tuple, key(samples))) == sorted(map(tuple, key(reference)))
+    moved = moved_poles(samples, reference)
+    assert len(moved) <= np.unique(reference.face[reference.planar]).size
 
 
 def test_two_boxes_give_the_grasps_of_their_fused_solid(two_boxes):
@@ -185,7 +202,9 @@ def test_two_boxes_give_the_grasps_of_their_fused_solid(two_boxes):
     # every ray from the base's top and the block's sides: a jaw pressing inside the body.
     pairs = [gripper._contact_pairs(PlanContext(part=r.part, samples=r.samples, caster=RayCaster(r.part.mesh),
                                                 options=options), 200.0) for r in (assembly, fused)]
-    key = lambda p: sorted(map(tuple, np.round(np.column_stack([p["a"], p["b"]]), 4)))  # noqa: E731
+    moved = moved_poles(assembly.samples, fused.samples)
+    key = lambda p: sorted(t for t in map(tuple, np.round(np.column_stack([p["a"], p["b"]]), 4))  # noqa: E731
+                           if not any(np.allclose(t[:3], m, atol=1e-4) for m in moved))
     assert key(pairs[0]) == key(pairs[1])
     for mine, theirs in zip(assembly.grasp_sets, fused.grasp_sets):
         if mine.tool.family == "gripper":
