@@ -69,10 +69,12 @@ def plane_groups(points: np.ndarray, normals: np.ndarray, index: np.ndarray):
 
 
 def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, offset: float,
-              reach: float, h: float, below_mm: float | None = None) -> PlaneMap:
+              reach: float, h: float, below_mm: float | None = None, within_mm: float | None = None) -> PlaneMap:
     """Cast one lattice of rays covering every point of a plane group to ``reach`` mm around it.
     ``below_mm``: the rays end that far under the plane (a little deeper: float32 ray ends), so
-    lower surfaces read -inf, for a caller to whom they are all alike."""
+    lower surfaces read -inf, for a caller to whom they are all alike. ``within_mm``: only the cells
+    within that distance of some point are cast (``near_cells``), the others read -inf, for a
+    caller that never reads farther; the lattice's extent and anchors stay those of ``reach``."""
     e1, e2 = tangent_frames(normal[None])
     e1, e2 = e1[0], e2[0]
     ab = np.column_stack([plane_points @ e1, plane_points @ e2])
@@ -85,11 +87,42 @@ def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, o
     top = float((caster.mesh.vertices @ normal).max()) + 1.0
     origins = a[:, None, None] * e1 + b[None, :, None] * e2   # (na, nb, 3)
     origins += top * normal
-    distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal,
-                                   max_distance=None if below_mm is None else top - offset + below_mm)
+    origins = origins.reshape(-1, 3)
+    limit = None if below_mm is None else top - offset + below_mm
+    if within_mm is None:
+        distance, _ = caster.first_hit(origins, -normal, max_distance=limit)
+    else:
+        cast = np.flatnonzero(near_cells(ab, a, b, h, within_mm).ravel())
+        distance = np.full(len(origins), np.inf)
+        distance[cast] = caster.first_hit(origins[cast], -normal, max_distance=limit)[0]
     heights = (top - distance) - offset
     return PlaneMap(normal=normal, e1=e1, e2=e2, offset=offset, a0=float(lo[0]), b0=float(lo[1]), h=h,
                     heights=heights.reshape(na, nb))
+
+
+#: ``near_cells`` decides per block of this many cells a side.
+_NEAR_BLOCK = 8
+
+
+def near_cells(points: np.ndarray, a: np.ndarray, b: np.ndarray, h: float, radius: float) -> np.ndarray:
+    """(len(a), len(b)) bool over the lattice of cell centres ``a`` x ``b`` (mm, step ``h``): True at
+    every cell whose centre lies within ``radius`` mm of one of ``points`` (K, 2), and at the other
+    cells of its block (``_NEAR_BLOCK`` cells a side): a block is kept when its centre lies within
+    ``radius`` plus its half-diagonal of a point, so no cell within ``radius`` is left out."""
+    from scipy.spatial import cKDTree
+
+    n = _NEAR_BLOCK
+    ia, ib = np.arange(0, len(a), n), np.arange(0, len(b), n)
+    # A block's centre, and the farthest distance (mm) from it to a centre of its cells.
+    ca = a[0] + (ia + (np.minimum(ia + n, len(a)) - 1 - ia) / 2.0) * h
+    cb = b[0] + (ib + (np.minimum(ib + n, len(b)) - 1 - ib) / 2.0) * h
+    half_diagonal = (n - 1) / 2.0 * h * np.sqrt(2.0)
+    centres = np.column_stack([np.repeat(ca, len(cb)), np.tile(cb, len(ca))])
+    # The 1e-6 relative slack keeps a point at exactly the bound (float rounding) inside it.
+    bound = (radius + half_diagonal) * (1.0 + 1e-6) + 1e-9
+    distance, _ = cKDTree(points).query(centres, distance_upper_bound=bound)
+    blocks = np.isfinite(distance).reshape(len(ca), len(cb))
+    return np.repeat(np.repeat(blocks, n, axis=0), n, axis=1)[:len(a), :len(b)]
 
 
 def disk_offsets(radius: float, h: float) -> np.ndarray:

@@ -49,7 +49,7 @@ class PlaneGroup:
             return self
         pts = ctx.samples.points[self.members]
         return PlaneGroup(self.members, plane_map(ctx.caster, pts, self.pmap.normal, self.pmap.offset, self.reach,
-                                                  self.pmap.h), self.reach)
+                                                  self.pmap.h, within_mm=self.reach), self.reach)
 
 
 class CutTooShallow(Exception):
@@ -73,7 +73,11 @@ def plane_maps(ctx: PlanContext, pads: list[FoamPad]) -> list[PlaneGroup]:
     A window holds its own sample's cell, whose height is 0, wherever a margin shift takes it when
     the pad is wider than twice the shifts: its peak is then at least about 0, and no cell lower
     than d_p under the plane is ever covered, so the rays end there (``PlaneEvaluation`` checks the
-    peaks, and a group whose windows peak lower is cast again whole)."""
+    peaks, and a group whose windows peak lower is cast again whole).
+
+    Only the cells within ``reach`` of a sample are cast: a window, shifted by up to the margin
+    cap, reads nodes within the pad's footprint radius, the cap and about 1.8 cells of a sample
+    (node rounding, and a turned node's nearest map cell), and ``reach`` has 3 cells to spare."""
     h = ctx.options.resolution_mm
     reach = max(pad.footprint_radius_mm() for pad in pads) + ctx.options.margin_cap_mm + 3 * h
     pts, nrm = ctx.samples.points, ctx.samples.normals
@@ -82,7 +86,8 @@ def plane_maps(ctx: PlanContext, pads: list[FoamPad]) -> list[PlaneGroup]:
     pad_nodes = int(np.abs(rings).max()) + 2 if len(rings) else 2
     holds = all(min(cells(pad, h)) // 2 > pad_nodes for pad in pads)
     below = max(pad.planned_depth_mm for pad in pads) + TOL_MM + RAY_SLACK_MM if holds else None
-    return [PlaneGroup(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h, below), reach, below)
+    return [PlaneGroup(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h, below, within_mm=reach),
+                       reach, below)
             for members, normal, offset in plane_groups(pts, nrm, index)]
 
 

@@ -88,8 +88,12 @@ def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
     # A cup cell is bad when it lies more than d_p off the plane, above or below, so the rays end
     # just under the deepest d_p: what lies lower is as bad as a miss.
     below = max(penetrations) + _RAY_SLACK_MM
+    # Only the cells within reach of a sample, and two cells more, are cast: the cup test asks for
+    # no bad cell farther than reach, and an overhang farther than reach plus the lattice allowance
+    # cannot be nearer than the bad cell that bounds the room anyway (the room is capped by it).
+    within = reach + 2 * h
     for members, normal, offset in plane_groups(pts, nrm, index):
-        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h, below)
+        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h, below, within)
         ab = pmap.coords(pts[members])
         for dp, exact in _outline_room(ctx, members, pmap, ab, penetrations).items():
             room[dp][members] = exact
