@@ -1,11 +1,17 @@
 """Plane lattices cast only near their points (``heightmap.near_cells``, ``plane_map(within_mm=...)``)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import trimesh
 
-from cadgrasp.geometry.heightmap import near_cells, plane_map
+from cadgrasp.geometry.heightmap import SharedPlaneMaps, near_cells, plane_map
 from cadgrasp.geometry.raycast import RayCaster
+
+TESTS = Path(__file__).resolve().parent
+EXAMPLE = TESTS.parent / "examples" / "mounting_plate.step"
+TEMPLATE = TESTS / "data" / "tool-template-example.json"
 
 
 def test_near_cells_keeps_every_cell_within_the_radius_and_no_far_block():
@@ -44,3 +50,74 @@ def test_a_plane_map_cast_near_its_points_reads_the_full_map_there():
     # The full map sees the cube (10 mm above the plate's top) and the plate, beyond the radius too.
     assert np.isclose(full.heights.max(), 20.0, atol=1e-3)
     assert np.isfinite(full.heights[distance > 40.0]).any()
+
+
+def _plate_with_cube() -> RayCaster:
+    plate = trimesh.creation.box([100.0, 100.0, 10.0])
+    cube = trimesh.creation.box([20.0, 20.0, 20.0])
+    cube.apply_translation([30.0, 30.0, 15.0])
+    return RayCaster(trimesh.util.concatenate([plate, cube]))
+
+
+def test_a_shared_map_serves_a_request_it_holds_with_the_numbers_of_a_cast_of_its_own():
+    caster = _plate_with_cube()
+    points = np.array([[-40.0, -40.0, 5.0], [-35.0, 10.0, 5.0], [10.0, 0.0, 5.0]])
+    normal = np.array([0.0, 0.0, 1.0])
+    shared = SharedPlaneMaps()
+    wide = shared.get(caster, points, normal, 5.0, 60.0, 1.0, below_mm=20.0, within_mm=60.0)
+    # A narrower, shallower request of a caller to whom lower surfaces are alike: a block of it.
+    block = shared.get(caster, points, normal, 5.0, 20.0, 1.0, below_mm=2.0, within_mm=22.0, lower_alike=True)
+    own = plane_map(caster, points, normal, 5.0, 20.0, 1.0, below_mm=2.0, within_mm=22.0)
+    assert np.shares_memory(block.heights, wide.heights)
+    assert block.heights.shape == own.heights.shape and (block.a0, block.b0) == (own.a0, own.b0)
+    cells = np.argwhere(np.ones(own.heights.shape, dtype=bool))
+    distance = np.linalg.norm(own.cell_centres(cells)[:, None, :] - own.coords(points)[None], axis=-1).min(axis=1)
+    inside = (distance <= 22.0).reshape(own.heights.shape)
+    assert np.array_equal(block.heights[inside], own.heights[inside])
+    assert np.isfinite(own.heights[inside]).any() and np.isneginf(own.heights[inside]).any()
+    # Rays that end at another depth, for a caller to whom it matters, or a wider lattice: cast anew.
+    for kwargs in ({"below_mm": 2.0, "within_mm": 22.0}, {"below_mm": 20.0, "within_mm": 80.0}):
+        assert not np.shares_memory(shared.get(caster, points, normal, 5.0, 20.0, 1.0, **kwargs).heights, wide.heights)
+    assert not np.shares_memory(shared.get(caster, points, normal, 5.0, 70.0, 1.0, below_mm=20.0,
+                                           within_mm=60.0).heights, wide.heights)
+
+
+def test_cups_planned_beside_foam_pads_read_their_maps_and_keep_their_grasps():
+    from cadgrasp.families import family
+    from cadgrasp.families.planning import PlanContext, PlanOptions
+    from cadgrasp.part.model import load_part
+    from cadgrasp.part.sampling import sample_surface
+    from cadgrasp.tools import load_tools
+
+    part = load_part(EXAMPLE, density=2.7)
+    samples = sample_surface(part, None)
+    tools = load_tools(TEMPLATE)
+    cups = [t for t in tools if t.family == "suction"]
+    pads = [t for t in tools if t.family == "sponge"]
+
+    def context():
+        return PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=PlanOptions())
+
+    def counted(ctx) -> list:
+        """Rays ``ctx``'s caster casts from now on, per call."""
+        casts, cast = [], ctx.caster.first_hit
+        ctx.caster.first_hit = lambda origins, *args, **kwargs: casts.append(len(origins)) or cast(origins, *args, **kwargs)
+        return casts
+
+    ctx = context()
+    rays_alone = counted(ctx)
+    alone = family("suction").plan(ctx, cups)
+    ctx = context()
+    family("sponge").plan(ctx, pads)
+    rays_beside = counted(ctx)
+    beside = family("suction").plan(ctx, cups)
+    for a, b in zip(alone, beside):
+        assert a.rejected == b.rejected
+        for name in ("positions", "quaternions", "score"):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+        assert a.score_parts.keys() == b.score_parts.keys()
+        assert all(np.array_equal(a.score_parts[k], b.score_parts[k]) for k in a.score_parts)
+    # The plane samples' maps came from the pads' (most of the cups' rays on this plate): only the
+    # curved samples' local maps were cast.
+    assert samples.planar.mean() > 0.8
+    assert 0 < sum(rays_beside) < 0.3 * sum(rays_alone)

@@ -1,12 +1,13 @@
 """What every planner receives: the part, its surface samples, a ray caster and the options."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from cadgrasp.core.physics import DEFAULT_ACCELERATION, DEFAULT_SAFETY_FACTOR
 from cadgrasp.part.model import Part
+from cadgrasp.geometry.heightmap import SharedPlaneMaps
 from cadgrasp.geometry.raycast import RayCaster
 from cadgrasp.part.sampling import SurfaceSamples
 
@@ -88,7 +89,10 @@ class PlanOptions:
 
 @dataclass
 class PlanContext:
+    """``plane_maps``: the plane maps cast so far in this plan, which planners share."""
+
     part: Part
     samples: SurfaceSamples
     caster: RayCaster
     options: PlanOptions
+    plane_maps: SharedPlaneMaps = field(default_factory=SharedPlaneMaps)

@@ -75,29 +75,103 @@ def plane_map(caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, o
     lower surfaces read -inf, for a caller to whom they are all alike. ``within_mm``: only the cells
     within that distance of some point are cast (``near_cells``), the others read -inf, for a
     caller that never reads farther; the lattice's extent and anchors stay those of ``reach``."""
-    e1, e2 = tangent_frames(normal[None])
-    e1, e2 = e1[0], e2[0]
-    ab = np.column_stack([plane_points @ e1, plane_points @ e2])
-    # The lattice is anchored at multiples of h so that the same plane always gets the same rays.
-    lo = np.floor((ab.min(axis=0) - reach) / h) * h
-    hi = np.ceil((ab.max(axis=0) + reach) / h) * h
-    na, nb = (np.rint((hi - lo) / h).astype(int) + 1)
-    a = lo[0] + np.arange(na) * h
-    b = lo[1] + np.arange(nb) * h
+    return _cast(caster, _Lattice.around(plane_points, normal, reach, h), normal, offset, below_mm, within_mm)
+
+
+@dataclass
+class _Lattice:
+    """Where a plane map's rays go: the plane's axes e1, e2 (3,), the points' in-plane coordinates
+    ``ab`` (K, 2) mm, and the cell centres a (na,) along e1 and b (nb,) along e2, mm."""
+
+    e1: np.ndarray
+    e2: np.ndarray
+    ab: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    h: float
+
+    @classmethod
+    def around(cls, plane_points: np.ndarray, normal: np.ndarray, reach: float, h: float) -> "_Lattice":
+        e1, e2 = tangent_frames(normal[None])
+        e1, e2 = e1[0], e2[0]
+        ab = np.column_stack([plane_points @ e1, plane_points @ e2])
+        # The lattice is anchored at multiples of h so that the same plane always gets the same rays.
+        lo = np.floor((ab.min(axis=0) - reach) / h) * h
+        hi = np.ceil((ab.max(axis=0) + reach) / h) * h
+        na, nb = (np.rint((hi - lo) / h).astype(int) + 1)
+        return cls(e1, e2, ab, lo[0] + np.arange(na) * h, lo[1] + np.arange(nb) * h, h)
+
+
+def _cast(caster: RayCaster, lattice: _Lattice, normal: np.ndarray, offset: float, below_mm, within_mm) -> PlaneMap:
+    a, b = lattice.a, lattice.b
     top = float((caster.mesh.vertices @ normal).max()) + 1.0
-    origins = a[:, None, None] * e1 + b[None, :, None] * e2   # (na, nb, 3)
+    origins = a[:, None, None] * lattice.e1 + b[None, :, None] * lattice.e2   # (na, nb, 3)
     origins += top * normal
     origins = origins.reshape(-1, 3)
     limit = None if below_mm is None else top - offset + below_mm
     if within_mm is None:
         distance, _ = caster.first_hit(origins, -normal, max_distance=limit)
     else:
-        cast = np.flatnonzero(near_cells(ab, a, b, h, within_mm).ravel())
+        cast = np.flatnonzero(near_cells(lattice.ab, a, b, lattice.h, within_mm).ravel())
         distance = np.full(len(origins), np.inf)
         distance[cast] = caster.first_hit(origins[cast], -normal, max_distance=limit)[0]
     heights = (top - distance) - offset
-    return PlaneMap(normal=normal, e1=e1, e2=e2, offset=offset, a0=float(lo[0]), b0=float(lo[1]), h=h,
-                    heights=heights.reshape(na, nb))
+    return PlaneMap(normal=normal, e1=lattice.e1, e2=lattice.e2, offset=offset, a0=float(a[0]), b0=float(b[0]),
+                    h=lattice.h, heights=heights.reshape(len(a), len(b)))
+
+
+class SharedPlaneMaps:
+    """The plane maps of one plan, shared by its planners (``PlanContext.plane_maps``): a request
+    that a map cast already holds reads a block of it instead of casting its own.
+
+    A block serves when it is the same numbers a cast of its own would give, cell for cell, where
+    the caller reads: the same plane group (points, normal, offset) and step, node coordinates
+    equal to the last bit (so the same rays), every cell the caller reads cast (``within_mm`` as
+    far or farther), and the rays ending as deep (``below_mm`` equal), or deeper for a caller to
+    whom every surface lower than its own ``below_mm`` is alike (``lower_alike``)."""
+
+    def __init__(self):
+        self._maps: dict = {}   # group key -> [(PlaneMap, below_mm, within_mm)]
+
+    def get(self, caster: RayCaster, plane_points: np.ndarray, normal: np.ndarray, offset: float, reach: float,
+            h: float, below_mm: float | None = None, within_mm: float | None = None,
+            lower_alike: bool = False) -> PlaneMap:
+        """``plane_map`` of these arguments, read off a map cast already where one serves."""
+        lattice = _Lattice.around(plane_points, normal, reach, h)
+        key = (np.ascontiguousarray(plane_points).tobytes(), normal.tobytes(), float(offset), float(h))
+        for pmap, below, within in self._maps.get(key, []):
+            block = _block_of(pmap, lattice)
+            if (block is not None and _reads_as_far(within, within_mm)
+                    and (below == below_mm or (lower_alike and _reads_as_far(below, below_mm)))):
+                return block
+        pmap = _cast(caster, lattice, normal, offset, below_mm, within_mm)
+        self._maps.setdefault(key, []).append((pmap, below_mm, within_mm))
+        return pmap
+
+    def clear(self) -> None:
+        """Forget every map (their memory goes once their readers are done)."""
+        self._maps.clear()
+
+
+def _reads_as_far(cast_mm: float | None, asked_mm: float | None) -> bool:
+    """A map cast to ``cast_mm`` (None: everywhere, or through the part) covers a request for
+    ``asked_mm``."""
+    return cast_mm is None or (asked_mm is not None and cast_mm >= asked_mm)
+
+
+def _block_of(pmap: PlaneMap, lattice: _Lattice) -> PlaneMap | None:
+    """The block of ``pmap`` whose cell centres are exactly ``lattice``'s, or None."""
+    h = pmap.h
+    na, nb = pmap.heights.shape
+    i, j = int(np.rint((lattice.a[0] - pmap.a0) / h)), int(np.rint((lattice.b[0] - pmap.b0) / h))
+    ni, nj = len(lattice.a), len(lattice.b)
+    if i < 0 or j < 0 or i + ni > na or j + nj > nb:
+        return None
+    if not (np.array_equal(pmap.a0 + np.arange(na)[i:i + ni] * h, lattice.a)
+            and np.array_equal(pmap.b0 + np.arange(nb)[j:j + nj] * h, lattice.b)):
+        return None
+    return PlaneMap(normal=pmap.normal, e1=pmap.e1, e2=pmap.e2, offset=pmap.offset, a0=float(lattice.a[0]),
+                    b0=float(lattice.b[0]), h=h, heights=pmap.heights[i:i + ni, j:j + nj])
 
 
 #: ``near_cells`` decides per block of this many cells a side.

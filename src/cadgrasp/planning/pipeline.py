@@ -164,9 +164,12 @@ def _plan_families(ctx, part, samples, options, tools, by_family: dict, names: l
     if ctx is None and names:
         ctx = PlanContext(part=part, samples=samples, caster=RayCaster(part.mesh), options=options)
     out = {}
-    for name in names:
+    # Heaviest first: the foam pads' plane maps reach farthest, and a lighter family reads blocks
+    # of them (``PlanContext.plane_maps``) instead of casting its own; the order changes no grasp.
+    for name in sorted(names, key=lambda name: -family(name).planning_weight):
         members = by_family[name]
         out.update(zip(members, family(name).plan(ctx, [tools[i] for i in members])))
+    ctx.plane_maps.clear()
     return out
 
 

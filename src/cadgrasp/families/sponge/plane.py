@@ -86,8 +86,8 @@ def plane_maps(ctx: PlanContext, pads: list[FoamPad]) -> list[PlaneGroup]:
     pad_nodes = int(np.abs(rings).max()) + 2 if len(rings) else 2
     holds = all(min(cells(pad, h)) // 2 > pad_nodes for pad in pads)
     below = max(pad.planned_depth_mm for pad in pads) + TOL_MM + RAY_SLACK_MM if holds else None
-    return [PlaneGroup(members, plane_map(ctx.caster, pts[members], normal, offset, reach, h, below, within_mm=reach),
-                       reach, below)
+    return [PlaneGroup(members, ctx.plane_maps.get(ctx.caster, pts[members], normal, offset, reach, h, below,
+                                                   within_mm=reach), reach, below)
             for members, normal, offset in plane_groups(pts, nrm, index)]
 
 

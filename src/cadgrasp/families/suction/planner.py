@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from cadgrasp.core.frames import matrices_from_axes, matrices_from_quaternions, quaternions_from_matrices, tangent_frames
 from cadgrasp.core.grasps import GraspSet
-from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups, plane_map
+from cadgrasp.geometry.heightmap import disk_offsets, local_heights, plane_groups
 from cadgrasp.families import loads
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction.spec import SuctionCup
@@ -93,7 +93,8 @@ def _planar_bad_distance(ctx: PlanContext, index: np.ndarray, reach: float, pene
     # cannot be nearer than the bad cell that bounds the room anyway (the room is capped by it).
     within = reach + 2 * h
     for members, normal, offset in plane_groups(pts, nrm, index):
-        pmap = plane_map(ctx.caster, pts[members], normal, offset, reach, h, below, within)
+        # Every cell lower than the deepest d_p is bad however deep it lies: a deeper map serves.
+        pmap = ctx.plane_maps.get(ctx.caster, pts[members], normal, offset, reach, h, below, within, lower_alike=True)
         ab = pmap.coords(pts[members])
         for dp, exact in _outline_room(ctx, members, pmap, ab, penetrations).items():
             room[dp][members] = exact
