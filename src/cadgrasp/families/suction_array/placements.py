@@ -63,8 +63,10 @@ def batches(ctx: PlanContext, tool: SuctionArray):
     """(placements, plane map or None) per plane of samples, then per chunk of curved samples."""
     samples = ctx.samples
     index = np.arange(len(samples))
-    for members, normal, offset in plane_groups(samples.points, samples.normals, index[samples.planar]):
-        yield _plane_batch(ctx, tool, members, normal, offset)
+    groups = plane_groups(samples.points, samples.normals, index[samples.planar])
+    maps = _SharedMaps(ctx, tool, groups)
+    for g, (members, normal, offset) in enumerate(groups):
+        yield _plane_batch(ctx, tool, members, normal, offset, maps.take(g))
     turns = tool.rotations_deg()
     curved = index[~samples.planar]
     per = max(1, _CURVED_CHUNK // len(turns))
@@ -104,11 +106,9 @@ def anchor_cups(offsets: np.ndarray) -> list[int]:
     return [i for i in away if i in corners]
 
 
-def _plane_batch(ctx: PlanContext, tool: SuctionArray, members, normal, offset):
+def _plane_batch(ctx: PlanContext, tool: SuctionArray, members, normal, offset, pmap):
     """Placements of one plane of samples, in the map's coordinates (its e1 is the tangent frame's x,
-    so a turn t puts the frame's x at angle t from e1), and the map."""
-    pmap = _frame_map(ctx, ctx.samples.points[members], normal, offset, frame_reach(tool, ctx.options),
-                      cup_reach(tool, ctx.options))
+    so a turn t puts the frame's x at angle t from e1), and the map ``pmap``."""
     turns = tool.rotations_deg()
     t = np.radians(turns)
     c, s = np.cos(t), np.sin(t)
@@ -152,19 +152,82 @@ def _curved_batch(ctx: PlanContext, tool: SuctionArray, chunk, turns) -> Placeme
                       turn_deg=np.tile(turns, len(chunk)), heights=heights)
 
 
-def _frame_map(ctx: PlanContext, points: np.ndarray, normal: np.ndarray, offset: float, reach: float,
-               cup_reach: float):
-    """The plane map of one plane of samples, ``reach`` mm around them, cut to the part's own extent
-    seen along the normal grown by ``cup_reach`` (what one cup's test looks at around its centre):
-    rays farther out miss, so they are not cast, and a cup beyond the part sees the misses nearer."""
+def _frame_corners(ctx: PlanContext, points: np.ndarray, normal: np.ndarray, offset: float, reach: float,
+                   cup_reach: float) -> np.ndarray:
+    """(2, 3) the corners of the plane map of one plane of samples, ``reach`` mm around them, cut to
+    the part's own extent seen along the normal grown by ``cup_reach`` (what one cup's test looks at
+    around its centre): rays farther out miss, so they are not cast, and a cup beyond the part sees
+    the misses nearer."""
     e1, e2 = tangent_frames(normal[None])
     plane = np.column_stack([e1[0], e2[0]])
     ab = points @ plane
     part_ab = ctx.part.mesh.vertices @ plane
     lo = np.maximum(ab.min(axis=0) - reach, part_ab.min(axis=0) - cup_reach)
     hi = np.maximum(np.minimum(ab.max(axis=0) + reach, part_ab.max(axis=0) + cup_reach), lo)
-    corners = np.array([lo, hi]) @ plane.T + offset * normal
-    return plane_map(ctx.caster, corners, normal, offset, 0.0, ctx.options.resolution_mm)
+    return np.array([lo, hi]) @ plane.T + offset * normal
+
+
+class _SharedMaps:
+    """The plane maps of the planes of samples, cast once per normal where several planes share it
+    (a casting's parallel faces at many levels) and their maps' union is no larger than the maps
+    together.
+
+    ``geometry.heightmap.plane_map`` anchors its lattice at multiples of h and casts every ray from
+    the same height above the part for one normal, so a plane's map is the union's cells over its
+    own rectangle, less its offset: the same rays, the same numbers (h a multiple of 2^-10 mm, so
+    that the lattice's coordinates are exact sums). A union map is dropped after its last plane."""
+
+    def __init__(self, ctx: PlanContext, tool: SuctionArray, groups):
+        self.ctx, self.h = ctx, ctx.options.resolution_mm
+        reach, near = frame_reach(tool, ctx.options), cup_reach(tool, ctx.options)
+        self.groups = [(normal, offset, _frame_corners(ctx, ctx.samples.points[members], normal, offset, reach, near))
+                       for members, normal, offset in groups]
+        exact = float(self.h * 1024.0).is_integer()
+        self.left: dict[bytes, int] = {}
+        spans: dict[bytes, list] = {}
+        for normal, _, corners in self.groups:
+            spans.setdefault(normal.tobytes(), []).append(self._lattice(normal, corners))
+        self.union: dict[bytes, tuple] = {}
+        for key, lattices in spans.items():
+            lo = np.min([lat[0] for lat in lattices], axis=0)
+            hi = np.max([lat[0] + (lat[1] - 1) * self.h for lat in lattices], axis=0)
+            cells = np.prod(np.rint((hi - lo) / self.h) + 1)
+            if exact and len(lattices) > 1 and cells <= sum(np.prod(lat[1]) for lat in lattices):
+                self.union[key] = (lo, hi)
+                self.left[key] = len(lattices)
+        self.cast: dict[bytes, object] = {}
+
+    def _lattice(self, normal, corners):
+        """(lo (2,) mm, shape (2,)) of the lattice ``plane_map`` casts over ``corners``."""
+        e1, e2 = tangent_frames(normal[None])
+        ab = np.column_stack([corners @ e1[0], corners @ e2[0]])
+        lo = np.floor(ab.min(axis=0) / self.h) * self.h
+        hi = np.ceil(ab.max(axis=0) / self.h) * self.h
+        return lo, np.rint((hi - lo) / self.h).astype(int) + 1
+
+    def take(self, g: int):
+        """The plane map of plane ``g``."""
+        import dataclasses
+
+        normal, offset, corners = self.groups[g]
+        key = normal.tobytes()
+        if key not in self.union:
+            return plane_map(self.ctx.caster, corners, normal, offset, 0.0, self.h)
+        if key not in self.cast:
+            lo, hi = self.union[key]
+            e1, e2 = tangent_frames(normal[None])
+            # Corners a quarter cell inside the union's outer cells: the lattice is exactly the union's.
+            inner = np.array([lo + 0.25 * self.h, hi - 0.25 * self.h])
+            self.cast[key] = plane_map(self.ctx.caster, inner @ np.vstack([e1[0], e2[0]]), normal, 0.0, 0.0, self.h)
+        whole = self.cast[key]
+        lo, shape = self._lattice(normal, corners)
+        i, j = np.rint((lo - np.array([whole.a0, whole.b0])) / self.h).astype(int)
+        pmap = dataclasses.replace(whole, offset=offset, a0=float(lo[0]), b0=float(lo[1]),
+                                   heights=whole.heights[i:i + shape[0], j:j + shape[1]] - offset)
+        self.left[key] -= 1
+        if self.left[key] == 0:
+            del self.cast[key]
+        return pmap
 
 
 def map_heights(pmap, ab: np.ndarray) -> np.ndarray:
