@@ -24,6 +24,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from collections import defaultdict
@@ -136,10 +137,16 @@ def family_table(work: Path) -> list[dict]:
 
 def removals(work: Path) -> dict:
     """Per family and material: holding grasps in poses 0 and 1 the new checks remove, by rule, from
-    the new side's grasp files (each grasp counted once per pose)."""
+    the new side's grasp files (each grasp counted once per pose), and the grasps reachable there
+    on each side."""
     counts: dict = defaultdict(lambda: defaultdict(int))
     reasons: dict = defaultdict(lambda: defaultdict(int))
     for material in MATERIALS:
+        for path in sorted((work / "plans" / f"base_{material}").glob("*_grasps.json")):
+            for pose in (json.loads(path.read_text(encoding="utf-8")).get("poses") or [])[:2]:
+                for row in (pose.get("tool_selection") or {}).get("tools", []):
+                    key = (FAMILY_NAMES.get(row["family"], row["family"]), material)
+                    counts[key]["reachable_before"] += len(pose["reachable"].get(f"tool_{row['tool_index']}", []))
         for path in sorted((work / "plans" / f"new_{material}").glob("*_grasps.json")):
             document = json.loads(path.read_text(encoding="utf-8"))
             for pose in (document.get("poses") or [])[:2]:
@@ -150,8 +157,8 @@ def removals(work: Path) -> dict:
                     reachable = len(pose["reachable"].get(f"tool_{row['tool_index']}", []))
                     counts[key]["reachable"] += reachable
                     if row.get("load_reason"):
-                        reasons[key][row["load_reason"].split(":", 1)[1].split(",")[0].strip()
-                                     .split(" ", 2)[-1]] += 1
+                        need = row["load_reason"].split(":", 1)[1].split(",")[0].strip()
+                        reasons[key][re.sub(r"^needs \S+ \S+ (of )?", "", need)] += 1
     return {f"{family} {material}": {"counts": dict(c), "load_kinds": dict(reasons[(family, material)])}
             for (family, material), c in sorted(counts.items())}
 
@@ -172,6 +179,13 @@ def failure_codes(work: Path) -> dict:
     return {key: dict(sorted(c.items())) for key, c in sorted(counts.items())}
 
 
+def simulated(work: Path) -> dict:
+    """Per side, material and pose: how many parts have a finished simulation (a part without
+    reachable grasps counts: its run says so)."""
+    return {f"{side} {material} {pose}": len(list((work / "sim" / f"{side}_{material}_{pose}").glob("*.json")))
+            for side in SIDES for material in MATERIALS for pose in POSES}
+
+
 def example_check(work: Path) -> dict:
     """The example part: per side and run (axis, poses 0, 1) trials of every tool and how many lifted."""
     out = {}
@@ -188,8 +202,11 @@ def _pct(value) -> str:
     return "-" if value is None else f"{value:.1f}"
 
 
-def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int, failures: dict) -> str:
-    lines = [f"Best {max_grasps} reachable grasps per tool and pose, each with one noisy copy (2 mm / 3 deg).", "",
+def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int, failures: dict, done: dict,
+             n_parts: int) -> str:
+    runs = ", ".join(f"{key.replace('base', 'before').replace('new', 'after')} {n}" for key, n in done.items())
+    lines = [f"Best {max_grasps} reachable grasps per tool and pose, each with one noisy copy (2 mm / 3 deg).",
+             f"Parts simulated (of {n_parts}) per side, material and pose: {runs}.", "",
              "| material | pose | family | before N | lift % | +push % | noisy % | after N | lift % | +push % | noisy % |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in table:
@@ -197,12 +214,13 @@ def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int, f
         lines.append(f"| {e['material']} | {e['pose']} | {e['family']} | {b['n']} | {_pct(b['lift'])} | "
                      f"{_pct(b['push'])} | {_pct(b['noisy'])} | {a['n']} | {_pct(a['lift'])} | {_pct(a['push'])} | "
                      f"{_pct(a['noisy'])} |")
-    lines += ["", "| family, material | reachable | removed: load | removed: robustness | tilted | on or touching support |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| family, material | reachable before | after | removed: load | removed: robustness | tilted | on or touching support "
+              "| load reasons (tools x poses) |", "|---|---|---|---|---|---|---|---|"]
     for key, entry in removed.items():
         c = entry["counts"]
-        lines.append(f"| {key} | {c.get('reachable', 0)} | {c.get('load', 0)} | {c.get('robustness', 0)} | "
-                     f"{c.get('tilted', 0)} | {c.get('on_support', 0) + c.get('touches_support', 0)} |")
+        kinds = ", ".join(f"{kind} {n}" for kind, n in sorted(entry["load_kinds"].items()))
+        lines.append(f"| {key} | {c.get('reachable_before', 0)} | {c.get('reachable', 0)} | {c.get('load', 0)} | {c.get('robustness', 0)} | "
+                     f"{c.get('tilted', 0)} | {c.get('on_support', 0) + c.get('touches_support', 0)} | {kinds} |")
     lines += ["", "| example (aluminium) | before N | lift % | after N | lift % |", "|---|---|---|---|---|"]
     for run in ("axis", *POSES):
         b, a = example[f"base {run}"], example[f"new {run}"]
@@ -233,7 +251,8 @@ def targets(table: list[dict], example: dict) -> list[str]:
 def page_text(report: dict) -> str:
     """The tables and the target lines of a report (``--write``'s JSON), as ``docs/simulation_poses.md``
     quotes them."""
-    text = markdown(report["families"], report["removed"], report["example"], report["max_grasps"], report["failures"])
+    text = markdown(report["families"], report["removed"], report["example"], report["max_grasps"], report["failures"],
+                    report["simulated"], report["n_parts"])
     return text + "\n" + "".join(f"    {line}\n" for line in targets(report["families"], report["example"]))
 
 
@@ -258,7 +277,8 @@ def main() -> int:
                 export_tree(revision, work / "trees" / side)
         plan_all(work, trees, parts)
         simulate_all(work, trees, parts, args.max_grasps, args.jobs)
-    report = {"max_grasps": args.max_grasps, "families": family_table(work), "removed": removals(work),
+    report = {"max_grasps": args.max_grasps, "n_parts": len(parts), "simulated": simulated(work),
+              "families": family_table(work), "removed": removals(work),
               "example": example_check(work), "failures": failure_codes(work)}
     text = page_text(report)
     print(text)

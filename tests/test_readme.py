@@ -95,3 +95,15 @@ def test_paths_named_in_readme_and_docs_exist():
             if not any(c in path for c in "<*") and not (ROOT / path).exists():
                 missing.append(f"{page.relative_to(ROOT)}: {path}")
     assert not missing, f"moved or deleted? update the page: {missing}"
+
+
+def test_pose_simulation_page_shows_the_holds_report():
+    """docs/simulation_poses.md quotes the tables and target lines that bench/sim_holds_report.py
+    renders from its written report, docs/simulation_holds.json."""
+    spec = importlib.util.spec_from_file_location("sim_holds_report", ROOT / "bench" / "sim_holds_report.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    report = json.loads((ROOT / "docs" / "simulation_holds.json").read_text(encoding="utf-8"))
+    page = (ROOT / "docs" / "simulation_poses.md").read_text(encoding="utf-8")
+    assert script.page_text(report) in page, ("docs/simulation_poses.md is out of date: python bench/sim_holds_report.py "
+                                             "WORK --report-only --write docs/simulation_holds, then paste its .md")
