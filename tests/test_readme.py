@@ -106,4 +106,5 @@ def test_pose_simulation_page_shows_the_holds_report():
     report = json.loads((ROOT / "docs" / "simulation_holds.json").read_text(encoding="utf-8"))
     page = (ROOT / "docs" / "simulation_poses.md").read_text(encoding="utf-8")
     assert script.page_text(report) in page, ("docs/simulation_poses.md is out of date: python bench/sim_holds_report.py "
-                                             "WORK --report-only --write docs/simulation_holds, then paste its .md")
+                                             "WORK --report-only --write PREFIX; copy PREFIX.json to docs/simulation_holds.json and "
+                                             "paste PREFIX.md into the page")
