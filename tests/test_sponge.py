@@ -309,3 +309,23 @@ def test_thin_wall_on_a_curved_face_is_never_under_a_pad(write_part):
         # wherever the pad is near the top of the drum.
         if position[2] > -20:
             assert np.all(corners[:, 1] < 19.6) or np.all(corners[:, 1] > 20.4), (position, corners)
+
+
+def test_footprint_coverage_with_rays_cut_short_reads_as_cast_through(cube, monkeypatch):
+    """The exact re-test's rays end under the deepest depth that counts; footprints over the cube's
+    top, across its edge and corner, and floating 3 and 40 mm above it (their tops read below the
+    floor, so they are cast again whole; 40 mm lies below the cut) give the shares and tops of
+    rays cast through the whole part."""
+    ctx = context(cube)
+    tool = pad(60.0, 40.0)
+    points = np.array([[0.0, 0.0, 60.0], [50.0, 0.0, 60.0], [55.0, 55.0, 60.0], [0.0, 30.0, 63.0],
+                       [58.0, -58.0, 100.0]])
+    axes = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    x_axes = np.tile([np.cos(0.3), np.sin(0.3), 0.0], (len(points), 1))
+    depths = (tool.planned_depth_mm, tool.usable_depth_mm)
+    cut = sponge.footprint_coverage(ctx, tool, points, axes, x_axes, depths, chunk=2)
+    monkeypatch.setattr(sponge, "_TOP_FLOOR_MM", np.inf)   # no cut: every ray runs through the part
+    whole = sponge.footprint_coverage(ctx, tool, points, axes, x_axes, depths, chunk=2)
+    assert np.array_equal(cut[0], whole[0]) and np.array_equal(cut[1], whole[1])
+    assert np.allclose(cut[1], [0.0, 0.0, 0.0, -3.0, -40.0], atol=1e-3)
+    assert cut[0][0, 0] == 1.0 and 0.1 < cut[0][0, 1] < 0.9 and 0.0 < cut[0][0, 2] < cut[0][0, 1]

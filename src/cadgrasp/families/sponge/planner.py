@@ -46,6 +46,12 @@ from cadgrasp.families.sponge.plane import CutTooShallow, PlaneEvaluation, Plane
 from cadgrasp.families.sponge.spec import FoamPad
 from cadgrasp.geometry.heightmap import local_heights
 
+#: ``footprint_coverage``'s rays end this far (mm) below the deepest cell that can count when the
+#: footprint's top lies no lower than _TOP_FLOOR_MM under the contact plane (float32 ray ends).
+_FOOTPRINT_SLACK_MM = 0.5
+_TOP_FLOOR_MM = 0.5
+
+
 @dataclass
 class PadEvaluation:
     """One pad on every sample: the rotations tried, ``angles`` (R,) deg, and per sample and
@@ -258,9 +264,17 @@ def footprint_coverage(ctx: PlanContext, pad: FoamPad, points, axes, x_axes, dep
     v = (np.arange(nh) - (nh - 1) / 2.0) * (pad.height_mm / nh)
     offsets = np.column_stack([np.repeat(u, nh), np.tile(v, nw)])
     covered, top = np.zeros((len(depths), len(points))), np.zeros(len(points))
+    # A covered cell lies at most the deepest depth below the top, so where the top is at least
+    # -_TOP_FLOOR_MM every cell that counts lies above the rays' ends, which are cut there (rays
+    # running on past the part cost more); a footprint whose top reads lower is cast again whole.
+    below = max(depths) + TOL_MM + _TOP_FLOOR_MM + _FOOTPRINT_SLACK_MM
     for start in range(0, len(points), chunk):
-        rows = slice(start, start + chunk)
-        heights = local_heights(ctx.caster, points[rows], axes[rows], offsets, x_axes=x_axes[rows])
+        rows = np.arange(start, min(start + chunk, len(points)))
+        heights = local_heights(ctx.caster, points[rows], axes[rows], offsets, x_axes=x_axes[rows], below_mm=below)
+        again = np.flatnonzero(~(heights.max(axis=1) >= -_TOP_FLOOR_MM))
+        if len(again):
+            r = rows[again]
+            heights[again] = local_heights(ctx.caster, points[r], axes[r], offsets, x_axes=x_axes[r])
         top[rows] = heights.max(axis=1)
         for d, depth in enumerate(depths):
             covered[d, rows] = (heights >= (top[rows] - depth - TOL_MM)[:, None]).mean(axis=1)
