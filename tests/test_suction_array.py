@@ -303,6 +303,23 @@ def test_simulation_agrees_with_the_planner_on_the_sheets(write_part):
     assert trial.code in ("torque_exceeded_lift", "lost_during_lift") and trial.detail["first_cup"] is not None
 
 
+def test_a_light_thin_plate_lifts_with_each_cup_carrying_its_share(write_part):
+    pytest.importorskip("pybullet")
+    from cadgrasp.core.physics import G
+
+    # 264 x 254 x 1.6 mm of ABS (113 g): the cups at +-100, +-75 mm stiffen the plate's tipping
+    # about its long axis more than its lift, so the springs' stable step is set by that rotation;
+    # sized by the lift alone, the trial oscillates and a cup reports tens of newtons.
+    path = write_part(shapes.box(264, 254, 1.6, -132, -127, 0))
+    array = frame(stroke_mm=10)
+    part, (grid,) = planned(path, [array], 1.05)
+    top = top_side(grid)
+    trial = _trial(part, array, grid.positions[top[0]], grid.quaternions[top[0]])
+    assert trial.code == "success"
+    share = part.mass * 1e-3 * G / 4  # four cups about the centre of mass: a quarter each
+    assert share * 0.5 < trial.detail["pull_n"] < share * 2.0
+
+
 def test_simulation_agrees_on_the_hole_and_the_stroke(write_part, panel):
     pytest.importorskip("pybullet")
     path = write_part(sheet(hole=(100.0, 75.0, 30.0)))

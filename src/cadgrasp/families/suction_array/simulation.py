@@ -9,8 +9,8 @@ stroke and its lip's compression cannot reach. The holding set is the sealed cup
 
 Holding: each holding cup is its own compliant constraint between the part and the frame (the
 anchor the robot moves): a ring of ``_RING_POINTS`` springs on its lip circle, stiff in every
-direction (all the cups together sag the part by under a millimetre) and critically damped, whose
-stiffness is in proportion to the lip's area, so the part's load is shared among the cups as the
+direction (as stiff as a stable explicit step allows: the part sags about a millimetre or less)
+and critically damped on its stiffest mode, whose stiffness is in proportion to the lip's area, so the part's load is shared among the cups as the
 frame's stiffnesses share it (the planner's statics) and each cup carries a moment only through its
 own ring. PyBullet's rigid constraints were tried first: several on one body are redundant, and the
 solver split the load among them arbitrarily (one cup carried the whole lateral push). Each step,
@@ -36,8 +36,9 @@ from cadgrasp.sim.world import ANCHOR_HEIGHT_M, M_PER_MM, PartWorld, lift_profil
 #: Springs per cup, equally spaced on its lip circle: a ring whose bending stiffness is the
 #: planner's (r^2 / 2 per unit of pull stiffness).
 _RING_POINTS = 4
-#: The springs' natural frequency times the timestep: below 2 an explicit step is stable; at this
-#: the part sags g (dt / 0.7)^2 (0.35 mm at 240 Hz) under its weight.
+#: The stiffest mode's natural frequency times the timestep: with that mode critically damped an
+#: explicit step is stable below 1; a lift mode this stiff sags the part g (dt / 0.7)^2 (0.35 mm at
+#: 240 Hz) under its weight, and more where a rotation is the stiffest mode.
 _OMEGA_DT = 0.7
 #: Float noise (mm) allowed on the plungers' reach.
 _REACH_TOL_MM = 1e-3
@@ -128,19 +129,40 @@ def run_trial(world: PartWorld, caster, tool: ArrayTool, point, axis, x_axis) ->
 
 
 def _springs(world: PartWorld, tool: ArrayTool, hold: _Hold) -> None:
-    """Each holding cup's ring of springs on its lip circle. All of them together are as stiff as
-    the part's mass over (``_OMEGA_DT`` / timestep)^2 allows for a stable explicit step; each cup's
-    share goes by its lip area, spread evenly over its ring."""
+    """Each holding cup's ring of springs on its lip circle, its share of the stiffness by its lip
+    area, spread evenly over its ring. The stiffness is as high as a stable explicit step allows:
+    the stiffest mode of the part on its springs, a translation or a rotation (a thin plate tips
+    about its long axis faster than it moves), runs at ``_OMEGA_DT`` / timestep, and the damping,
+    proportional to the stiffness, damps that mode critically."""
     angles = 2.0 * math.pi * np.arange(_RING_POINTS) / _RING_POINTS
     areas = np.array([tool.cups[i].radius_mm ** 2 for i in hold.index])
-    total = world.mass_kg * (_OMEGA_DT / world.options.timestep_s) ** 2
-    for k, (i, seal) in enumerate(zip(hold.index, hold.seals)):
+    for i, seal in zip(hold.index, hold.seals):
         radius = tool.cups[i].radius_mm
         hold.points_mm.append(seal.centre_mm + radius * (np.cos(angles)[:, None] * seal.lip[:, 0] +
                                                          np.sin(angles)[:, None] * seal.lip[:, 1]))
-        stiffness = total * areas[k] / areas.sum() / _RING_POINTS
-        hold.stiffness.append(stiffness)
-        hold.damping.append(2.0 * math.sqrt(stiffness * world.mass_kg * areas[k] / areas.sum() / _RING_POINTS))
+    shares = areas / areas.sum() / _RING_POINTS
+    omega = _OMEGA_DT / world.options.timestep_s
+    scale = omega ** 2 / _stiffest_mode(world, hold.points_mm, shares)
+    for share in shares:
+        hold.stiffness.append(scale * share)
+        hold.damping.append(2.0 / omega * scale * share)
+
+
+def _stiffest_mode(world: PartWorld, rings_mm: list, shares: np.ndarray) -> float:
+    """The largest squared angular frequency (1/s^2) of the part (mass and inertia about its centre
+    of mass) on isotropic springs of stiffness ``shares[k]`` N/m at every point of ring k: the
+    largest eigenvalue of M^-1/2 K M^-1/2 for the 6 x 6 stiffness K and mass matrix M."""
+    stiffness = np.zeros((6, 6))
+    for ring, share in zip(rings_mm, shares):
+        for r in np.asarray(ring, float) * M_PER_MM - world.com_m:
+            cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+            stiffness += share * np.block([[np.eye(3), -cross], [cross, -cross @ cross]])
+    inertia = world.principal @ np.diag(world.inertia_kgm2) @ world.principal.T
+    root = np.zeros((6, 6))
+    root[:3, :3] = np.eye(3) / math.sqrt(world.mass_kg)
+    values, vectors = np.linalg.eigh(inertia)
+    root[3:, 3:] = vectors @ np.diag(1.0 / np.sqrt(values)) @ vectors.T
+    return float(np.linalg.eigvalsh(root @ stiffness @ root).max())
 
 
 def _spring_forces(world: PartWorld, hold: _Hold, starts: list, lift_m: float, speed_m_s: float) -> list:
