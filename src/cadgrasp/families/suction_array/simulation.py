@@ -10,9 +10,9 @@ stroke and its lip's compression cannot reach. The holding set is the sealed cup
 Holding: each holding cup is its own compliant constraint between the part and the frame (the
 anchor the robot moves): a ring of ``_RING_POINTS`` springs on its lip circle, stiff in every
 direction (as stiff as a stable explicit step allows: the part sags about a millimetre or less)
-and critically damped on its stiffest mode, whose stiffness is in proportion to the lip's area, so the part's load is shared among the cups as the
-frame's stiffnesses share it (the planner's statics) and each cup carries a moment only through its
-own ring. PyBullet's rigid constraints were tried first: several on one body are redundant, and the
+and critically damped on its stiffest mode, whose stiffness is in proportion to the lip's area, so
+the part's load is shared among the cups as the frame's stiffnesses share it (the planner's
+statics) and each cup carries a moment only through its own ring. PyBullet's rigid constraints were tried first: several on one body are redundant, and the
 solver split the load among them arbitrarily (one cup carried the whole lateral push). Each step,
 every cup's spring forces are summed into its pull, shear, peel and twist in its lip frame, and
 checked against its own holding force and torque limit (``sim.vacuum.limits``) as a single cup's
@@ -152,11 +152,16 @@ def _stiffest_mode(world: PartWorld, rings_mm: list, shares: np.ndarray) -> floa
     """The largest squared angular frequency (1/s^2) of the part (mass and inertia about its centre
     of mass) on isotropic springs of stiffness ``shares[k]`` N/m at every point of ring k: the
     largest eigenvalue of M^-1/2 K M^-1/2 for the 6 x 6 stiffness K and mass matrix M."""
+    r = np.concatenate([np.asarray(ring, float) for ring in rings_mm]) * M_PER_MM - world.com_m
+    k = np.repeat(shares, [len(ring) for ring in rings_mm])
+    cross = np.zeros((len(r), 3, 3))  # [r]x: cross @ v = r x v
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    cross -= cross.transpose(0, 2, 1)
     stiffness = np.zeros((6, 6))
-    for ring, share in zip(rings_mm, shares):
-        for r in np.asarray(ring, float) * M_PER_MM - world.com_m:
-            cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-            stiffness += share * np.block([[np.eye(3), -cross], [cross, -cross @ cross]])
+    stiffness[:3, :3] = k.sum() * np.eye(3)
+    stiffness[:3, 3:] = -np.einsum("p,pij->ij", k, cross)
+    stiffness[3:, :3] = -stiffness[:3, 3:]
+    stiffness[3:, 3:] = -np.einsum("p,pij,pjk->ik", k, cross, cross)
     inertia = world.principal @ np.diag(world.inertia_kgm2) @ world.principal.T
     root = np.zeros((6, 6))
     root[:3, :3] = np.eye(3) / math.sqrt(world.mass_kg)
