@@ -252,9 +252,13 @@ def cup_offsets(radius_mm: float, resolution_mm: float) -> np.ndarray:
     ticks = np.arange(-radius_mm + step / 2.0, radius_mm, step)
     grid = np.stack(np.meshgrid(ticks, ticks, indexing="ij"), axis=-1).reshape(-1, 2)
     grid = grid[np.hypot(grid[:, 0], grid[:, 1]) <= radius_mm]
-    angles = np.linspace(0.0, 2.0 * np.pi, max(48, int(np.ceil(2.0 * np.pi * radius_mm / step))), endpoint=False)
-    rim = (radius_mm - 1e-3) * np.column_stack([np.cos(angles), np.sin(angles)])
-    return np.vstack([grid, rim])
+    return np.vstack([grid, _rim(radius_mm, step, 48)])
+
+
+def _rim(radius_mm: float, step: float, least: int) -> np.ndarray:
+    """(n, 2) mm: points 1 um inside the circle of ``radius_mm``, ``step`` mm apart (at least ``least``)."""
+    angles = np.linspace(0.0, 2.0 * np.pi, max(least, int(np.ceil(2.0 * np.pi * radius_mm / step))), endpoint=False)
+    return (radius_mm - 1e-3) * np.column_stack([np.cos(angles), np.sin(angles)])
 
 
 def lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
@@ -262,9 +266,7 @@ def lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
     at the same spacing. The lattice alone stops up to ~0.4 h short of the rim (a 15 mm cup reads
     no point beyond r = 7.07 mm diagonally at h = 1 mm), so an edge under the last few tenths of the
     lip, where the simulation's lip seals or not, is seen only by the rim points."""
-    angles = np.linspace(0.0, 2.0 * np.pi, max(24, int(np.ceil(2.0 * np.pi * radius_mm / h))), endpoint=False)
-    rim = (radius_mm - 1e-3) * np.column_stack([np.cos(angles), np.sin(angles)])
-    return np.vstack([disk_offsets(radius_mm, h), rim])
+    return np.vstack([disk_offsets(radius_mm, h), _rim(radius_mm, h, 24)])
 
 
 def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
