@@ -34,6 +34,8 @@ from cadgrasp.families.suction.spec import SuctionCup
 
 _CHUNK = 1500
 _VERIFY_CHUNK = 64
+#: Lips whose disks are cast at once in the perturbed re-tests (each a disk of rays one cell apart).
+_LIP_CHUNK = 256
 #: Float32 ray noise on plane heights is ~1e-4 mm; a surface exactly d_p away still counts.
 _VERIFY_TOL_MM = 1e-3
 _RAY_SLACK_MM = 1.0   # rays end this far beyond the deepest height that matters (float32 ray ends)
@@ -269,6 +271,21 @@ def lattice_and_rim(radius_mm: float, h: float) -> np.ndarray:
     return np.vstack([disk_offsets(radius_mm, h), _rim(radius_mm, h, 24)])
 
 
+def lips_within(ctx: PlanContext, centres: np.ndarray, normals: np.ndarray, radius_mm: float,
+                dp: "float | np.ndarray") -> np.ndarray:
+    """(n,) bool: each lip of ``radius_mm`` settled on the plane through its centre ``centres``
+    (n, 3) mm with normal ``normals`` (n, 3) finds every lattice point under its disk and its rim
+    (``lattice_and_rim``) within ``dp`` mm ((n,) or one for all) of that plane."""
+    cells = lattice_and_rim(radius_mm, ctx.options.resolution_mm)
+    dp = np.broadcast_to(np.asarray(dp, dtype=float), (len(centres),))
+    ok = np.zeros(len(centres), dtype=bool)
+    for start in range(0, len(centres), _LIP_CHUNK):
+        rows = slice(start, start + _LIP_CHUNK)
+        heights = local_heights(ctx.caster, centres[rows], normals[rows], cells)
+        ok[rows] = np.all(np.abs(heights) <= dp[rows, None] + _VERIFY_TOL_MM, axis=1)
+    return ok
+
+
 def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, axes: np.ndarray,
                    x_axes: np.ndarray) -> np.ndarray:
     """(K, M) bool: which of M perturbed placements (positions (K, M, 3) mm, approach axes (K, M, 3),
@@ -298,11 +315,7 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
     if len(todo):
         corner_normals = surface.face_vertex_normals(ctx.part.mesh, ctx.part.triangle_face)
         seal_normal = surface.smooth_normals(ctx.part.mesh, corner_normals, triangles[todo], contacts[todo])
-        cells = lattice_and_rim(tool.radius_mm, ctx.options.resolution_mm)
-        for start in range(0, len(todo), _VERIFY_CHUNK * 4):
-            rows = todo[start:start + _VERIFY_CHUNK * 4]
-            heights = local_heights(ctx.caster, contacts[rows], seal_normal[start:start + len(rows)], cells)
-            ok[rows] = np.all(np.abs(heights) <= tool.penetration_mm + _VERIFY_TOL_MM, axis=1)
+        ok[todo] = lips_within(ctx, contacts[todo], seal_normal, tool.radius_mm, tool.penetration_mm)
     checks = loads.load_checks(ctx, contacts, axes.reshape(-1, 3), tool.holding_force_n(), tool.rated_torque_nm,
                                tool.max_payload_kg)
     ok &= checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]

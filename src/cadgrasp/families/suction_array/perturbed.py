@@ -11,7 +11,7 @@ approach, its axis tilted, every cup with it. There, as in the planner (``planne
   cups, as a real one does;
 * the lip: each reached cup's lip settles on the surface where its centre lands (the suction
   family's rule, ``suction.planner.perturbed_pass``): every lattice point under its disk and its
-  rim (``suction.planner.lattice_and_rim``) lies within its d_p of the tangent plane there. A
+  rim (``suction.planner.lips_within``) lies within its d_p of the tangent plane there. A
   cup the grasp sealed, landing on its planned lip's own plane (a plane face, or a slide along a
   straight line of a curved one) and slid across less than the grasp's margin, with its whole
   d_p, seals without rays: the margin is the distance the planner measured from its centre to the
@@ -33,11 +33,9 @@ from cadgrasp.core.grasps import GraspSet
 from cadgrasp.families.planning import PlanContext
 from cadgrasp.families.suction_array import clearance, planner
 from cadgrasp.families.suction_array.placements import LEVEL_TOL_MM, Placements
-from cadgrasp.families.suction.planner import lattice_and_rim
+from cadgrasp.families.suction.planner import lips_within
 from cadgrasp.geometry.heightmap import local_heights
 
-#: Lips whose disk is cast at once (each a disk of rays one cell apart).
-_DISK_CHUNK = 256
 #: Height tolerance (mm) of a ray on a lip's plane: float32 rays agree to ~1e-5 mm there.
 _TOL_MM = 1e-3
 
@@ -179,11 +177,7 @@ def _lips_seal(ctx: PlanContext, tool, landing: np.ndarray, axes: np.ndarray, dp
     radii = tool.radii_mm[cups]
     for radius in np.unique(radii[hit]):
         lips = hit[radii[hit] == radius]
-        disk = lattice_and_rim(radius, ctx.options.resolution_mm)
-        for start in range(0, len(lips), _DISK_CHUNK):
-            rows = lips[start:start + _DISK_CHUNK]
-            heights = local_heights(ctx.caster, landing[rows], normals[rows], disk)
-            ok[rows] = np.all(np.abs(heights) <= dp[rows, None] + _TOL_MM, axis=1)
+        ok[lips] = lips_within(ctx, landing[lips], normals[lips], radius, dp[lips])
     return ok
 
 
