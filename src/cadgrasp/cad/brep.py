@@ -1,15 +1,17 @@
 """B-rep queries that return plain numpy arrays: mass properties, tessellation, faces and UV evaluation."""
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 
 import numpy as np
-from OCP.BRep import BRep_Tool
+from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
 from OCP.BRepGProp import BRepGProp, BRepGProp_Face
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
+from OCP.BinTools import BinTools_ShapeSet
 from OCP.GeomAbs import GeomAbs_Cone, GeomAbs_Cylinder, GeomAbs_Plane, GeomAbs_Sphere, GeomAbs_Torus
 from OCP.GeomLib import GeomLib_IsPlanarSurface
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
@@ -19,7 +21,7 @@ from OCP.IntTools import IntTools_FClass2d
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_IN, TopAbs_REVERSED, TopAbs_SOLID
 from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
-from OCP.TopoDS import TopoDS
+from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Face
 from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as \
     TopTools_IndexedDataMapOfShapeListOfShape
 from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as TopTools_IndexedMapOfShape
@@ -111,12 +113,10 @@ def tessellate(shape, faces: list, linear_deflection: float, angular_deflection:
     face's FaceMesh (None for a face OpenCASCADE could not mesh), with the UV nodes of the faces
     whose index is in ``uv_faces``."""
     BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, True)
-    uv_faces = set(uv_faces)
-    vertex_blocks, triangle_blocks, face_blocks, meshes = [], [], [], []
+    vertex_blocks, triangle_blocks, face_blocks = [], [], []
+    meshes = face_meshes(faces, uv_faces)
     offset = 0
-    for index, face in enumerate(faces):
-        mesh = _face_mesh(face, index in uv_faces)
-        meshes.append(mesh)
+    for index, (face, mesh) in enumerate(zip(faces, meshes)):
         if mesh is None:
             continue
         tris = mesh.triangles[:, ::-1] if face.Orientation() == TopAbs_REVERSED else mesh.triangles
@@ -127,6 +127,104 @@ def tessellate(shape, faces: list, linear_deflection: float, angular_deflection:
     if not triangle_blocks:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64), meshes
     return np.vstack(vertex_blocks), np.vstack(triangle_blocks), np.concatenate(face_blocks), meshes
+
+
+def face_meshes(faces: list, uv_faces=()) -> list:
+    """Each face's stored triangulation as a FaceMesh (None where it has none), with its UV nodes
+    where the face's index is in ``uv_faces``.
+
+    OCP reads a triangulation one node and one triangle per call (about 0.3 s per 100,000 nodes),
+    so the faces whose triangulation sits at the face's own frame (an identity location, the rule
+    after ``reader.read_step``) are read at once from OpenCASCADE's binary shape format instead
+    (``_binary_meshes``): the same doubles and indices, checked against each triangulation's
+    counts and end nodes. Other faces, and every face when the check fails, are read per node.
+    """
+    uv_faces = set(uv_faces)
+    located = []
+    for face in faces:
+        location = TopLoc_Location()
+        poly = BRep_Tool.Triangulation_s(face, location)
+        located.append(poly if poly is not None and location.IsIdentity() else None)
+    held = [poly for poly in located if poly is not None]
+    bulk = _binary_meshes(held) if held else []
+    if bulk is None:
+        bulk, located = [], [None] * len(faces)
+    read = iter(bulk)
+    meshes = []
+    for index, (face, poly) in enumerate(zip(faces, located)):
+        with_uv = index in uv_faces
+        if poly is None:
+            meshes.append(_face_mesh(face, with_uv))
+            continue
+        nodes, uv, triangles = next(read)
+        meshes.append(FaceMesh(nodes, uv if with_uv else None, triangles))
+    return meshes
+
+
+#: The layout ``_binary_meshes`` reads: OpenCASCADE's binary shape format of this version, where a
+#: triangulation is int32 node and triangle counts, a UV flag byte, a normals flag byte, a float64
+#: deflection, then float64 nodes (x, y, z), float64 UV nodes (u, v) when flagged, and int32
+#: triangles (three 1-based node indices), all little-endian.
+_BINARY_FORMAT = 4
+
+
+def _binary_meshes(polys: list) -> list | None:
+    """``[(nodes (V, 3) float mm, uv (V, 2) float or None, triangles (T, 3) int 0-based)]`` of the
+    triangulations ``polys``, in order, from one binary write of them all (each held by a bare
+    face of one compound); None when the stream is not laid out as ``_BINARY_FORMAT`` says."""
+    builder, compound = BRep_Builder(), TopoDS_Compound()
+    builder.MakeCompound(compound)
+    for poly in polys:
+        holder = TopoDS_Face()
+        builder.MakeFace(holder, poly)
+        builder.Add(compound, holder)
+    shape_set = BinTools_ShapeSet()
+    shape_set.SetFormatNb(_BINARY_FORMAT)
+    shape_set.SetWithTriangles(True)
+    shape_set.SetWithNormals(False)
+    if shape_set.FormatNb() != _BINARY_FORMAT:
+        return None
+    shape_set.Add(compound)
+    stream = io.BytesIO()
+    shape_set.WriteTriangulation(stream)
+    data = stream.getvalue()
+    start = data.find(b"\n") + 1
+    head = data[:start].split()
+    if len(head) != 2 or head[0] != b"Triangulations" or head[1] != str(len(polys)).encode():
+        return None
+    out, at = [], start
+    for poly in polys:
+        read = _binary_mesh(data, at, poly)
+        if read is None:
+            return None
+        at = read[3]
+        out.append(read[:3])
+    return out if at == len(data) else None
+
+
+def _binary_mesh(data: bytes, at: int, poly):
+    """One triangulation of ``_binary_meshes``'s stream from byte ``at``: (nodes, uv, triangles,
+    the byte after it), or None when its counts or end nodes are not ``poly``'s."""
+    if at + 18 > len(data):
+        return None
+    counts = np.frombuffer(data, "<i4", 2, at)
+    nodes_n, triangles_n, has_uv, has_normals = int(counts[0]), int(counts[1]), data[at + 8], data[at + 9]
+    at += 18
+    size = nodes_n * (24 + 16 * (has_uv == 1)) + triangles_n * 12
+    if (nodes_n, triangles_n) != (poly.NbNodes(), poly.NbTriangles()) or has_normals != 0 or has_uv > 1 \
+            or at + size > len(data) or nodes_n == 0:
+        return None
+    nodes = np.frombuffer(data, "<f8", 3 * nodes_n, at).reshape(-1, 3).astype(float)
+    at += 24 * nodes_n
+    uv = None
+    if has_uv:
+        uv = np.frombuffer(data, "<f8", 2 * nodes_n, at).reshape(-1, 2).astype(float)
+        at += 16 * nodes_n
+    triangles = np.frombuffer(data, "<i4", 3 * triangles_n, at).reshape(-1, 3).astype(np.int64) - 1
+    at += 12 * triangles_n
+    if tuple(nodes[0]) != poly.Node(1).Coord() or tuple(nodes[-1]) != poly.Node(nodes_n).Coord():
+        return None
+    return nodes, uv, triangles, at
 
 
 def _face_mesh(face, with_uv: bool) -> FaceMesh | None:
