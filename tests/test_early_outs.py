@@ -54,6 +54,22 @@ def test_a_part_over_every_payload_and_force_plans_nothing(write_part, no_planni
     assert reasons["weak vacuum"].startswith("force: the vacuum force falls short of 44.6 N")
 
 
+def test_a_plan_with_every_tool_decided_builds_no_ray_scene(write_part, no_planning, monkeypatch):
+    """The ray caster builds its Embree scene on the first ray: a plan that casts none builds none
+    (a fifth of a second on a big part), and the first ray then finds the box where it is."""
+    from embreex import rtcore_scene
+
+    part = load_part(write_part(shapes.centred_box(80, 60, 40)), density=7.85)
+    built = []
+    scene = rtcore_scene.EmbreeScene
+    monkeypatch.setattr(rtcore_scene, "EmbreeScene", lambda: built.append(1) or scene())
+    result = plan_part(part, [cup(50, max_payload_kg=1.0), pad(60, max_payload_kg=1.0)], spacing=4.0)
+    assert [g.rejected for g in result.grasp_sets] == [{"payload": len(result.samples)}] * 2
+    assert built == []
+    distance, triangle = RayCaster(part.mesh).first_hit(np.array([[0.0, 0.0, 100.0]]), np.array([0.0, 0.0, -1.0]))
+    assert built == [1] and distance[0] == pytest.approx(80.0) and triangle[0] >= 0
+
+
 def test_a_tool_that_can_hold_is_planned(write_part):
     part = load_part(write_part(shapes.centred_box(80, 60, 40)), density=7.85)
     tools = [cup(50, rated_force_n=50.0), pad(60, vacuum_kpa=30.0), gripper(grip_force_n=50.0)]

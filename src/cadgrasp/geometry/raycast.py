@@ -19,17 +19,12 @@ class RayCaster:
 
     def __init__(self, mesh: "trimesh.Trimesh"):
         self.mesh = mesh
-        self._scene = None
+        self._built = None  # the Embree scene, made on the first query (``_scene``)
         self._corner = self._normal = None  # (T, 3) float64 each, made on the first exact query
         try:
-            from embreex import mesh_construction, rtcore_scene
             from trimesh.ray.ray_pyembree import RayMeshIntersector
 
             self._intersector = RayMeshIntersector(mesh, scale_to_box=False)
-            # First hits go to Embree directly: its hit distance is all we need, and skipping
-            # trimesh's hit-point reconstruction halves the cost.
-            self._scene = rtcore_scene.EmbreeScene()
-            mesh_construction.TriangleMesh(scene=self._scene, vertices=mesh.triangles.astype(np.float32))
             self.engine = "embree"
         except ImportError:  # pragma: no cover - embreex missing: correct but slow
             from trimesh.ray.ray_triangle import RayMeshIntersector
@@ -39,6 +34,20 @@ class RayCaster:
         centre = mesh.bounding_sphere.primitive.center if len(mesh.vertices) else np.zeros(3)
         self.bounding_centre = np.asarray(centre, dtype=float)
         self.bounding_radius = float(np.linalg.norm(mesh.vertices - self.bounding_centre, axis=1).max())
+
+    @property
+    def _scene(self):
+        """The Embree scene of the mesh's triangles (None without Embree), built on first need: a
+        plan whose tools are all decided before any ray (``Family.rejects_outright``) casts none, and
+        a big part's scene takes a fifth of a second to build. First hits go to Embree directly:
+        its hit distance is all they need, and skipping trimesh's hit-point reconstruction halves
+        the cost."""
+        if self._built is None and self.engine == "embree":
+            from embreex import mesh_construction, rtcore_scene
+
+            self._built = rtcore_scene.EmbreeScene()
+            mesh_construction.TriangleMesh(scene=self._built, vertices=self.mesh.triangles.astype(np.float32))
+        return self._built
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray,
                   max_distance: float | np.ndarray | None = None,
