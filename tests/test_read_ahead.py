@@ -178,3 +178,39 @@ def test_the_part_arrives_before_its_samples_and_a_crash_while_sampling_is_the_f
     assert verdict["go_faces"] == verdict["crash_faces"] > 10
     assert verdict["go"] > 100
     assert verdict["crash"] == f"{EXAMPLE}: is a corrupt STEP file (the reader crashed on it)"
+
+
+def test_the_part_is_weighed_beside_its_tessellation_and_a_crash_there_is_the_files():
+    """The reader's second process weighs the part while the reader tessellates it (the reader
+    itself never weighs it); a second process that dies while weighing makes ``part`` raise the
+    file's crash."""
+    verdict = fresh(f"""
+        import json, os, signal, sys
+        from cadgrasp.cad.handle import BRepHandle
+        from cadgrasp.cli import read_ahead
+        from cadgrasp.core.errors import InputError
+        MAIN = os.getpid()
+        real = BRepHandle.mass_properties
+        weighers = []
+        def weigh(self):
+            weighers.append(os.getppid())
+            if CRASH:
+                os.kill(os.getpid(), signal.SIGKILL)
+            props = real(self)
+            props.volume = float(os.getppid() != MAIN)  # 1 where the reader's second process weighed it
+            return props
+        BRepHandle.mass_properties = weigh
+        out = {{}}
+        for CRASH in (False, True):
+            sys.modules.pop("OCP", None); sys.modules.pop("trimesh", None)  # a second reader, for the test
+            ahead = read_ahead.start({str(EXAMPLE)!r}, None, density=2.7)
+            try:
+                out[str(CRASH)] = ahead.part().volume
+            except InputError as error:
+                out[str(CRASH)] = str(error)
+            ahead.stop()
+        print(json.dumps(dict(out, weighers=weighers)))
+    """)
+    assert verdict["False"] == 1.0
+    assert verdict["True"] == f"{EXAMPLE}: is a corrupt STEP file (the reader crashed on it)"
+    assert verdict["weighers"] == []  # this process weighed nothing itself

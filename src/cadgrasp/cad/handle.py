@@ -33,7 +33,11 @@ class BRepHandle:
         self.n_faces = len(self._faces)
 
     def mass_properties(self):
-        props = mass_properties(self._shape, self._faces)
+        return self.weighed(mass_properties(self._shape, self._faces))
+
+    def weighed(self, props):
+        """``props``, this handle's mass properties (made here, or by a process forked with it),
+        kept: the sampling reads the faces' areas."""
         self.evaluator.use_areas(props.face_areas)
         return props
 

@@ -97,19 +97,21 @@ def _read(path: str, arguments: dict, spacing: float | None, tell) -> dict:
     """The reader: ``tell`` the part's PartReading (without the B-rep) as soon as it is
     tessellated, then return its samples by spacing.
 
-    A second process, forked before any OpenCASCADE thread pool starts (the mesher's), surveys the
-    faces (``sampling.face_survey``) while this one weighs and tessellates the part, and then
-    samples a share of the curved faces (``sampling.sampling_shares``) while this one samples the
-    rest: the spacing and the centre of mass it needs come from the mesh and the weighing."""
+    A second process, forked before any OpenCASCADE thread pool starts (the mesher's), weighs the
+    part (``handle.mass_properties``) and surveys its faces (``sampling.face_survey``) while this
+    one tessellates it, and then samples a share of the curved faces (``sampling.sampling_shares``)
+    while this one samples the rest: the spacing and the centre of mass it needs come from the mesh
+    and the weighing."""
     from cadgrasp.part.model import open_part, read_solid
 
     handle, rho = open_part(path, arguments["density"], arguments["material"], arguments["unit"],
                             arguments["allow_assembly"])
     request_read, request_write = os.pipe()
-    sampler = forked.fork(lambda tell_survey: _survey_and_sample(handle, request_read, tell_survey), tells=True,
+    sampler = forked.fork(lambda tell_ahead: _survey_and_sample(handle, request_read, tell_ahead), tells=True,
                           ends=(request_read, request_write))
     try:
-        reading = read_solid(path, handle, rho, arguments["linear_deflection"], arguments["angular_deflection"])
+        reading = read_solid(path, handle, rho, arguments["linear_deflection"], arguments["angular_deflection"],
+                             weighed=lambda: _heard_first(sampler, path, "mass properties"))
     except BaseException:
         os.close(request_write)
         sampler.stop()
@@ -127,10 +129,7 @@ def _sampled_with(sampler: forked.Forked, request_end: int, reading, spacing: fl
     """{spacing: SurfaceSamples} of the reading, its faces shared with ``sampler``."""
     from cadgrasp.part.sampling import checked_spacing, face_samples, join_samples, sampling_shares
 
-    survey = sampler.told()
-    if survey is None:  # the survey failed: its outcome says how
-        sampler.outcome()
-        raise RuntimeError("the face survey sent nothing")
+    survey = _heard_first(sampler, reading.path, "face survey")
     spacing = checked_spacing(reading, spacing)
     here, there = sampling_shares(survey, spacing)
     forked.send(request_end, (spacing, reading.centre_of_mass, there))
@@ -139,15 +138,30 @@ def _sampled_with(sampler: forked.Forked, request_end: int, reading, spacing: fl
     return {spacing: join_samples(blocks, spacing)}
 
 
-def _survey_and_sample(handle, request_end: int, tell_survey) -> dict:
-    """The reader's second process: the face survey, told as soon as made, then the samples of the
-    faces the reader asks for (curved faces only: this process has no mesh)."""
+def _heard_first(sampler: forked.Forked, path: str, what: str):
+    """The next value ``sampler`` tells (``what`` it is, for the error when it sends none): its
+    error raised here when it failed, InputError when it crashed (OpenCASCADE on the file)."""
+    value = sampler.told()
+    if value is None:  # it sent its outcome instead: the outcome says how it failed
+        try:
+            sampler.outcome()
+        except forked.Crashed:
+            raise InputError(CRASH_WHILE_READING, subject=path) from None
+        raise RuntimeError(f"the second reader sent no {what}")
+    return value
+
+
+def _survey_and_sample(handle, request_end: int, tell) -> dict:
+    """The reader's second process: the solid's mass properties and the face survey, each told as
+    soon as made (the reader tessellates meanwhile), then the samples of the faces the reader asks
+    for (curved faces only: this process has no mesh)."""
     from types import SimpleNamespace
 
     from cadgrasp.part.sampling import face_samples, face_survey
 
+    tell(handle.mass_properties())
     survey = face_survey(handle)
-    tell_survey(survey)
+    tell(survey)
     request = forked.receive(request_end)
     if request is None:  # the reader ended without asking
         os._exit(0)

@@ -201,14 +201,17 @@ def _part_of(path: str, handle, rho: float, linear_deflection: float, angular_de
 
 
 def read_solid(path: str, handle, rho: float, linear_deflection: float, angular_deflection: float,
-               label: str | None = None) -> PartReading:
-    """Mass properties and the tessellation of an opened STEP file (``cad.handle``), as arrays."""
+               label: str | None = None, weighed=None) -> PartReading:
+    """Mass properties and the tessellation of an opened STEP file (``cad.handle``), as arrays.
+    ``weighed``: None weighs the solid here, first; else a function that gives its mass
+    properties (``handle.mass_properties()`` made in a process forked with the handle), asked
+    once the tessellation, which runs meanwhile, is done."""
     where = path if label is None else f"{path}: {label}"
     stages.mark(stages.READING, path)  # each solid's mesh is OpenCASCADE's work on the file
-    props = handle.mass_properties()
-    if props.volume <= 1e-9:
-        raise InputError("has solids with no volume", subject=where)
+    props = _weighed(handle.mass_properties(), where) if weighed is None else None
     vertices, triangles, triangle_face = handle.tessellate(linear_deflection, angular_deflection)
+    if props is None:
+        props = _weighed(handle.weighed(weighed()), where)
     if len(triangles) == 0:
         raise InputError("could not be tessellated", subject=where)
     reading = PartReading(path=path, vertices=vertices, triangles=triangles, triangle_face=triangle_face,
@@ -221,6 +224,13 @@ def read_solid(path: str, handle, rho: float, linear_deflection: float, angular_
             f"part is {longest:.0f} mm long; if the file's unit ({handle.file_unit}) is wrong, "
             "pass --unit with the unit its numbers are really in")
     return reading
+
+
+def _weighed(props, where: str):
+    """``props`` when the solid has a volume; else InputError."""
+    if props.volume <= 1e-9:
+        raise InputError("has solids with no volume", subject=where)
+    return props
 
 
 def assemble(reading: PartReading) -> Part:
