@@ -161,3 +161,42 @@ def test_cup_robustness_sees_an_edge_under_the_last_tenths_of_its_lip(write_part
     sealed = [vacuum.evaluate_seal(ctx.caster, part.mesh, sim_tool, positions[0, j], axes[0, j], x_axes[0, j],
                                    SimOptions()).sealed for j in range(len(passed))]
     assert np.array_equal(passed, sealed)
+
+
+def test_side_of_the_threshold_is_undecided_exactly_where_the_binomial_law_allows_both():
+    from math import comb
+    draws, t = 32, 0.9
+
+    def at_least(x):
+        return sum(comb(draws, i) * t ** i * (1 - t) ** (draws - i) for i in range(x, draws + 1))
+
+    expected = [x for x in range(draws + 1) if at_least(x) > robust.SIDE_LEVEL and 1 - at_least(x + 1) > robust.SIDE_LEVEL]
+    assert expected == [26, 27, 28, 29, 30, 31]
+    assert np.flatnonzero(robust.undecided(np.arange(draws + 1), draws, t)).tolist() == expected
+    # A threshold of 0 or 1 is met or missed by any count.
+    assert not robust.undecided(np.arange(draws + 1), draws, 0.0).any()
+    assert not robust.undecided(np.arange(draws + 1), draws, 1.0).any()
+
+
+def test_undecided_robustness_is_refined_towards_the_true_share(write_part):
+    # A 15 mm cup on a round boss with 1.855 mm of room all round keeps its seal exactly when its
+    # centre stays within that room: offsets uniform over a 2 mm disk keep (1.855 / 2)^2 = 0.86
+    # of the placements (the tilt of 3 deg is within the lip's swivel on the flat boss).
+    cup = SuctionCup(name="cup 15", diameter_mm=15, penetration_mm=0.5, rated_force_n=50, rated_torque_nm=2.0)
+    room = 1.855
+    shape = shapes.fuse(shapes.box(120, 120, 10, -60, -60, 0), shapes.cylinder(7.5 + room, 5.0, base=(30.0, 30.0, 10.0)))
+    part = cadgrasp.load_part(write_part(shape, "boss_room"), material="aluminium")
+    result = _robustness_of(part, [cup], cluster=False, robustness_samples=0)
+    cups = result.grasp_sets[0]
+    on_boss = np.flatnonzero((cups.approach[:, 2] > 0.999) & np.isclose(cups.positions[:, 2], 15.0))
+    pole = cups.take(on_boss[[np.argmin(np.linalg.norm(cups.positions[on_boss, :2] - [30.0, 30.0], axis=1))]])
+    ctx = PlanContext(part=part, samples=result.samples, caster=RayCaster(part.mesh), options=result.options)
+    first = robust.robustness(ctx, pole, robust.placement_noise(32, 2.0, 3.0, robust.SEED))[0]
+    refined = robust.refined_robustness(ctx, pole, 32, 2.0, 3.0, 0.9)[0]
+    more = robust.robustness(ctx, pole, robust.placement_noise(128, 2.0, 3.0, robust.REFINE_SEED))[0]
+    assert robust.undecided(np.array([round(first * 32)]), 32, 0.9)[0]
+    assert refined == pytest.approx((32 * first + 128 * more) / 160)
+    # 160 draws estimate 0.86 to about +-0.03; 32 draws to +-0.06.
+    assert abs(refined - room ** 2 / 4) < 0.04
+    # Far from the threshold the first draws decide (0.999 against about 0.86): none are drawn again.
+    assert robust.refined_robustness(ctx, pole, 32, 2.0, 3.0, 0.999)[0] == pytest.approx(first)

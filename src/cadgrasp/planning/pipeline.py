@@ -99,13 +99,14 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
 
 def _with_robustness(ctx, grasp_sets: list[GraspSet], options: PlanOptions) -> list[GraspSet]:
     """Each set's grasps with their robustness (``planning.robust``) as a score part, mixed into the
-    score (``core.scoring.with_robustness``); sets of a family without a perturbed re-test, or every
+    score (``core.scoring.with_robustness``), refined where ``options.min_robustness`` is at stake
+    (``robust.refined_robustness``); sets of a family without a perturbed re-test, or every
     set when ``options.robustness_samples`` is 0, are left as they are."""
     if not options.robustness_samples:
         return grasp_sets
-    noise = robust.placement_noise(options.robustness_samples, options.noise_mm, options.noise_deg)
     for grasp_set in grasp_sets:
-        share = robust.robustness(ctx, grasp_set, noise)
+        share = robust.refined_robustness(ctx, grasp_set, options.robustness_samples, options.noise_mm,
+                                          options.noise_deg, options.min_robustness)
         if share is None:
             continue
         grasp_set.score_parts["robustness"] = share

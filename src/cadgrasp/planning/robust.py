@@ -12,12 +12,21 @@ placements itself (``Family.perturbed_pass``), vectorised over every grasp x per
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from cadgrasp.core.frames import matrices_from_quaternions
 from cadgrasp.families import family
+
+
+#: One-sided level at which K draws decide a grasp's side of the threshold on their own.
+SIDE_LEVEL = 0.05
+#: Further draws, as a multiple of K, for a grasp the first K leave undecided.
+REFINE_FACTOR = 4
+#: Seed of the first K draws and of the refinement's draws.
+SEED, REFINE_SEED = 0, 1
 
 
 @dataclass(frozen=True)
@@ -71,3 +80,36 @@ def robustness(ctx, grasps, noise: Noise) -> np.ndarray | None:
     if passed is None:
         return None
     return np.asarray(passed, dtype=float).mean(axis=1)
+
+
+def undecided(passes: np.ndarray, draws: int, threshold: float) -> np.ndarray:
+    """(M,) bool: grasps whose ``passes`` (M,) int of ``draws`` are likely, at ``SIDE_LEVEL`` each
+    side, both for a true share at ``threshold`` or above and for one below it. A threshold of 0
+    or 1 is decided by any count."""
+    passes = np.asarray(passes, dtype=int)
+    if not 0.0 < threshold < 1.0 or draws <= 0:
+        return np.zeros(len(passes), dtype=bool)
+    k = np.arange(draws + 1)
+    log_pmf = (math.lgamma(draws + 1) - np.array([math.lgamma(i + 1) + math.lgamma(draws - i + 1) for i in k])
+               + k * math.log(threshold) + (draws - k) * math.log1p(-threshold))
+    pmf = np.exp(log_pmf)
+    at_most = np.cumsum(pmf)                       # P(X <= x) at the threshold's share
+    at_least = np.cumsum(pmf[::-1])[::-1]          # P(X >= x)
+    return (at_least[passes] > SIDE_LEVEL) & (at_most[passes] > SIDE_LEVEL)
+
+
+def refined_robustness(ctx, grasps, samples: int, noise_mm: float, noise_deg: float,
+                       threshold: float) -> np.ndarray | None:
+    """(M,) robustness of each grasp (``robustness`` over ``samples`` draws), refined with
+    ``REFINE_FACTOR`` x ``samples`` further draws where the first leave ``threshold`` undecided
+    (``undecided``); None when the family has no perturbed re-test."""
+    share = robustness(ctx, grasps, placement_noise(samples, noise_mm, noise_deg, SEED))
+    if share is None or len(share) == 0:
+        return share
+    open_ = np.flatnonzero(undecided(np.rint(share * samples), samples, threshold))
+    if len(open_):
+        more = REFINE_FACTOR * samples
+        extra = robustness(ctx, grasps.take(open_), placement_noise(more, noise_mm, noise_deg, REFINE_SEED))
+        share = share.copy()
+        share[open_] = (share[open_] * samples + extra * more) / (samples + more)
+    return share
