@@ -441,15 +441,21 @@ def test_robustness_on_a_large_sheet_follows_the_plungers(steel_sheet):
 
     long, short = (frame(f"shared {s}", stroke_mm=s, circuit="shared", rotation_step_deg=90) for s in (15, 10))
     part, (roomy, tight) = planned(steel_sheet, [long, short], STEEL)
-    noise = robust.placement_noise(32, 2.0, 3.0)
     centre = at_com(roomy, part)
     assert len(centre) and np.all(roomy.score_parts["robustness"][centre] == 1.0)
     centre = at_com(tight, part)
     assert len(centre)
-    heights = _cup_heights_on_a_plane(tight.take(centre), noise)
-    hang = heights.max(axis=2, keepdims=True) - short.stroke_mm - heights
-    expected = np.all(hang <= 0.75 * short.cup.penetration_mm + 1e-6, axis=2).mean(axis=1)
+
+    def share(draws, seed):
+        heights = _cup_heights_on_a_plane(tight.take(centre), robust.placement_noise(draws, 2.0, 3.0, seed))
+        hang = heights.max(axis=2, keepdims=True) - short.stroke_mm - heights
+        return np.all(hang <= 0.75 * short.cup.penetration_mm + 1e-6, axis=2).mean(axis=1)
+
+    # The first 32 draws, and where they leave 0.9 undecided, 128 more (``robust.refined_robustness``).
+    expected = share(32, robust.SEED)
     assert 0.5 < expected.max() < 1.0                      # the draws do tilt some placements too far
+    open_ = robust.undecided(np.rint(expected * 32), 32, 0.9)
+    expected[open_] = (32 * expected[open_] + 128 * share(128, robust.REFINE_SEED)[open_]) / 160
     np.testing.assert_allclose(tight.score_parts["robustness"][centre], expected)
 
 
@@ -483,12 +489,12 @@ def test_robustness_of_a_frame_a_millimetre_from_the_edge(steel_sheet):
 
 
 def test_fragile_frames_are_not_reachable(steel_sheet):
-    """Reachability holds arrays to ``min_robustness`` as it holds every family: the 10 mm shared
+    """Reachability holds arrays to ``min_robustness`` as it holds every family: the 9 mm shared
     frame (some tilts leave a cup hanging) is reachable on the sheet lying flat only once the rule is
     relaxed below its robustness; the fragile grasps are counted under ``robustness``."""
     from cadgrasp.planning import reach
 
-    tool = frame("shared", stroke_mm=10, circuit="shared", rotation_step_deg=90)
+    tool = frame("shared", stroke_mm=9, circuit="shared", rotation_step_deg=90)
     reachable = {}
     for least in (0.9, 0.5):
         _, (grasps,) = planned(steel_sheet, [tool], STEEL, poses="none", min_robustness=least)
