@@ -1,6 +1,8 @@
 """Physics check of grasps (cadgrasp.sim): known-answer trials on analytic boxes."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -81,12 +83,12 @@ def test_random_baseline_is_seeded_and_tilted_at_most_five_degrees(write_part):
     assert angle.max() <= 5.0 + 1e-9 and angle.max() > 0.5
 
 
-def _gripper_trial(write_part, density):
+def _gripper_trial(write_part, density, options=FAST):
     tool = _sim_tool(ParallelGripper(
         name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
         friction_coefficient=0.5))                                   # holds 2 * 0.5 * 100 N = 100 N
     part = load_part(write_part(shapes.centred_box(40, 60, 30), "gbox"), density=density)
-    with PartWorld(part, FAST, friction=1.0) as world:
+    with PartWorld(part, options, friction=1.0) as world:
         return gripper.run_trial(world, tool, [0, 0, 5], [0, 0, 1], [1, 0, 0], 40.0)
 
 
@@ -128,6 +130,49 @@ def test_gripper_holds_half_capacity_through_the_push_without_creep(write_part):
     density = 0.5 * capacity / (9.81 + 5.0) * 1000.0 / part0.mass
     trial = _gripper_trial(write_part, density)
     assert trial.code == "success" and trial.detail["slip_mm"] < 0.5, trial.detail
+
+
+@pytest.mark.parametrize("share, holds", [(0.8, True), (1.25, False)])
+def test_a_pinched_box_holds_below_the_friction_law_and_slips_out_above(write_part, share, holds):
+    # The 40 x 60 x 30 mm box pinched across its 40 mm with 100 N a side, mu 0.5: the pads hold
+    # 2 mu F = 100 N along them; the lift loads them with m (g + a) = share x that, and no push.
+    part0 = load_part(write_part(shapes.centred_box(40, 60, 30), "gbox"), density=1.0)
+    density = share * 100.0 / (9.81 + FAST.acceleration) * 1000.0 / part0.mass
+    trial = _gripper_trial(write_part, density, replace(FAST, perturb_s=0.0))
+    if holds:
+        assert trial.code == "success" and trial.detail["slip_mm"] < 0.5, trial.detail
+    else:
+        assert trial.lift_code == "lost_during_lift", trial.detail
+
+
+def _twist_trial(write_part, twist_share):
+    """A 120 x 120 x 8 mm plate pinched through its 8 mm at its edge, its centre of mass 30 mm from the
+    closing line across the pads, weighing so that m (g + a) x 30 mm is ``twist_share`` of the pads'
+    twisting friction 2 mu F r_mean (uniform pressure on two flat 20 x 20 mm pads)."""
+    spec = ParallelGripper(name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
+                           friction_coefficient=0.5)
+    capacity_nm = 2 * 0.5 * 100 * spec.pad_mean_radius_mm() / 1000.0
+    part0 = load_part(write_part(shapes.centred_box(120, 120, 8), "tplate"), density=1.0)
+    density = twist_share * capacity_nm / (0.030 * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
+    part = load_part(write_part(shapes.centred_box(120, 120, 8), "tplate"), density=density)
+    # No push: across the jaws at the centre of mass, 50 mm below the pads, it adds its own twist.
+    with PartWorld(part, replace(FAST, perturb_s=0.0), friction=1.0) as world:
+        # Approach along +X onto the edge; the fingers close along Z; the weight turns the plate about Z.
+        return gripper.run_trial(world, _sim_tool(spec), [50.0, -30.0, 0], [1, 0, 0], [0, 0, 1], 8.0)
+
+
+def test_flat_pads_hold_half_their_twisting_friction_without_turning(write_part):
+    # Rigid pads on a flat face: Bullet put each pad's whole grip on one point, the two points were
+    # opposite and the plate turned about them at a fifth of the pads' twist capacity (5 mm of slip).
+    trial = _twist_trial(write_part, 0.5)
+    assert trial.code == "success" and trial.detail["slip_mm"] < 0.5 and trial.detail["turn_deg"] < 1.0, trial.detail
+
+
+def test_flat_pads_let_a_twist_twice_their_friction_turn_the_part(write_part):
+    # Rigid pads lifted it (3.4 mm of slip). Turning about the closing line is not slip (the part turns
+    # about the pads' centre, which stays put), so the trial may still count it held.
+    trial = _twist_trial(write_part, 2.0)
+    assert trial.detail["turn_deg"] > 10.0, trial.detail
 
 
 def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):

@@ -13,13 +13,13 @@ coefficient, because Bullet multiplies the two. The phases, each step for a reas
 ``_GripperTrial``: the part rests on a table (its weight carried, held against sliding by mu m g
 only); both fingers close at a tenth of the grip force; once they stall the table goes, finger b
 holds its place (a gripper's fingers are coupled and its drive does not back-drive) and finger a's
-force rises to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision cells and the fingers
-are as heavy as the part (1 g to 1 kg), so that Bullet spreads the grip over the pad and converges on
-light parts.
+force rises to the grip force over 0.1 s. Each pad is a 3 x 3 grid of collision cells whose contact
+points are springs (a rubber pad: ``_PAD_GIVE_MM``), and the fingers are as heavy as the part (1 g to
+1 kg), so that Bullet spreads the grip over the pad and converges on light parts.
 
 The part is lost when a finger has not touched it for ``_CONTACT_GAP_S`` or the grasp point has
 slid more than ``slip_mm`` relative to the palm; turning about the closing axis through the contacts
-is allowed.
+is allowed (the trial reports the most it turned, ``turn_deg``).
 """
 from __future__ import annotations
 
@@ -42,6 +42,13 @@ from cadgrasp.families.gripper.spec import PRE_GRASP_CLEARANCE_MM
 
 _PALM_MM = 10.0
 _PAD_CELLS = 3           # pad collision cells along each side (see gripper_urdf)
+#: Contact points Bullet keeps between a box face and a flat face (its manifold's four corners).
+_POINTS_PER_CELL = 4
+#: How far (mm) a pad pressed flat on a face with the grip force gives. A gripper's pads are rubber:
+#: 2-4 mm of Shore A 50-70 elastomer (E about 2-5 MPa) on a 20-30 mm pad at 100-250 N gives 0.1-0.5
+#: mm, and 0.2 mm is the middle of that. The finger's squeeze (_SQUEEZE_SPEED_M_S over _RAMP_S: 1 mm)
+#: closes that far and more, also when a sliding cell keeps one point in place of four.
+_PAD_GIVE_MM = 0.2
 _TABLE_FRICTION = 0.5    # friction coefficient of the surface the part rests on while the fingers close
 _CLOSE_SPEED_M_S = 0.05
 #: Closing speed (m/s) asked of the finger motors once they hold the part: any positive value keeps them
@@ -80,6 +87,11 @@ class GripperTool:
     pad_mm: float
     grip_force_n: float
     friction: float
+
+    def pad_stiffness_n_m(self) -> float:
+        """Normal stiffness (N/m) of one contact point of a pad: the whole pad, pressed flat with the
+        grip force, gives ``_PAD_GIVE_MM``. A cell flat on a face has ``_POINTS_PER_CELL`` points."""
+        return self.grip_force_n / (_PAD_GIVE_MM * M_PER_MM) / (_POINTS_PER_CELL * _PAD_CELLS ** 2)
 
     @classmethod
     def of(cls, tool) -> "GripperTool":
@@ -165,8 +177,8 @@ class _GripperTrial:
                        "weight_n": round(world.mass_kg * G, 4)}
         self.anchor = np.array([0.0, 0.0, ANCHOR_HEIGHT_M])
         self.gripper = self.cid = None
-        self.reference = None                # the grasp point in the palm frame once the part is held, m
-        self.peak_slip_mm = 0.0
+        self.reference = None                # the grasp point (m) and the part's rotation in the palm frame once held
+        self.peak_slip_mm = self.peak_turn_deg = 0.0
         self.untouched_steps = [0, 0]        # per finger: steps since it last touched the part
 
     def run(self) -> Trial:
@@ -180,7 +192,7 @@ class _GripperTrial:
             self._close_on_table()
             if not self._squeeze():
                 return self._no_contact()
-            self.reference = self._grasp_point_in_palm()
+            self.reference = self._grasp_in_palm()
             if not self._lift():
                 return self._finish("lost_during_lift", "lost_during_lift")
             if self.options.perturb_s <= 0 or self.options.perturb_factor <= 0:
@@ -196,6 +208,7 @@ class _GripperTrial:
 
     def _finish(self, code: str, lift_code: str) -> Trial:
         self.detail["slip_mm"] = round(self.peak_slip_mm, 3)
+        self.detail["turn_deg"] = round(self.peak_turn_deg, 2)
         return Trial(code, lift_code, self.detail)
 
     def _jaw_in_stroke(self) -> bool:
@@ -212,7 +225,7 @@ class _GripperTrial:
         x = orthogonal_unit(np.asarray(self.closing, float)[None], z[None])[0]
         self.r_tool = np.column_stack([x, np.cross(z, x), z])
         self.world.place(self.midpoint_mm, self.r_tool)
-        finger_kg = float(np.clip(self.world.mass_kg, *_FINGER_KG_RANGE))
+        finger_kg = self.finger_kg = float(np.clip(self.world.mass_kg, *_FINGER_KG_RANGE))
         self.finger_support = (finger_kg * G * self.world.lift_axis).tolist()
         urdf = gripper_urdf(self.tool, finger_kg)
         path = os.path.join(self.world._folder.name, f"gripper_{hashlib.sha1(urdf.encode()).hexdigest()[:12]}.urdf")
@@ -225,9 +238,19 @@ class _GripperTrial:
     def _open(self) -> None:
         """Fingers free and opened to the pre-grasp opening; the palm held at the anchor."""
         p, tool, gripper = self.p, self.tool, self.gripper
+        stiffness = tool.pad_stiffness_n_m()
+        damping = 2.0 * math.sqrt(stiffness * self.finger_kg)
         for j in (0, 1):
+            # The pads are compliant, as a gripper's rubber pads are: a rigid pad pressed flat on a
+            # rigid face leaves Bullet's solver free to put the whole grip on one point of each pad
+            # (the contact forces are indeterminate), two opposite points hold no twist, and the part
+            # turned about them (the example plate at 0.34-0.56 of the planner's twist limit: lost at
+            # 5 mm of slip). A spring per contact point shares the grip by how far each point is
+            # pressed in, as rubber does; damped critically on the finger's mass.
+            # (PyBullet drops the stiffness when the same call sets the collision margin.)
             p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0,
                              collisionMargin=COLLISION_MARGIN_M)
+            p.changeDynamics(gripper, j, contactStiffness=stiffness, contactDamping=damping)
             p.setJointMotorControl2(gripper, j, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
         p.changeDynamics(gripper, -1, lateralFriction=tool.friction, collisionMargin=COLLISION_MARGIN_M)
         start_open = min(self.jaw_mm + 2 * PRE_GRASP_CLEARANCE_MM, tool.max_opening_mm)
@@ -327,18 +350,22 @@ class _GripperTrial:
             return False
         return True
 
-    def _grasp_point_in_palm(self) -> np.ndarray:
+    def _grasp_in_palm(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grasp point (3,) m and the part's rotation (3, 3), both in the palm frame."""
         r_part, t_part = self.world.part_pose()
         point = r_part @ (self.midpoint_mm * M_PER_MM) + t_part
         pos, q = self.p.getBasePositionAndOrientation(self.gripper)
         r_palm = np.array(self.p.getMatrixFromQuaternion(q)).reshape(3, 3)
-        return r_palm.T @ (point - np.asarray(pos))
+        return r_palm.T @ (point - np.asarray(pos)), r_palm.T @ r_part
 
     def _lost(self) -> bool:
         # Along the closing axis the fingers move together with the part: that is not slip.
-        drift = self._grasp_point_in_palm() - self.reference
+        point, rotation = self._grasp_in_palm()
+        drift = point - self.reference[0]
         slip = float(np.hypot(drift[1], drift[2])) / M_PER_MM
         self.peak_slip_mm = max(self.peak_slip_mm, slip)
+        cos_turn = (np.trace(rotation @ self.reference[1].T) - 1.0) / 2.0
+        self.peak_turn_deg = max(self.peak_turn_deg, float(np.degrees(np.arccos(np.clip(cos_turn, -1.0, 1.0)))))
         self._count_touching()
         return slip > self.slip_mm or not self._both_touch()
 
