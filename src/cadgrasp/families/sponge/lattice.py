@@ -16,6 +16,7 @@ from cadgrasp.families.sponge.spec import FoamPad
 TOL_MM = 1e-3             # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
 _MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
+_BRACKETS = 5             # thresholds at which ``CoverageCounter.reaches`` bounds the windows' counts
 #: The eight shift directions of the margin test, unit vectors along the pad's edges and diagonals.
 DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
 DIRECTIONS /= np.linalg.norm(DIRECTIONS, axis=1, keepdims=True)
@@ -97,19 +98,62 @@ class CoverageCounter:
         out = np.zeros(len(starts))
         if len(starts) == 0:
             return out
+        every_hit, hits_share = self._hits_shares(starts, level - self.dp - TOL_MM)
+        out[every_hit] = hits_share[every_hit]
+        rest = np.flatnonzero(~every_hit)
+        if len(rest):
+            out[rest] = self._by_level(starts[rest], level[rest])
+        return out
+
+    def reaches(self, starts: np.ndarray, level: np.ndarray, need: float) -> np.ndarray:
+        """(K,) bool: ``coverage(starts, level) >= need - 1e-9``, for a caller that reads nothing
+        else of these windows (the shifted windows of the margin test). The covered count falls as
+        the threshold rises, so counts at a few thresholds around a window's own bound its count
+        from both sides; only the windows those bounds leave undecided are counted exactly."""
+        ok = np.zeros(len(starts), dtype=bool)
+        if len(starts) == 0:
+            return ok
         threshold = level - self.dp - TOL_MM
+        every_hit, hits_share = self._hits_shares(starts, threshold)
+        # Every hit at or above the lowest threshold: the count at any threshold is at most that.
+        ok = hits_share >= need - 1e-9
+        open_ = np.flatnonzero(~every_hit & ok)
+        if len(open_):
+            ok[open_] = self._bracketed(starts[open_], level[open_], threshold[open_], need)
+        return ok
+
+    def _hits_shares(self, starts: np.ndarray, threshold: np.ndarray):
+        """Per window (K,): whether none of its hits lies below its ``threshold`` (K,) (its covered
+        cells are then exactly its hits), and its share of hits at or above the lowest threshold."""
         floor = float(threshold.min())
         if self._lowest is None or self._lowest[0] > floor:
             # Hits below every threshold asked for are never covered: they count as misses.
             hits = self.heights >= floor
             self._lowest = (floor, -window_max(-np.where(hits, self.heights, np.inf), self.nw, self.nh), _summed(hits))
         _, lowest, table = self._lowest
-        every_hit = lowest[starts[:, 0], starts[:, 1]] >= threshold
-        out[every_hit] = self._counts(table, starts[every_hit], 0, 0)
-        rest = np.flatnonzero(~every_hit)
-        if len(rest):
-            out[rest] = self._by_level(starts[rest], level[rest])
-        return out
+        return lowest[starts[:, 0], starts[:, 1]] >= threshold, self._counts(table, starts, 0, 0)
+
+    def _bracketed(self, starts: np.ndarray, level: np.ndarray, threshold: np.ndarray, need: float) -> np.ndarray:
+        """``reaches`` of windows some of whose hits lie below their threshold: shares at up to
+        _BRACKETS thresholds (window-weighted quantiles of theirs) over the block the windows
+        span; a window's share lies between those at the nearest bracket thresholds above and
+        below its own (exact at its own), and the windows left between them are counted exactly."""
+        nw, nh = self.nw, self.nh
+        i0, j0 = starts.min(axis=0)
+        block = self.heights[i0:starts[:, 0].max() + nw, j0:starts[:, 1].max() + nh]
+        ordered = np.sort(threshold)
+        brackets = np.unique(ordered[np.linspace(0, len(ordered) - 1, _BRACKETS).astype(np.int64)])
+        shares = np.stack([self._counts(_summed(block >= b), starts, i0, j0) for b in brackets])   # (B, K)
+        above = np.searchsorted(brackets, threshold, side="left")     # first bracket >= the threshold
+        below = np.searchsorted(brackets, threshold, side="right") - 1  # last bracket <= it
+        columns = np.arange(len(starts))
+        low = np.where(above < len(brackets), shares[np.minimum(above, len(brackets) - 1), columns], 0.0)
+        high = np.where(below >= 0, shares[np.maximum(below, 0), columns], np.inf)
+        ok = low >= need - 1e-9
+        open_ = np.flatnonzero(~ok & (high >= need - 1e-9))
+        if len(open_):
+            ok[open_] = self._by_level(starts[open_], level[open_]) >= need - 1e-9
+        return ok
 
     def _counts(self, table: np.ndarray, starts: np.ndarray, i0: int, j0: int) -> np.ndarray:
         """Covered shares of the windows at ``starts`` from a summed-area ``table`` whose first

@@ -347,6 +347,7 @@ def _plane_windows(grid: np.ndarray, u: np.ndarray, v: np.ndarray, footprint, sh
     passing = live[:, 0] & (coverage[:, 0] >= pad.min_coverage - 1e-9)
     shifted = candidates & passing[:, None]
     shifted[:, 0] = False
-    coverage[shifted] = counter.coverage(starts[shifted], level[shifted])
-    shifted_ok = (peaks[:, 1:] <= dp + TOL_MM) & (coverage[:, 1:] >= need_shift - 1e-9)
+    reached = np.zeros(peaks.shape, dtype=bool)
+    reached[shifted] = counter.reaches(starts[shifted], level[shifted], need_shift)
+    shifted_ok = (peaks[:, 1:] <= dp + TOL_MM) & reached[:, 1:]
     return Windows(peaks[:, 0], coverage[:, 0], margins(shifted_ok.reshape(k, len(radii), 8).all(axis=2), radii))
