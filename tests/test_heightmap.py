@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from cadgrasp.geometry.heightmap import SharedPlaneMaps, near_cells, plane_map
+from cadgrasp.geometry.heightmap import SharedPlaneMaps, disk_offsets, heights_until_above, local_heights, near_cells, plane_map
 from cadgrasp.geometry.raycast import RayCaster
 
 TESTS = Path(__file__).resolve().parent
@@ -121,3 +121,31 @@ def test_cups_planned_beside_foam_pads_read_their_maps_and_keep_their_grasps():
     # curved samples' local maps were cast.
     assert samples.planar.mean() > 0.8
     assert 0 < sum(rays_beside) < 0.3 * sum(rays_alone)
+
+
+def test_heights_until_above_stops_at_the_first_height_above_and_reads_the_rest_exactly():
+    # A 100 x 100 x 10 mm plate (top at z = 5) with a 20 mm step (a 20 mm cube) at x, y in [20, 40].
+    plate = trimesh.creation.box([100.0, 100.0, 10.0])
+    cube = trimesh.creation.box([20.0, 20.0, 20.0])
+    cube.apply_translation([30.0, 30.0, 15.0])
+    caster = RayCaster(trimesh.util.concatenate([plate, cube]))
+    points = np.array([[-30.0, -30.0, 5.0], [15.0, 30.0, 5.0], [0.0, 0.0, 5.0], [30.0, 30.0, 25.0]])
+    normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+    offsets = disk_offsets(12.0, 2.0)
+    full = local_heights(caster, points, normals, offsets, below_mm=3.0)
+    heights, above = heights_until_above(caster, points, normals, offsets, 5.0, below_mm=3.0)
+    # Only the sample 5 mm beside the step sees it (20 mm up); the cube's top sees nothing above.
+    assert above.tolist() == [False, True, False, False]
+    assert np.array_equal(heights[~above], full[~above])
+    step = heights[1]
+    cast = ~np.isnan(step)
+    assert np.allclose(step[cast], full[1][cast]) and not cast.all()
+    assert np.isclose(step[cast].max(), 20.0, atol=1e-3) and np.isclose(full[1].max(), 20.0, atol=1e-3)
+    # The stages stop at the first stage holding a height above: everything after it is not cast.
+    first = int(np.argmax(full[1] > 5.0))
+    width = 1 << int(np.ceil(np.log2(first + 1)))
+    assert cast.sum() == min(len(offsets), width)
+    # The plate's top beyond the cube's reach reads 0; the cube's own top reads 0 where it lies,
+    # and misses (-inf) where the rays pass it and end 3 mm down.
+    assert np.allclose(full[0], 0.0, atol=1e-4)
+    assert np.isneginf(full[3][np.hypot(offsets[:, 0], offsets[:, 1]) > 10.0 * np.sqrt(2.0)]).all()

@@ -234,3 +234,28 @@ def local_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, of
     reach = None if below_mm is None else np.repeat(start + below_mm, c)
     distance, _ = caster.first_hit(origins.reshape(-1, 3), directions, max_distance=reach)
     return (start[:, None] - distance.reshape(k, c))
+
+
+def heights_until_above(caster: RayCaster, points: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                        above_mm: float, x_axes: np.ndarray | None = None,
+                        below_mm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``local_heights`` for a caller to whom a sample with any height above ``above_mm`` is
+    settled whatever its other heights: (heights (K, C) mm, above (K,) bool). The offsets are cast
+    in stages, 1 column, then 2, 4, ... (as many as all before, so at most twice the rays of the
+    columns a settled sample needed); a sample found above stops being cast, and its later columns
+    read nan. The other samples get every column, the same numbers as ``local_heights`` (each ray
+    is the same ray whatever else is cast beside it)."""
+    k, c = len(points), len(offsets)
+    heights = np.full((k, c), np.nan)
+    above = np.zeros(k, dtype=bool)
+    start, width = 0, 1
+    while start < c and not above.all():
+        rows = np.flatnonzero(~above)
+        cols = slice(start, min(c, start + width))
+        part = local_heights(caster, points[rows], normals[rows], offsets[cols],
+                             None if x_axes is None else x_axes[rows], below_mm)
+        heights[rows, cols] = part
+        above[rows] |= np.any(part > above_mm, axis=1)
+        start += width
+        width = start
+    return heights, above

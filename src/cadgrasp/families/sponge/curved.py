@@ -16,7 +16,7 @@ import numpy as np
 from cadgrasp.core.frames import tangent_frames
 from cadgrasp.families.sponge.lattice import DIRECTIONS, TOL_MM, Windows, cells, shift_rings
 from cadgrasp.families.sponge.spec import FoamPad
-from cadgrasp.geometry.heightmap import disk_offsets, local_heights
+from cadgrasp.geometry.heightmap import disk_offsets, heights_until_above, local_heights
 
 _RAY_SLACK_MM = 1.0       # rays end this far beyond the deepest hit that matters (float32 rounding)
 _CURVED_CHUNK = 64
@@ -49,10 +49,10 @@ def _coarse_rejection(ctx, pad: FoamPad, pts, nrm, h: float):
     coarse = disk_offsets(pad.footprint_radius_mm(), step)
     inner = np.hypot(coarse[:, 0], coarse[:, 1]) <= min(pad.width_mm, pad.height_mm) / 2.0
     # Nothing lower than d_p under the sample counts here: the rays end just below that. The
-    # inscribed disk is cast first; a blocked sample needs no area estimate.
+    # inscribed disk is cast first, nearest point first, and a sample stops being cast once a
+    # point stands above d_p: a blocked sample needs no area estimate.
     below = dp + TOL_MM + _RAY_SLACK_MM
-    rough = local_heights(ctx.caster, pts, nrm, coarse[inner], below_mm=below)
-    blocked = np.any(rough > dp + TOL_MM, axis=1)
+    rough, blocked = heights_until_above(ctx.caster, pts, nrm, coarse[inner], dp + TOL_MM, below_mm=below)
     count = (rough >= -dp - TOL_MM).sum(axis=1)
     open_ = np.flatnonzero(~blocked)
     if len(open_) and not inner.all():
@@ -100,8 +100,9 @@ class _CurvedLattice:
     """One pad's local lattice on curved faces: step ``h`` (mm), footprint ``nw`` x ``nh`` nodes with
     ``pad_nodes`` of room for the margin's shifts around it; the margin's ring radii (R,) mm and
     node shifts ``rings`` (R, 8, 2); the square lattice of ``side`` x ``side`` nodes centred on node
-    ``n``, its in-plane ``offsets`` (side^2, 2) mm and which of them lie in the casting disk; and
-    per rotation the (ia, ib) indices of the turned footprint grid into it."""
+    ``n``, its in-plane ``offsets`` (side^2, 2) mm and which of them are ``cast`` (the nodes of the
+    casting disk that some rotation's grid reads, and the sample's own); and per rotation the
+    (ia, ib) indices of the turned footprint grid into it."""
 
     h: float
     nw: int
@@ -112,7 +113,7 @@ class _CurvedLattice:
     n: int
     side: int
     offsets: np.ndarray
-    in_disk: np.ndarray
+    cast: np.ndarray
     index_maps: list
     below_mm: float | None
 
@@ -129,12 +130,17 @@ class _CurvedLattice:
         uu = (np.arange(gu) - (gu - 1) / 2.0)[:, None] * h
         vv = (np.arange(gv) - (gv - 1) / 2.0)[None, :] * h
         index_maps = [_rotated_index(uu, vv, angle, h, n, side) for angle in np.radians(angles_deg)]
+        # A node no rotation's grid reads (every window and shift lies in the grid) is not cast.
+        read = np.zeros(side * side, dtype=bool)
+        read[n * side + n] = True
+        for ia, ib in index_maps:
+            read[(ia * side + ib).ravel()] = True
         # Every window read here, shifted or not, holds the sample's own node (height 0), so its peak
         # is at least 0 and no node lower than d_p below the sample is ever covered: the rays end
         # there (a little deeper: float32 ray ends), unless a shift can take the window off the sample.
         holds_sample = min(nw, nh) // 2 > pad_nodes
         below = pad.planned_depth_mm + TOL_MM + _RAY_SLACK_MM if holds_sample else None
-        return cls(h, nw, nh, pad_nodes, radii, rings, n, side, offsets, in_disk, index_maps, below)
+        return cls(h, nw, nh, pad_nodes, radii, rings, n, side, offsets, in_disk & read, index_maps, below)
 
 
 def evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift: float) -> Windows:
@@ -161,18 +167,18 @@ def evaluate_curved(ctx, pad: FoamPad, index: np.ndarray, angles_deg, need_shift
 
 
 def _local_lattices(ctx, lattice: _CurvedLattice, pts, nrm, x0) -> np.ndarray:
-    """(B, side, side) heights of the local lattices of B samples; misses and nodes past the
-    lattice's disk -inf. Rays end ``lattice.below_mm`` under the sample's plane, except for a
+    """(B, side, side) heights of the local lattices of B samples; misses and nodes not cast
+    -inf. Rays end ``lattice.below_mm`` under the sample's plane, except for a
     sample whose own ray comes back lower than the sample (it slipped past an edge): its windows'
     peaks are then not bounded below, and its lattice is cast whole."""
-    offsets = lattice.offsets[lattice.in_disk]
+    offsets = lattice.offsets[lattice.cast]
     local = np.full((len(pts), lattice.side * lattice.side), -np.inf)
-    local[:, lattice.in_disk] = local_heights(ctx.caster, pts, nrm, offsets, x_axes=x0, below_mm=lattice.below_mm)
+    local[:, lattice.cast] = local_heights(ctx.caster, pts, nrm, offsets, x_axes=x0, below_mm=lattice.below_mm)
     if lattice.below_mm is not None:
         own = local[:, lattice.n * lattice.side + lattice.n]
         again = np.flatnonzero(~(own >= -0.5 * _RAY_SLACK_MM))
         if len(again):
-            local[np.ix_(again, np.flatnonzero(lattice.in_disk))] = local_heights(ctx.caster, pts[again], nrm[again],
+            local[np.ix_(again, np.flatnonzero(lattice.cast))] = local_heights(ctx.caster, pts[again], nrm[again],
                                                                                  offsets, x_axes=x0[again])
     return local.reshape(len(pts), lattice.side, lattice.side)
 

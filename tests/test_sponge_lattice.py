@@ -1,0 +1,52 @@
+"""The foam-pad lattice kernels against brute force: covered counts and the margin's decisions."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cadgrasp.families.sponge.lattice import TOL_MM, CoverageCounter
+
+
+def brute_shares(heights: np.ndarray, starts: np.ndarray, level: np.ndarray, nw: int, nh: int, dp: float):
+    """Covered share of each window, cell by cell: cells at or above its level less d_p."""
+    return np.array([(heights[i:i + nw, j:j + nh] >= lv - dp - TOL_MM).mean() for (i, j), lv in zip(starts, level)])
+
+
+def stepped_lattice(rng, shape=(90, 70)):
+    """A plane (heights near 0, float32-like noise) with a raised block, a sunk pocket, a ramp
+    whose heights run through every threshold, and misses (-inf)."""
+    heights = rng.normal(0.0, 1e-4, size=shape)
+    heights[10:30, 40:60] = 3.0
+    heights[50:75, 5:25] = -2.5
+    heights[:, 62:] = np.linspace(-6.0, 1.0, shape[0])[:, None] + rng.normal(0.0, 1e-3, size=(shape[0], shape[1] - 62))
+    heights[80:, :] = -np.inf
+    return heights
+
+
+@pytest.mark.parametrize("need", [0.3, 0.6, 0.9])
+def test_reaches_decides_every_window_as_its_exact_count(need):
+    rng = np.random.default_rng(7)
+    heights = stepped_lattice(rng)
+    nw, nh, dp = 12, 9, 4.0
+    starts = np.column_stack([rng.integers(0, heights.shape[0] - nw + 1, 400),
+                              rng.integers(0, heights.shape[1] - nh + 1, 400)])
+    level = np.round(rng.uniform(0.0, dp, 400), 3)
+    level[:100] = 0.001  # many windows at one level, as on a flat face
+    exact = brute_shares(heights, starts, level, nw, nh, dp)
+    counter = CoverageCounter(heights, nw, nh, dp, spread=3)
+    assert np.array_equal(counter.reaches(starts, level, need), exact >= need - 1e-9)
+    # Windows whose share is exactly the need (ties) are decided as the count decides them.
+    tie = np.flatnonzero(np.isclose(exact, exact[np.argmin(np.abs(exact - need))]))
+    assert np.array_equal(counter.reaches(starts[tie], level[tie], float(exact[tie[0]])),
+                          np.ones(len(tie), dtype=bool))
+
+
+def test_coverage_counts_as_brute_force_after_reaches_on_the_same_counter():
+    rng = np.random.default_rng(11)
+    heights = stepped_lattice(rng)
+    nw, nh, dp = 10, 10, 3.0
+    starts = np.column_stack([rng.integers(0, 81, 300), rng.integers(0, 61, 300)])
+    level = np.round(rng.uniform(0.0, dp, 300), 3)
+    counter = CoverageCounter(heights, nw, nh, dp, spread=2)
+    counter.reaches(starts[:150], level[:150], 0.5)
+    assert np.array_equal(counter.coverage(starts, level), brute_shares(heights, starts, level, nw, nh, dp))
