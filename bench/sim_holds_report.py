@@ -3,15 +3,16 @@
 the grasps reachable in poses 0 and 1 (with their noisy copies) with this tree's simulation; print
 per family and side the lift rates against the targets, and what the new checks removed and why.
 
-    python bench/sim_holds_report.py WORK [--base REV] [--parts DIR] [--max-grasps N] [--jobs N]
+    python bench/sim_holds_report.py WORK [--base REV] [--parts DIR] [--max-grasps N] [--noisy-copies N]
+                                          [--jobs N]
                                           [--only NAME] [--report-only] [--write PREFIX]
 
 Resumable and cheap enough to run beside other work: every plan and every (side, material, pose,
 part) simulation is its own command whose output is kept under WORK; a rerun does only what is
 missing (delete WORK/plans/new_* and WORK/sim/new_* after changing the tree). Both sides' source
 trees are copied into WORK once, so the run measures the tree as it was when it started.
-``--max-grasps`` (default 3) of each tool's reachable grasps per pose, best first, each with one
-noisy copy (2 mm / 3 deg); the example part is also simulated with every grasp of every tool,
+``--max-grasps`` (default 3) of each tool's reachable grasps per pose, best first, each with
+``--noisy-copies`` (default 4) noisy copies (2 mm / 3 deg, each its own draw); the example part is also simulated with every grasp of every tool,
 lifted along the tool axis (``simulate`` without ``--pose``), and in poses 0 and 1 with every
 reachable grasp, in aluminium (its README material).
 
@@ -81,16 +82,17 @@ def plan_all(work: Path, trees: dict, parts: list[Path]) -> None:
             (folder / f"{part.stem}.failed").write_text(f"exit {code}\n")
 
 
-def simulate_all(work: Path, trees: dict, parts: list[Path], max_grasps: int, jobs: int) -> None:
+def simulate_all(work: Path, trees: dict, parts: list[Path], max_grasps: int, jobs: int, copies: int) -> None:
     """Each side's reachable grasps in poses 0 and 1 of every part and material, simulated by this
     tree; the example part's every grasp as well. Runs already written are kept."""
     runs = []
     # This tree's side first: its failures are what the report is run for.
     for side in reversed(SIDES):
-        runs += [(side, material, pose, part, ["--max-grasps", max_grasps, "--pose", pose])
+        runs += [(side, material, pose, part, ["--max-grasps", max_grasps, "--pose", pose, "--noisy-copies", copies])
                  for material in MATERIALS for pose in POSES for part in parts]
         runs.append((side, EXAMPLE_MATERIAL, "axis", EXAMPLE, ["--max-grasps", "all", "--no-noise", "--random", 0]))
-        runs += [(side, EXAMPLE_MATERIAL, pose, EXAMPLE, ["--max-grasps", "all", "--pose", pose]) for pose in POSES]
+        runs += [(side, EXAMPLE_MATERIAL, pose, EXAMPLE, ["--max-grasps", "all", "--pose", pose, "--noisy-copies", copies])
+                 for pose in POSES]
     for side, material, pose, part, options in runs:
         grasps = _grasps_file(work / "plans" / f"{side}_{material}", part)
         folder = work / "sim" / f"{side}_{material}_{pose}"
@@ -203,9 +205,10 @@ def _pct(value) -> str:
 
 
 def markdown(table: list[dict], removed: dict, example: dict, max_grasps: int, failures: dict, done: dict,
-             n_parts: int) -> str:
+             n_parts: int, copies: int = 1) -> str:
     runs = ", ".join(f"{key.replace('base', 'before').replace('new', 'after')} {n}" for key, n in done.items())
-    lines = [f"Best {max_grasps} reachable grasps per tool and pose, each with one noisy copy (2 mm / 3 deg).",
+    noisy = "one noisy copy" if copies == 1 else f"{copies} noisy copies"
+    lines = [f"Best {max_grasps} reachable grasps per tool and pose, each with {noisy} (2 mm / 3 deg).",
              f"Parts simulated (of {n_parts}) per side, material and pose: {runs}.", "",
              "| material | pose | family | before N | lift % | +push % | noisy % | after N | lift % | +push % | noisy % |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -252,7 +255,7 @@ def page_text(report: dict) -> str:
     """The tables and the target lines of a report (``--write``'s JSON), as ``docs/simulation_poses.md``
     quotes them."""
     text = markdown(report["families"], report["removed"], report["example"], report["max_grasps"], report["failures"],
-                    report["simulated"], report["n_parts"])
+                    report["simulated"], report["n_parts"], report.get("noisy_copies", 1))
     return text + "\n" + "".join(f"    {line}\n" for line in targets(report["families"], report["example"]))
 
 
@@ -263,6 +266,7 @@ def main() -> int:
     parser.add_argument("--parts", type=Path, default=ROOT.parent / "shared" / "cad")
     parser.add_argument("--only", default="", help="only parts whose file name contains this")
     parser.add_argument("--max-grasps", type=int, default=3)
+    parser.add_argument("--noisy-copies", type=int, default=4, help="noisy copies of each grasp (default 4)")
     parser.add_argument("--jobs", type=int, default=1, help="trial worker processes per simulation (default 1)")
     parser.add_argument("--report-only", action="store_true", help="tabulate what is there, run nothing")
     parser.add_argument("--write", help="write PREFIX.json and PREFIX.md")
@@ -276,8 +280,8 @@ def main() -> int:
             if not trees[side].exists():
                 export_tree(revision, work / "trees" / side)
         plan_all(work, trees, parts)
-        simulate_all(work, trees, parts, args.max_grasps, args.jobs)
-    report = {"max_grasps": args.max_grasps, "n_parts": len(parts), "simulated": simulated(work),
+        simulate_all(work, trees, parts, args.max_grasps, args.jobs, args.noisy_copies)
+    report = {"max_grasps": args.max_grasps, "noisy_copies": args.noisy_copies, "n_parts": len(parts), "simulated": simulated(work),
               "families": family_table(work), "removed": removals(work),
               "example": example_check(work), "failures": failure_codes(work)}
     text = page_text(report)

@@ -54,6 +54,25 @@ def test_pool_gives_the_trials_of_one_process(planned):
     assert results[0] == results[1] and n_ours >= 1 and len(results[0]) == 2 * n_ours + 4
 
 
+def test_noisy_copies_give_that_many_noisy_trials_per_grasp(planned):
+    from cadgrasp.io.grasp_file import read_grasp_file
+    from cadgrasp.part.model import load_part
+    from cadgrasp.trials import part_trials
+    from cadgrasp.sim import runner
+
+    part_path, grasps, _ = planned
+    document = read_grasp_file(os.fspath(grasps), need_tools=True)
+    part = load_part(part_path, density=1.0)
+    options = part_trials.RunOptions(n_random=0, max_grasps=2, noisy_copies=3)
+    with runner.Runner(1) as trial_runner:
+        rows, summary, _, complete = part_trials.simulate_document(part, document, options,
+                                                                   trial_runner=trial_runner, tools=["cup 30"])
+    assert complete
+    n_ours = sum(r["kind"] == "ours" for r in rows)
+    noisy = [r for r in rows if r["kind"] == "noisy"]
+    assert n_ours >= 1 and len(noisy) == 3 * n_ours and summary[0]["n_noisy"] == 3 * n_ours
+
+
 def test_a_trial_does_not_depend_on_the_trials_before_it(planned):
     from cadgrasp.families import family
     from cadgrasp.families.gripper import simulation as gripper

@@ -41,6 +41,8 @@ def register(subparsers) -> None:
     group.add_argument("--noise-mm", type=float, default=2.0, help="pose-noise offset of our grasps, mm (default 2)")
     group.add_argument("--noise-deg", type=float, default=3.0, help="pose-noise tilt of our grasps, deg (default 3)")
     group.add_argument("--no-noise", action="store_true", help="skip the pose-noise trials")
+    group.add_argument("--noisy-copies", type=_positive_count, default=1,
+                       help="pose-noise trials per grasp, each its own draw (default 1)")
     group.add_argument("--max-grasps", type=_count_or_all, default=DEFAULT_MAX_GRASPS,
                        help=f"simulate at most this many of our grasps per tool, best first "
                             f"(default {DEFAULT_MAX_GRASPS}; 'all' for every one)")
@@ -204,6 +206,18 @@ def _count_or_all(text: str) -> int | None:
         raise argparse.ArgumentTypeError(f"expected a number or 'all', got {text!r}") from None
 
 
+def _positive_count(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"expected a whole number in 1..1000, got {text!r}")
+    return value
+
+
 class _FirstInterruptWaits:
     """While the parts run, the first Ctrl-C does not stop this process: the part's child gets it too
     (one process group), stops its trials and returns those done, which are then written. A second
@@ -286,7 +300,8 @@ def _run_options(args, meta: dict, up):
                      lip_friction=args.lip_friction, cup_tilt_deg=args.cup_tilt_deg,
                      decomposition=args.decomposition, up=up, **vhacd).validate()
     return part_trials.RunOptions(n_random=args.random if up is None else 0, noise_mm=args.noise_mm,
-                                  noise_deg=args.noise_deg, noisy=not args.no_noise, max_grasps=args.max_grasps,
+                                  noise_deg=args.noise_deg, noisy=not args.no_noise,
+                                  noisy_copies=args.noisy_copies, max_grasps=args.max_grasps,
                                   seed=args.seed, sim=sim)
 
 

@@ -33,6 +33,7 @@ class RunOptions:
     noise_mm: float = 2.0
     noise_deg: float = 3.0
     noisy: bool = True
+    noisy_copies: int = 1       # noisy placements per grasp (grasp j's are noisy trials j*c .. j*c+c-1)
     max_grasps: int | None = None   # per tool, best ranked first
     seed: int = 0
     sim: SimOptions = field(default_factory=SimOptions)
@@ -117,7 +118,8 @@ def _trial_inputs(simulation, points, caster, random_points, random_normals, rng
     ours = simulation.ours(points, pos, rot[:, :, 2], rot[:, :, 0])
     kinds = {"ours": ours, "random": simulation.random(caster, random_points, random_normals, rng)}
     if options.noisy and len(pos):
-        kinds["noisy"] = simulation.noisy(ours, rng, options.noise_mm, options.noise_deg)
+        copies = tuple(np.repeat(np.asarray(a), options.noisy_copies, axis=0) for a in ours)
+        kinds["noisy"] = simulation.noisy(copies, rng, options.noise_mm, options.noise_deg)
     return kinds
 
 
