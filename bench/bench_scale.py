@@ -2,7 +2,7 @@
 
     python bench/bench_scale.py [--part STEP] [--base REV] [--spacing 8,4,2,1] [--repeat N]
                                 [--family-parts STEP ...] [--sections process,families,scaling]
-                                [--scale-base]
+                                [--tool-sets catalogue,geometry-only] [--scale-base]
 
 Each side (``--base``, exported with ``git archive``, and the working tree) runs in processes of
 its own on its own ``src/``; the sides alternate ``--repeat`` times, so drift in the machine's
@@ -11,8 +11,9 @@ load falls on both alike, and every figure is the median of the repeats. Three s
 * process: the whole ``cadgrasp plan PART --material aluminium`` command (no warm processes), with
   the built-in catalogue and with the geometry-only tools: the thesis's tools (the three cups of
   its appendix and the three tools of its template) with every rating made huge, so that no tool
-  is decided by its ratings and every family plans. Wall seconds, CPU seconds of the process
-  tree, and the peak resident memory of its largest process.
+  is decided by its ratings and every family plans (``--tool-sets`` picks either). Wall seconds,
+  CPU seconds of the process tree, and the peak resident memory of its largest process; the load
+  average is printed after each round of runs, since wall times mean little on a busy machine.
 * families: in one process per side, the part (and each ``--family-parts`` part) planned with the
   geometry-only tools at the default spacing: CPU seconds and samples/s of sampling and of each
   family's evaluation (``Family.plan``), base against new.
@@ -142,13 +143,17 @@ def median(rows: list[dict], *keys) -> float:
     return statistics.median(values)
 
 
-def process_section(trees: dict, part: Path, tools: Path, repeat: int, tmp: Path) -> dict:
+def process_section(trees: dict, part: Path, tools: Path, repeat: int, tmp: Path,
+                    tool_sets=("catalogue", "geometry-only")) -> dict:
     print(f"\n== whole process: cadgrasp plan {part.name} --material aluminium (median of {repeat}) ==")
-    runs = {(side, label): [] for side in trees for label in ("catalogue", "geometry-only")}
-    for _ in range(repeat):
+    runs = {(side, label): [] for side in trees for label in tool_sets}
+    for round_ in range(repeat):
         for side, src in trees.items():
-            runs[side, "catalogue"].append(whole_process(src, part, None, tmp / f"{side}_c.json"))
-            runs[side, "geometry-only"].append(whole_process(src, part, tools, tmp / f"{side}_g.json"))
+            for label in tool_sets:
+                runs[side, label].append(whole_process(src, part, None if label == "catalogue" else tools,
+                                                       tmp / f"{side}_{label}.json"))
+        print(f"round {round_ + 1}: load average {os.getloadavg()[0]:.1f}, "
+              + ", ".join(f"{side} {label} {rows[-1]['wall']:.2f} s" for (side, label), rows in runs.items()))
     print(f"{'tools':14s} {'side':5s} {'wall s':>7s} {'CPU s':>7s} {'peak MB':>8s}")
     for (side, label), rows in runs.items():
         print(f"{label:14s} {side:5s} {median(rows, 'wall'):7.2f} {median(rows, 'cpu'):7.2f} "
@@ -210,6 +215,8 @@ def print_targets(process: dict | None, families: dict | None, scaling: dict | N
     print("\n== targets ==")
     if process:
         for label, limit in (("catalogue", 4.0), ("geometry-only", 8.0)):
+            if ("new", label) not in process:
+                continue
             base, new = median(process["base", label], "wall"), median(process["new", label], "wall")
             print(f"whole process, {label}: {new:.2f} s (base {base:.2f} s), target <= {limit:g} s: "
                   f"{'met' if new <= limit else 'NOT met'}")
@@ -242,6 +249,8 @@ def main() -> None:
     parser.add_argument("--family-parts", type=Path, nargs="*",
                         default=[SHARED_CAD / name for name in FAMILY_PARTS])
     parser.add_argument("--sections", default="process,families,scaling")
+    parser.add_argument("--tool-sets", default="catalogue,geometry-only",
+                        help="the process section's tool sets: catalogue, geometry-only or both")
     parser.add_argument("--scale-base", action="store_true", help="run the scaling section on the base too")
     args = parser.parse_args()
     if not args.part.is_file():
@@ -255,7 +264,8 @@ def main() -> None:
         tmp = Path(tmp)
         tools = geometry_only_tools(tmp)
         trees = {"base": export_tree(args.base, tmp / "base"), "new": export_tree(None, tmp / "new")}
-        process = process_section(trees, args.part, tools, args.repeat, tmp) if "process" in sections else None
+        process = (process_section(trees, args.part, tools, args.repeat, tmp, args.tool_sets.split(","))
+                   if "process" in sections else None)
         parts = [args.part] + [p for p in args.family_parts if p.is_file() and p != args.part]
         families = family_section(trees, parts, tools, args.repeat) if "families" in sections else None
         scaled = None

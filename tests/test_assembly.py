@@ -167,6 +167,16 @@ def test_assembly_refusal_names_both_options(two_boxes):
     assert "--allow-assembly" in str(error.value) and "--per-solid" in str(error.value)
 
 
+def test_assembly_links_are_counted_in_any_case(two_boxes):
+    from cadgrasp.cad.reader import assembly_links
+
+    text = open(two_boxes[0], "rb").read()
+    assert assembly_links(text) == 2 and text.count(b"NEXT_ASSEMBLY_USAGE_OCCURRENCE") == 2
+    assert assembly_links(b"#7=next_Assembly_usage_occurrence\t ('1','a','',#5,#6,$);#8=NEXT_ASSEMBLY_USAGE_OCCURRENCE("
+                          b"'2');NEXT_ASSEMBLY_USAGE_OCCURRENCE_X(") == 2
+    assert assembly_links(b"#1=PRODUCT('NEXT_ASSEMBLY_USAGE','',$);") == 0
+
+
 def test_two_boxes_weigh_and_sample_like_their_fused_solid(two_boxes):
     assembly, fused = (load_part(two_boxes[0], allow_assembly=True), load_part(two_boxes[1]))
     assert assembly.n_solids == 2

@@ -44,7 +44,9 @@ MM_PER_UNIT = {
     "um": 0.001, "micrometre": 0.001, "micron": 0.001,
 }
 
-_ASSEMBLY_LINK = re.compile(rb"NEXT_ASSEMBLY_USAGE_OCCURRENCE\s*\(", re.IGNORECASE)
+#: Matched in the file's text upper-cased (entity names are case-insensitive): a case-sensitive
+#: pattern searches for its literal prefix, several times faster than re.IGNORECASE on a big file.
+_ASSEMBLY_LINK = re.compile(rb"NEXT_ASSEMBLY_USAGE_OCCURRENCE\s*\(")
 
 # OpenCASCADE prints reader chatter on stdout; the CLI's output must stay clean.
 Message.DefaultMessenger_s().RemovePrinters(Message_PrinterOStream.get_type_descriptor_s())
@@ -89,6 +91,11 @@ def _declared_unit(reader: STEPControl_Reader) -> str:
     name = names.pop()
     return {"millimetre": "mm", "millimeter": "mm", "metre": "m", "meter": "m", "centimetre": "cm",
             "centimeter": "cm"}.get(name, name)
+
+
+def assembly_links(text: bytes) -> int:
+    """How many NEXT_ASSEMBLY_USAGE_OCCURRENCE entities (assembly links) a STEP file's text holds."""
+    return len(_ASSEMBLY_LINK.findall(text.upper()))
 
 
 def _check_path(path: str) -> None:
@@ -196,7 +203,7 @@ def read_step(path: str, unit_override: str | None = None, allow_assembly: bool 
     """
     _check_path(path)
     with open(path, "rb") as handle:
-        links = len(_ASSEMBLY_LINK.findall(handle.read()))
+        links = assembly_links(handle.read())
 
     reader = STEPCAFControl_Reader()
     reader.SetColorMode(False)
