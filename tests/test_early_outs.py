@@ -55,19 +55,27 @@ def test_a_part_over_every_payload_and_force_plans_nothing(write_part, no_planni
 
 
 def test_a_plan_with_every_tool_decided_builds_no_ray_scene(write_part, no_planning, monkeypatch):
-    """The ray caster builds its Embree scene on the first ray: a plan that casts none builds none
-    (a fifth of a second on a big part), and the first ray then finds the box where it is."""
+    """The ray caster builds its Embree scene on the first ray, and its bounding sphere on first
+    need: a plan that casts no ray builds neither (a fifth and a tenth of a second on a big part);
+    the first ray then finds the box where it is, and the sphere is the box's."""
     from embreex import rtcore_scene
+
+    import trimesh
 
     part = load_part(write_part(shapes.centred_box(80, 60, 40)), density=7.85)
     built = []
-    scene = rtcore_scene.EmbreeScene
-    monkeypatch.setattr(rtcore_scene, "EmbreeScene", lambda: built.append(1) or scene())
+    scene, sphere = rtcore_scene.EmbreeScene, trimesh.Trimesh.bounding_sphere
+    monkeypatch.setattr(rtcore_scene, "EmbreeScene", lambda: built.append("scene") or scene())
+    monkeypatch.setattr(trimesh.Trimesh, "bounding_sphere",
+                        property(lambda mesh: built.append("sphere") or sphere.fget(mesh)))
     result = plan_part(part, [cup(50, max_payload_kg=1.0), pad(60, max_payload_kg=1.0)], spacing=4.0)
     assert [g.rejected for g in result.grasp_sets] == [{"payload": len(result.samples)}] * 2
     assert built == []
-    distance, triangle = RayCaster(part.mesh).first_hit(np.array([[0.0, 0.0, 100.0]]), np.array([0.0, 0.0, -1.0]))
-    assert built == [1] and distance[0] == pytest.approx(80.0) and triangle[0] >= 0
+    caster = RayCaster(part.mesh)
+    distance, triangle = caster.first_hit(np.array([[0.0, 0.0, 100.0]]), np.array([0.0, 0.0, -1.0]))
+    assert built == ["scene"] and distance[0] == pytest.approx(80.0) and triangle[0] >= 0
+    assert np.allclose(caster.bounding_centre, 0.0, atol=1e-6) and built == ["scene", "sphere"]
+    assert caster.bounding_radius == pytest.approx(np.sqrt(40 ** 2 + 30 ** 2 + 20 ** 2))
 
 
 def test_a_tool_that_can_hold_is_planned(write_part):

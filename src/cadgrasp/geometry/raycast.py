@@ -1,6 +1,8 @@
 """Batched ray casting (Embree through trimesh) and the height maps built from it."""
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 _CHUNK = 2_000_000
@@ -31,9 +33,18 @@ class RayCaster:
 
             self._intersector = RayMeshIntersector(mesh)
             self.engine = "python"
-        centre = mesh.bounding_sphere.primitive.center if len(mesh.vertices) else np.zeros(3)
-        self.bounding_centre = np.asarray(centre, dtype=float)
-        self.bounding_radius = float(np.linalg.norm(mesh.vertices - self.bounding_centre, axis=1).max())
+
+    @functools.cached_property
+    def bounding_centre(self) -> np.ndarray:
+        """(3,) mm: the centre of the mesh's smallest enclosing sphere (made on first need, as the
+        scene is: a plan that casts no ray needs neither)."""
+        centre = self.mesh.bounding_sphere.primitive.center if len(self.mesh.vertices) else np.zeros(3)
+        return np.asarray(centre, dtype=float)
+
+    @functools.cached_property
+    def bounding_radius(self) -> float:
+        """mm: the farthest vertex from ``bounding_centre``."""
+        return float(np.linalg.norm(self.mesh.vertices - self.bounding_centre, axis=1).max())
 
     @property
     def _scene(self):

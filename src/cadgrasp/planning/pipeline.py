@@ -53,8 +53,11 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     t0 = time.perf_counter()
     # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
     # while a reader may still sample the part rather than after, and before ``beside`` starts
-    # planning elsewhere, which then has them too.
-    _ = part.mesh.bounding_sphere, part.mesh.triangles
+    # planning elsewhere, which then has them too. No ray is cast when the early outs decide every
+    # tool (``_decided_outright``): the sphere is then not made.
+    _ = part.mesh.triangles
+    if any(family(tool.family).rejects_outright(tool, part, options) is None for tool in tools):
+        _ = part.mesh.bounding_sphere
     if options.poses != "none":
         _ = part.mesh.convex_hull
     stages.mark("sampling the surface", part.path)
