@@ -51,19 +51,7 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     options = (options or PlanOptions()).validate()
     timings = {}
     t0 = time.perf_counter()
-    # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
-    # while a reader may still sample the part rather than after, and before ``beside`` starts
-    # planning elsewhere, which then has them too. No ray is cast when the early outs decide every
-    # tool (``_decided_outright``): the sphere is then not made.
-    _ = part.mesh.triangles
-    if any(family(tool.family).rejects_outright(tool, part, options) is None for tool in tools):
-        _ = part.mesh.bounding_sphere
-    if options.poses != "none":
-        _ = part.mesh.convex_hull
-    stages.mark("sampling the surface", part.path)
-    if callable(samples):
-        samples = samples()
-    samples = sample_surface(part, spacing) if samples is None else samples
+    samples, poses = _sampled(part, tools, spacing, options, samples)
     timings["sample"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -91,13 +79,36 @@ def plan_part(part: Part, tools: list[ToolSpec], spacing: float | None = None,
     final = [rank.rank(grasp_set) for grasp_set in _with_robustness(ctx, final, options)]
     timings["robustness"] = time.perf_counter() - t0
 
-    poses = None
     if options.poses != "none":
         t0 = time.perf_counter()
-        poses = reach.reach(part, final, options)
+        poses = reach.reach(part, final, options, poses)
         timings["poses"] = time.perf_counter() - t0
+    else:
+        poses = None
     return PlanResult(part=part, samples=samples, grasp_sets=final, options=options, timings=timings,
                       poses=poses)
+
+
+def _sampled(part: Part, tools: list[ToolSpec], spacing: float | None, options: PlanOptions, samples):
+    """Stage 2, sample the surface (``plan_part``'s ``samples``): the SurfaceSamples, and the
+    part's resting poses when they were made while a reader sampled (else None)."""
+    # The mesh's shared caches (bounding sphere: ray origins; convex hull: resting poses), made
+    # while a reader may still sample the part rather than after, and before ``beside`` starts
+    # planning elsewhere, which then has them too. No ray is cast when the early outs decide every
+    # tool (``_decided_outright``): the sphere is then not made.
+    _ = part.mesh.triangles
+    if any(family(tool.family).rejects_outright(tool, part, options) is None for tool in tools):
+        _ = part.mesh.bounding_sphere
+    if options.poses != "none":
+        _ = part.mesh.convex_hull
+    stages.mark("sampling the surface", part.path)
+    poses = None
+    if callable(samples):
+        # The resting poses depend on the mesh and the centre of mass alone: made while the reader
+        # samples rather than after it.
+        poses = reach.resting_poses(part, options)
+        samples = samples()
+    return (sample_surface(part, spacing) if samples is None else samples), poses
 
 
 def _with_robustness(ctx, grasp_sets: list[GraspSet], options: PlanOptions) -> list[GraspSet]:

@@ -90,9 +90,10 @@ def pose_holding(part, grasps, poses: list, options) -> list:
             for p in range(len(poses))]
 
 
-def reach(part, grasp_sets, options) -> list[PoseReach]:
-    """Every pose of the plan with its reachable grasps per tool."""
-    poses = resting_poses(part, options)
+def reach(part, grasp_sets, options, poses: list | None = None) -> list[PoseReach]:
+    """Every pose of the plan with its reachable grasps per tool. ``poses``: the part's
+    ``resting_poses`` when made already, None makes them here."""
+    poses = resting_poses(part, options) if poses is None else poses
     holdings = [pose_holding(part, grasps, poses, options) for grasps in grasp_sets]
     out = []
     for p, pose in enumerate(poses):
