@@ -50,3 +50,39 @@ def test_coverage_counts_as_brute_force_after_reaches_on_the_same_counter():
     counter = CoverageCounter(heights, nw, nh, dp, spread=2)
     counter.reaches(starts[:150], level[:150], 0.5)
     assert np.array_equal(counter.coverage(starts, level), brute_shares(heights, starts, level, nw, nh, dp))
+
+
+def test_coverage_counts_few_windows_per_level_cell_by_cell_as_a_table_would():
+    rng = np.random.default_rng(5)
+    heights = stepped_lattice(rng)
+    nw, nh, dp = 8, 11, 2.0
+    starts = np.column_stack([rng.integers(0, 83, 60), rng.integers(0, 60, 60)])
+    level = np.round(rng.uniform(0.0, dp, 60), 3)   # nearly one level per window: counted directly
+    counter = CoverageCounter(heights, nw, nh, dp, spread=2)
+    keys = counter._covering_heights(heights, np.sort(level) - dp - TOL_MM)
+    assert np.array_equal(counter._direct(starts, np.full(len(starts), keys[0])),
+                          brute_shares(heights, starts, np.full(len(starts), np.sort(level)[0]), nw, nh, dp))
+    assert np.array_equal(counter.coverage(starts, level), brute_shares(heights, starts, level, nw, nh, dp))
+
+
+def test_ring_margin_tests_each_node_shift_once_with_the_margin_of_every_shift_tested():
+    from cadgrasp.families.sponge.curved import _ring_margin, _window
+
+    rng = np.random.default_rng(2)
+    pad_nodes, nw, nh, dp, need = 2, 12, 12, 1.0, 0.55
+    grid = np.where(rng.random((40, nw + 2 * pad_nodes, nh + 2 * pad_nodes)) < 0.4, -np.inf, 0.0)
+    grid[::7, 0, :] = 3.0   # a wall along one side of every seventh grid
+    radii = np.array([1.0, 2.0, 3.0])
+    dirs = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
+    rings = np.array([[(0, 0)] * 8, [d if k % 2 == 0 else (0, 0) for k, d in enumerate(dirs)],
+                      [(2 * a, 2 * b) for a, b in dirs]])
+    expected = np.zeros(len(grid))
+    for b in range(len(grid)):   # every shift of every ring, ring by ring
+        for radius, ring in zip(radii, rings):
+            tops, covers = zip(*[_window(grid[b:b + 1], di, dj, pad_nodes, nw, nh, dp) for di, dj in ring])
+            if not all(t[0] <= dp + TOL_MM and c[0] >= need - 1e-9 for t, c in zip(tops, covers)):
+                break
+            expected[b] = radius
+    reached = _ring_margin(grid, radii, rings, pad_nodes, nw, nh, dp, need)
+    assert np.array_equal(reached, expected)
+    assert len(set(reached)) > 1

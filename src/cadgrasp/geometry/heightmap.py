@@ -105,16 +105,18 @@ class _Lattice:
 def _cast(caster: RayCaster, lattice: _Lattice, normal: np.ndarray, offset: float, below_mm, within_mm) -> PlaneMap:
     a, b = lattice.a, lattice.b
     top = float((caster.mesh.vertices @ normal).max()) + 1.0
-    origins = a[:, None, None] * lattice.e1 + b[None, :, None] * lattice.e2   # (na, nb, 3)
-    origins += top * normal
-    origins = origins.reshape(-1, 3)
     limit = None if below_mm is None else top - offset + below_mm
     if within_mm is None:
-        distance, _ = caster.first_hit(origins, -normal, max_distance=limit)
+        origins = a[:, None, None] * lattice.e1 + b[None, :, None] * lattice.e2   # (na, nb, 3)
+        origins += top * normal
+        distance, _ = caster.first_hit(origins.reshape(-1, 3), -normal, max_distance=limit)
     else:
         cast = np.flatnonzero(near_cells(lattice.ab, a, b, lattice.h, within_mm).ravel())
-        distance = np.full(len(origins), np.inf)
-        distance[cast] = caster.first_hit(origins[cast], -normal, max_distance=limit)[0]
+        # Only the cast cells' origins are made, by the same operations as the whole lattice's.
+        origins = a[cast // len(b), None] * lattice.e1 + b[cast % len(b), None] * lattice.e2
+        origins += top * normal
+        distance = np.full(len(a) * len(b), np.inf)
+        distance[cast] = caster.first_hit(origins, -normal, max_distance=limit)[0]
     heights = (top - distance) - offset
     return PlaneMap(normal=normal, e1=lattice.e1, e2=lattice.e2, offset=offset, a0=float(a[0]), b0=float(b[0]),
                     h=lattice.h, heights=heights.reshape(len(a), len(b)))

@@ -81,15 +81,21 @@ def _window(grid, di: int, dj: int, pad_nodes: int, nw: int, nh: int, dp: float)
 
 def _ring_margin(grid, radii, rings, pad_nodes: int, nw: int, nh: int, dp: float, need_shift: float):
     """Per grid (B, gu, gv): the largest ring radius (mm) up to which every shifted window still
-    passes (peak within d_p, coverage at least ``need_shift``)."""
+    passes (peak within d_p, coverage at least ``need_shift``). On a lattice coarser than the
+    rings' step several shifts round to one node shift: each node shift is tested once, on the
+    grids still in the running when it first comes up (later rings test a subset of those)."""
     still, reached = np.arange(len(grid)), np.zeros(len(grid))
+    passed: dict = {}   # node shift -> (B,) bool, whether that shifted window passes
     for radius, ring in zip(radii, rings):
         if len(still) == 0:
             break
         ring_ok = np.ones(len(still), dtype=bool)
-        for di, dj in ring:
-            t, cv = _window(grid[still], di, dj, pad_nodes, nw, nh, dp)
-            ring_ok &= (t <= dp + TOL_MM) & (cv >= need_shift - 1e-9)
+        for di, dj in sorted({(int(di), int(dj)) for di, dj in ring}):
+            if (di, dj) not in passed:
+                t, cv = _window(grid[still], di, dj, pad_nodes, nw, nh, dp)
+                passed[di, dj] = np.zeros(len(grid), dtype=bool)
+                passed[di, dj][still] = (t <= dp + TOL_MM) & (cv >= need_shift - 1e-9)
+            ring_ok &= passed[di, dj][still]
         still = still[ring_ok]
         reached[still] = radius
     return reached

@@ -16,6 +16,7 @@ from cadgrasp.families.sponge.spec import FoamPad
 TOL_MM = 1e-3             # float32 ray noise on plane heights is ~1e-4 mm
 _LEVEL_MM = 1e-3          # peaks are rounded up to this before counting covered cells
 _MAX_LEVELS = 64          # beyond this many peak levels on one lattice, levels are coarsened (rounded up)
+_DIRECT_CELLS = 1 << 21  # cells of the windows counted directly at once (memory)
 _BRACKETS = 5             # thresholds at which ``CoverageCounter.reaches`` bounds the windows' counts
 #: The eight shift directions of the margin test, unit vectors along the pad's edges and diagonals.
 DIRECTIONS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=float)
@@ -172,11 +173,32 @@ class CoverageCounter:
         order = np.argsort(inverse, kind="stable")
         bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
         nw, nh = self.nw, self.nh
+        direct = []   # (rows, key) of the levels whose few windows cost less to count cell by cell
         for key, lo, hi in zip(keys, bounds[:-1], bounds[1:]):
             rows = order[lo:hi]
             i, j = starts[rows, 0], starts[rows, 1]
+            area = (np.ptp(i) + nw + 2 * self.spread) * (np.ptp(j) + nh + 2 * self.spread)
+            if float(key) not in self.tables and len(rows) * nw * nh < area:
+                direct.append((rows, key))
+                continue
             i0, j0, table = self._table(float(key), i.min(), j.min(), i.max() + nw, j.max() + nh)
             out[rows] = self._counts(table, starts[rows], i0, j0)
+        if direct:
+            rows = np.concatenate([r for r, _ in direct])
+            keys = np.concatenate([np.full(len(r), k) for r, k in direct])
+            out[rows] = self._direct(starts[rows], keys)
+        return out
+
+    def _direct(self, starts: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """(K,) covered shares of the windows at ``starts`` (K, 2), cell by cell: the cells at or
+        above each window's ``keys`` (K,), the same counts a summed-area table gives."""
+        windows = np.lib.stride_tricks.sliding_window_view(self.heights, (self.nw, self.nh))
+        out = np.empty(len(starts))
+        chunk = max(1, _DIRECT_CELLS // (self.nw * self.nh))
+        for lo in range(0, len(starts), chunk):
+            at = starts[lo:lo + chunk]
+            covered = windows[at[:, 0], at[:, 1]] >= keys[lo:lo + chunk, None, None]
+            out[lo:lo + chunk] = np.count_nonzero(covered, axis=(1, 2)) / float(self.nw * self.nh)
         return out
 
     @staticmethod
