@@ -1,4 +1,5 @@
-"""Plane lattices cast only near their points (``heightmap.near_cells``, ``plane_map(within_mm=...)``)."""
+"""Plane lattices cast only near their points (``heightmap.near_cells``, ``plane_map(within_mm=...)``), and the
+local heights cast in stages or with rays cut short (``heights_until_above``, ``cut_short_heights``)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from cadgrasp.geometry.heightmap import SharedPlaneMaps, disk_offsets, heights_until_above, local_heights, near_cells, plane_map
+from cadgrasp.geometry.heightmap import (
+    SharedPlaneMaps, cut_short_heights, disk_offsets, heights_until_above, local_heights, near_cells, plane_map
+)
 from cadgrasp.geometry.raycast import RayCaster
 
 TESTS = Path(__file__).resolve().parent
@@ -149,3 +152,34 @@ def test_heights_until_above_stops_at_the_first_height_above_and_reads_the_rest_
     # and misses (-inf) where the rays pass it and end 3 mm down.
     assert np.allclose(full[0], 0.0, atol=1e-4)
     assert np.isneginf(full[3][np.hypot(offsets[:, 0], offsets[:, 1]) > 10.0 * np.sqrt(2.0)]).all()
+
+
+def test_cut_short_heights_casts_again_whole_only_where_the_cut_may_hide_what_counts():
+    # A 10 mm step: a block with its top at z = 5 over x < 0, the lower plate's top at z = -5 over x > 0.
+    upper = trimesh.creation.box([50.0, 100.0, 20.0])
+    upper.apply_translation([-25.0, 0.0, -5.0])
+    lower = trimesh.creation.box([50.0, 100.0, 10.0])
+    lower.apply_translation([25.0, 0.0, -10.0])
+    caster = RayCaster(trimesh.util.concatenate([upper, lower]))
+    # On the block's top far from the step; hovering 10 mm over the lower plate; astride the step.
+    points = np.array([[-30.0, 0.0, 5.0], [30.0, 0.0, 5.0], [2.0, 0.0, 5.0]])
+    normals = np.tile([0.0, 0.0, 1.0], (3, 1))
+    offsets = disk_offsets(6.0, 1.0)
+    whole = local_heights(caster, points, normals, offsets)
+    cut = local_heights(caster, points, normals, offsets, below_mm=3.0)
+    asked = []
+
+    def top_too_low(heights):
+        asked.append(heights.copy())
+        return ~(heights.max(axis=1) >= -0.5)
+
+    heights = cut_short_heights(caster, points, normals, offsets, 3.0, top_too_low)
+    assert np.array_equal(asked[0], cut)
+    # The hovering sample's cut rays all end before the plate (10 mm down): cast again whole.
+    assert np.isneginf(cut[1]).all() and np.allclose(heights[1], -10.0, atol=1e-3)
+    assert np.array_equal(heights[1], whole[1])
+    # The others keep their cut rays: 0 on the block, -inf where the step drops away.
+    assert np.array_equal(heights[[0, 2]], cut[[0, 2]])
+    assert np.allclose(heights[0], 0.0, atol=1e-3)
+    assert np.isneginf(heights[2][offsets[:, 0] > 2.5]).all() and np.allclose(whole[2][offsets[:, 0] > 2.5], -10.0, atol=1e-3)
+    assert np.array_equal(cut_short_heights(caster, points, normals, offsets, None, top_too_low), whole)

@@ -261,3 +261,20 @@ def heights_until_above(caster: RayCaster, points: np.ndarray, normals: np.ndarr
         start += width
         width = start
     return heights, above
+
+
+def cut_short_heights(caster: RayCaster, points: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                      below_mm: float | None, recast, x_axes: np.ndarray | None = None) -> np.ndarray:
+    """(K, C) ``local_heights`` whose rays end ``below_mm`` under each tangent plane (cheaper where
+    they would run on past the part), for a caller to whom every height lower than that is alike
+    wherever ``recast`` allows: ``recast(heights)`` (K,) bool names the samples whose cut heights
+    may hide one that matters, and those are cast again whole (their rows are then those of
+    ``local_heights`` without ``below_mm``). ``below_mm`` None casts whole at once."""
+    heights = local_heights(caster, points, normals, offsets, x_axes=x_axes, below_mm=below_mm)
+    if below_mm is None:
+        return heights
+    again = np.flatnonzero(recast(heights))
+    if len(again):
+        heights[again] = local_heights(caster, points[again], normals[again], offsets,
+                                       x_axes=None if x_axes is None else x_axes[again])
+    return heights

@@ -16,7 +16,7 @@ import numpy as np
 from cadgrasp.core.frames import tangent_frames
 from cadgrasp.families.sponge.lattice import DIRECTIONS, TOL_MM, Windows, cells, shift_rings
 from cadgrasp.families.sponge.spec import FoamPad
-from cadgrasp.geometry.heightmap import disk_offsets, heights_until_above, local_heights
+from cadgrasp.geometry.heightmap import cut_short_heights, disk_offsets, heights_until_above, local_heights
 
 _RAY_SLACK_MM = 1.0       # rays end this far beyond the deepest hit that matters (float32 rounding)
 _CURVED_CHUNK = 64
@@ -177,15 +177,11 @@ def _local_lattices(ctx, lattice: _CurvedLattice, pts, nrm, x0) -> np.ndarray:
     -inf. Rays end ``lattice.below_mm`` under the sample's plane, except for a
     sample whose own ray comes back lower than the sample (it slipped past an edge): its windows'
     peaks are then not bounded below, and its lattice is cast whole."""
-    offsets = lattice.offsets[lattice.cast]
+    cast = np.flatnonzero(lattice.cast)
+    own = int(np.searchsorted(cast, lattice.n * lattice.side + lattice.n))   # the sample's own node
     local = np.full((len(pts), lattice.side * lattice.side), -np.inf)
-    local[:, lattice.cast] = local_heights(ctx.caster, pts, nrm, offsets, x_axes=x0, below_mm=lattice.below_mm)
-    if lattice.below_mm is not None:
-        own = local[:, lattice.n * lattice.side + lattice.n]
-        again = np.flatnonzero(~(own >= -0.5 * _RAY_SLACK_MM))
-        if len(again):
-            local[np.ix_(again, np.flatnonzero(lattice.cast))] = local_heights(ctx.caster, pts[again], nrm[again],
-                                                                                 offsets, x_axes=x0[again])
+    local[:, cast] = cut_short_heights(ctx.caster, pts, nrm, lattice.offsets[cast], lattice.below_mm,
+                                       lambda heights: ~(heights[:, own] >= -0.5 * _RAY_SLACK_MM), x_axes=x0)
     return local.reshape(len(pts), lattice.side, lattice.side)
 
 

@@ -44,7 +44,7 @@ from cadgrasp.families.sponge.curved import curved_step, evaluate_curved
 from cadgrasp.families.sponge.lattice import TOL_MM, cells, coverage_slack, most_covered_share, safe_coverage
 from cadgrasp.families.sponge.plane import CutTooShallow, PlaneEvaluation, PlaneGroup, plane_maps
 from cadgrasp.families.sponge.spec import FoamPad
-from cadgrasp.geometry.heightmap import local_heights
+from cadgrasp.geometry.heightmap import cut_short_heights
 
 #: ``footprint_coverage``'s rays end this far (mm) below the deepest cell that can count when the
 #: footprint's top lies no lower than _TOP_FLOOR_MM under the contact plane (float32 ray ends).
@@ -270,11 +270,8 @@ def footprint_coverage(ctx: PlanContext, pad: FoamPad, points, axes, x_axes, dep
     below = max(depths) + TOL_MM + _TOP_FLOOR_MM + _FOOTPRINT_SLACK_MM
     for start in range(0, len(points), chunk):
         rows = np.arange(start, min(start + chunk, len(points)))
-        heights = local_heights(ctx.caster, points[rows], axes[rows], offsets, x_axes=x_axes[rows], below_mm=below)
-        again = np.flatnonzero(~(heights.max(axis=1) >= -_TOP_FLOOR_MM))
-        if len(again):
-            r = rows[again]
-            heights[again] = local_heights(ctx.caster, points[r], axes[r], offsets, x_axes=x_axes[r])
+        heights = cut_short_heights(ctx.caster, points[rows], axes[rows], offsets, below,
+                                    lambda cut: ~(cut.max(axis=1) >= -_TOP_FLOOR_MM), x_axes=x_axes[rows])
         top[rows] = heights.max(axis=1)
         for d, depth in enumerate(depths):
             covered[d, rows] = (heights >= (top[rows] - depth - TOL_MM)[:, None]).mean(axis=1)
