@@ -86,3 +86,25 @@ def test_ring_margin_tests_each_node_shift_once_with_the_margin_of_every_shift_t
     reached = _ring_margin(grid, radii, rings, pad_nodes, nw, nh, dp, need)
     assert np.array_equal(reached, expected)
     assert len(set(reached)) > 1
+
+
+@pytest.mark.parametrize("size", [(110.0, 110.0), (60.0, 25.0)])
+def test_curved_lattice_casts_every_node_a_rotation_reads_and_no_other(size):
+    from cadgrasp.families.planning import PlanOptions
+    from cadgrasp.families.sponge.curved import _CurvedLattice
+    from cadgrasp.tools import parse_tool
+
+    pad = parse_tool({"name": "pad", "type": "sponge", "width_mm": size[0], "height_mm": size[1],
+                      "penetration_mm": 10.0, "min_coverage": 0.5})
+    lattice = _CurvedLattice.of(pad, PlanOptions(), pad.rotations_deg())
+    read = np.zeros((lattice.side, lattice.side), dtype=bool)
+    for ia, ib in lattice.index_maps:
+        read[ia, ib] = True
+    read[lattice.n, lattice.n] = True
+    cast = lattice.cast.reshape(lattice.side, lattice.side)
+    # The nodes of the casting disk (those beyond it read as misses, as they always did) that a
+    # rotation's grid reads, and only those.
+    disk = np.hypot(*lattice.offsets.T).reshape(cast.shape) <= (pad.footprint_radius_mm()
+                                                               + (lattice.pad_nodes + 1) * lattice.h + 1e-9)
+    assert np.array_equal(cast, read & disk)
+    assert cast.sum() < disk.sum()

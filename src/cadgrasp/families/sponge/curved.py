@@ -54,12 +54,15 @@ def _coarse_rejection(ctx, pad: FoamPad, pts, nrm, h: float):
     below = dp + TOL_MM + _RAY_SLACK_MM
     rough, blocked = heights_until_above(ctx.caster, pts, nrm, coarse[inner], dp + TOL_MM, below_mm=below)
     count = (rough >= -dp - TOL_MM).sum(axis=1)
-    open_ = np.flatnonzero(~blocked)
+    floor = _COARSE_SLACK * pad.min_coverage * pad.area_mm2
+    # The outer ring only adds to the count: a sample whose inscribed disk reaches the floor alone
+    # is not hopeless whatever the ring holds, and its ring is not cast.
+    open_ = np.flatnonzero(~blocked & (count * step * step < floor))
     if len(open_) and not inner.all():
         rough = local_heights(ctx.caster, pts[open_], nrm[open_], coarse[~inner], below_mm=below)
         count[open_] += (rough >= -dp - TOL_MM).sum(axis=1)
     area_estimate = count * step * step
-    return blocked, area_estimate < _COARSE_SLACK * pad.min_coverage * pad.area_mm2
+    return blocked, area_estimate < floor
 
 
 def _rotated_index(uu, vv, angle_rad: float, h: float, n: int, side: int):
