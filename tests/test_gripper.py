@@ -299,3 +299,30 @@ def test_jaw_width_and_contacts_are_exact_far_from_the_origin(write_part):
     assert np.abs(width[across] - 8.0).max() < 1e-9
     contact_x = np.concatenate([grasps.extras["contact_a"][across, 0], grasps.extras["contact_b"][across, 0]])
     assert np.abs(np.abs(contact_x - 123.456) - 4.0).max() < 1e-9
+
+
+def _mean_radius(width: float, length: float, n: int = 800) -> float:
+    """Mean distance (mm) of a width x length rectangle's area from its centre (midpoint rule)."""
+    y = ((np.arange(n) + 0.5) / n - 0.5) * width
+    z = ((np.arange(n) + 0.5) / n - 0.5) * length
+    return float(np.hypot(y[:, None], z[None, :]).mean())
+
+
+@pytest.mark.parametrize("past_edge_mm", [0.0, 10.0, 15.0])
+def test_twist_share_is_the_touching_patch_mean_radius(write_part, past_edge_mm):
+    # A 20 x 20 mm pad on a 120 x 120 x 8 plate's face at its edge, past_edge_mm of it beyond the edge:
+    # the grip spreads over the 20 x (20 - past) patch, which twists about its own centre.
+    from cadgrasp.families.gripper import planner as gp
+    from cadgrasp.families.planning import PlanContext, PlanOptions
+    from cadgrasp.geometry.raycast import RayCaster
+
+    part = cadgrasp.load_part(write_part(shapes.centred_box(120, 120, 8), "plate"))
+    tool = gripper(finger_width_mm=20, pad_length_mm=20)
+    ctx = PlanContext(part=part, samples=None, caster=RayCaster(part.mesh), options=PlanOptions())
+    inward, along = np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]])
+    contact = np.array([[60.0 - 10.0 + past_edge_mm, -30.0, -4.0]])
+    share, twist = gp._pad_overlap(ctx, tool, contact, inward, np.cross(along, inward), along)
+    expected = _mean_radius(20.0, 20.0 - past_edge_mm) / _mean_radius(20.0, 20.0)
+    # The 15 x 15 probe grid counts the probes on the edge as touching: within one row of probes.
+    assert share[0] == pytest.approx(1.0 - past_edge_mm / 20.0, abs=1.0 / 14.0)
+    assert twist[0] == pytest.approx(expected, abs=0.03)

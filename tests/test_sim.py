@@ -145,34 +145,93 @@ def test_a_pinched_box_holds_below_the_friction_law_and_slips_out_above(write_pa
         assert trial.lift_code == "lost_during_lift", trial.detail
 
 
-def _twist_trial(write_part, twist_share):
-    """A 120 x 120 x 8 mm plate pinched through its 8 mm at its edge, its centre of mass 30 mm from the
-    closing line across the pads, weighing so that m (g + a) x 30 mm is ``twist_share`` of the pads'
-    twisting friction 2 mu F r_mean (uniform pressure on two flat 20 x 20 mm pads)."""
-    spec = ParallelGripper(name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40, grip_force_n=100,
-                           friction_coefficient=0.5)
-    capacity_nm = 2 * 0.5 * 100 * spec.pad_mean_radius_mm() / 1000.0
+_TWIST_GRIPPER = ParallelGripper(name="g", max_opening_mm=85, finger_width_mm=20, finger_depth_mm=40,
+                                 grip_force_n=100, friction_coefficient=0.5)
+
+
+def _twist_trial(write_part, twist_nm, past_edge_mm=0.0):
+    """A 120 x 120 x 8 mm plate pinched through its 8 mm at its edge, ``past_edge_mm`` of the 20 mm
+    pads beyond it, its centre of mass 30 mm from the closing line across the pads, weighing so that
+    m (g + a) x 30 mm is ``twist_nm``, N*m; lifted with no push (across the jaws at the centre of
+    mass, 50 mm below the pads, it adds a twist of its own)."""
     part0 = load_part(write_part(shapes.centred_box(120, 120, 8), "tplate"), density=1.0)
-    density = twist_share * capacity_nm / (0.030 * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
+    density = twist_nm / (0.030 * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
     part = load_part(write_part(shapes.centred_box(120, 120, 8), "tplate"), density=density)
-    # No push: across the jaws at the centre of mass, 50 mm below the pads, it adds its own twist.
     with PartWorld(part, replace(FAST, perturb_s=0.0), friction=1.0) as world:
         # Approach along +X onto the edge; the fingers close along Z; the weight turns the plate about Z.
-        return gripper.run_trial(world, _sim_tool(spec), [50.0, -30.0, 0], [1, 0, 0], [0, 0, 1], 8.0)
+        return gripper.run_trial(world, _sim_tool(_TWIST_GRIPPER), [50.0 + past_edge_mm, -30.0, 0], [1, 0, 0],
+                                 [0, 0, 1], 8.0)
+
+
+def _pads_twist_nm() -> float:
+    """The pads' twisting friction 2 mu F r_mean, uniform pressure on two flat 20 x 20 mm pads, N*m."""
+    return 2 * 0.5 * 100 * _TWIST_GRIPPER.pad_mean_radius_mm() / 1000.0
 
 
 def test_flat_pads_hold_half_their_twisting_friction_without_turning(write_part):
     # Rigid pads on a flat face: Bullet put each pad's whole grip on one point, the two points were
-    # opposite and the plate turned about them at a fifth of the pads' twist capacity (5 mm of slip).
-    trial = _twist_trial(write_part, 0.5)
+    # opposite and the example plate turned about them at a fifth of the pads' twist capacity.
+    trial = _twist_trial(write_part, 0.5 * _pads_twist_nm())
     assert trial.code == "success" and trial.detail["slip_mm"] < 0.5 and trial.detail["turn_deg"] < 1.0, trial.detail
 
 
 def test_flat_pads_let_a_twist_twice_their_friction_turn_the_part(write_part):
     # Rigid pads lifted it (3.4 mm of slip). Turning about the closing line is not slip (the part turns
     # about the pads' centre, which stays put), so the trial may still count it held.
-    trial = _twist_trial(write_part, 2.0)
+    trial = _twist_trial(write_part, 2.0 * _pads_twist_nm())
     assert trial.detail["turn_deg"] > 10.0, trial.detail
+
+
+def test_the_planners_twist_limit_on_a_quarter_pad_holds_and_the_patch_capacity_is_its_limit(write_part):
+    # 15 of the 20 mm pads past the plate's edge: the planner's limit is the 20 x 5 mm patch's
+    # twisting friction / S (0.70 of the whole pads' / 2). The simulation holds it there and turns the
+    # part at 1.3 x the patch's friction (the touching share alone, 0.25, would have put the limit a
+    # third as high).
+    from cadgrasp.families.gripper import planner as gp
+    from cadgrasp.families.planning import PlanContext, PlanOptions
+
+    part = load_part(write_part(shapes.centred_box(120, 120, 8), "tplate"))
+    ctx = PlanContext(part=part, samples=None, caster=RayCaster(part.mesh), options=PlanOptions())
+    inward, along = np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]])
+    _, twist = gp._pad_overlap(ctx, _TWIST_GRIPPER, np.array([[65.0, -30.0, -4.0]]), inward,
+                               np.cross(along, inward), along)
+    limit_nm = gp._torque_limit_nm(ctx, _TWIST_GRIPPER) * twist[0]
+    held = _twist_trial(write_part, limit_nm, past_edge_mm=15.0)
+    assert held.code == "success" and held.detail["turn_deg"] < 1.0, held.detail
+    turned = _twist_trial(write_part, 1.3 * ctx.options.safety_factor * limit_nm, past_edge_mm=15.0)
+    assert turned.detail["turn_deg"] > 10.0 or turned.code != "success", turned.detail
+
+
+def test_a_face_drafted_4_degrees_across_the_pad_holds_at_the_planners_twist_limit(write_part):
+    # The caxif_b1_fork_lever case: a plate 10 mm thick at x = 0 whose +Y face is drafted 4 deg along
+    # X, pinched across Y at its top edge by 27 mm pads (1.9 mm of draft across each). The planner
+    # counts the drafted pad as touching within its 1 mm tolerance; a rubber pad giving 0.2 mm
+    # touches 46 % of it with the pressure rising toward the thick side, which keeps 0.73 of the
+    # pad's twisting friction (both pads: 0.87), so the planner's limit (/ S = 2) is inside it.
+    # On the fork lever, rigid pads bore on two points and the part turned out.
+    from cadgrasp.families.gripper import planner as gp
+    from cadgrasp.families.planning import PlanContext, PlanOptions
+
+    slope = np.tan(np.radians(4.0))
+    wedge = shapes.prism([(-60.0, 0.0), (60.0, 0.0), (60.0, 10.0 + 60 * slope), (-60.0, 10.0 - 60 * slope)],
+                         120.0, -60.0)
+    tool = ParallelGripper(name="g", max_opening_mm=85, finger_width_mm=27, finger_depth_mm=65, pad_length_mm=27,
+                           grip_force_n=125, friction_coefficient=0.5)
+    part0 = load_part(write_part(wedge, "wedge"), density=1.0)
+    ctx = PlanContext(part=part0, samples=None, caster=RayCaster(part0.mesh), options=PlanOptions())
+    jaw = 10.0 + 30.0 * slope
+    mid = np.array([30.0, jaw / 2, 60.0 - 13.5])
+    inward, along = np.array([[0, 1.0, 0]]), np.array([[0, 0, 1.0]])
+    side = np.cross(along, inward)
+    twist = [gp._pad_overlap(ctx, tool, (mid + sign * jaw / 2 * inward[0])[None], -sign * inward, side, along)[1][0]
+             for sign in (-1.0, 1.0)]
+    limit_nm = gp._torque_limit_nm(ctx, tool) * 0.5 * sum(twist)
+    lever_m = abs(part0.centre_of_mass[0] - mid[0]) / 1000.0
+    density = limit_nm / (lever_m * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
+    part = load_part(write_part(wedge, "wedge"), density=density)
+    with PartWorld(part, replace(FAST, perturb_s=0.0), friction=1.0) as world:
+        trial = gripper.run_trial(world, _sim_tool(tool), mid, [0, 0, 1], [0, 1, 0], jaw)
+    assert trial.code == "success" and trial.detail["slip_mm"] < 0.5 and trial.detail["turn_deg"] < 3.0, trial.detail
 
 
 def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):

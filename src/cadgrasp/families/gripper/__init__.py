@@ -18,12 +18,14 @@ class GripperFamily(Family):
 
     def holding(self, part, grasps, downs, options):
         """Friction of both pads (``families.loads.grip_holding``); twist about the contact line
-        on the pads' mean radius times the share that touches (the planner's twist limit)."""
+        on the pads' mean radius times their patches' twist share (the planner's twist limit; a
+        file without ``pad_twist`` gives the touching share, the older, lower rule)."""
         from cadgrasp.families import loads
 
         tool = grasps.tool
-        overlap = np.asarray(grasps.extras.get("pad_overlap", np.ones(len(grasps))), dtype=float)
-        return loads.grip_holding(part, grasps, downs, options, tool.pad_mean_radius_mm() * np.maximum(overlap, 1e-9))
+        share = grasps.extras.get("pad_twist", grasps.extras.get("pad_overlap", np.ones(len(grasps))))
+        share = np.asarray(share, dtype=float)
+        return loads.grip_holding(part, grasps, downs, options, tool.pad_mean_radius_mm() * np.maximum(share, 1e-9))
 
     def load_words(self) -> dict:
         from cadgrasp.core import statics

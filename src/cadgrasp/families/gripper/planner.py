@@ -31,8 +31,8 @@ Steps (all vectorised, rays through Embree):
    the grasp's value is the smaller of the two pads. Force: friction capacity 2 mu F_grip against
    m (g + a), which must reach the safety factor S. Torque: m (g + a) times the lever of the centre of
    mass from the closing line, against ``rated_torque_nm`` or, for a tool without one, the pads'
-   twisting friction 2 mu F_grip r_mean overlap / S (r_mean: the pad area's mean distance from its
-   centre; overlap: the touching share of the pad). Each pad must touch over ``min_pad_overlap``.
+   twisting friction mu F_grip (r_a + r_b) / S (r: the mean distance of the patch a pad touches from
+   the patch's centroid, the grip spread evenly over it). Each pad must touch over ``min_pad_overlap``.
 4. Score: 0.75 x the vacuum tools' score (torque ratio, margin, force) + 0.25 x pad overlap. The
    margin is the smaller of the approach clearance (how much further along -Z the gripper could
    go before fingertip or palm meets the part) and the spare stroke (max opening - jaw width) / 2,
@@ -133,12 +133,33 @@ def _palm_local(tool: ParallelGripper, step: float) -> np.ndarray:
     return np.column_stack([xx.ravel(), yy.ravel()])
 
 
-def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axis, z_axis) -> np.ndarray:
-    """Share of the pad rectangle at ``contact`` (finger pressing along ``inward``) that touches."""
-    tol = tool.pad_tolerance_mm
+def _pad_probes(tool: ParallelGripper) -> tuple[np.ndarray, np.ndarray]:
+    """The pad's probe grid: (P,) coordinates along the finger width and along the approach, mm."""
     ys = np.linspace(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, _PAD_GRID)
     zs = np.linspace(-tool.pad_mm / 2.0, tool.pad_mm / 2.0, _PAD_GRID)
-    yy, zz = (g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
+    return tuple(g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
+
+
+def _patch_twist(touching: np.ndarray, yy: np.ndarray, zz: np.ndarray) -> np.ndarray:
+    """(...,) twisting friction of the patch of a pad that touches (``touching`` (..., P) bool over
+    the probes ``yy``, ``zz`` (P,) mm), as a share of the whole pad's: the grip spread evenly over the
+    patch resists mu F times the patch's mean distance from its centroid, about which it turns.
+
+    A compliant pad spreads the grip over the area it touches: in the simulation (rubber-like pads) a
+    plate held by half of each pad turned between 0.5 and 0.7 of the whole pads' capacity, where the
+    half patch's mean radius gives 0.72 (docs/history.md)."""
+    w = touching.astype(np.float64)
+    n = np.maximum(w.sum(axis=-1, keepdims=True), 1.0)
+    cy, cz = (w * yy).sum(axis=-1, keepdims=True) / n, (w * zz).sum(axis=-1, keepdims=True) / n
+    radius = (w * np.hypot(yy - cy, zz - cz)).sum(axis=-1) / n[..., 0]
+    return radius / np.hypot(yy, zz).mean()
+
+
+def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axis, z_axis):
+    """Share of the pad rectangle at ``contact`` (finger pressing along ``inward``) that touches, and
+    its patch's twisting friction as a share of the whole pad's (``_patch_twist``): two (n,) arrays."""
+    tol = tool.pad_tolerance_mm
+    yy, zz = _pad_probes(tool)
     probe = 2.0 * tol
     points = contact[:, None, :] + yy[None, :, None] * y_axis[:, None, :]
     points += zz[None, :, None] * z_axis[:, None, :]
@@ -147,7 +168,7 @@ def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axi
     # A hit farther than probe + tol cannot touch: the rays end just beyond.
     distance, _ = ctx.caster.first_hit(points.reshape(-1, 3), direction, max_distance=probe + tol + _RAY_SLACK_MM)
     touching = np.abs(distance.reshape(len(contact), -1) - probe) <= tol
-    return touching.mean(axis=1)
+    return touching.mean(axis=1), _patch_twist(touching, yy, zz)
 
 
 def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis, z_axis, width):
@@ -299,24 +320,24 @@ def _sweep_tries(ctx, tool, live, group, try_rank, pair_of, mid, axis, z_all, wi
 
 
 def _pad_checks(ctx, tool, a, b, x_axis, z_axis, checks: dict):
-    """Pad overlap of each free pose (the smaller pad) and the checks with the twist limit scaled by
-    it; returns (overlap, checks, overlap_ok, good)."""
+    """Pad overlap of each free pose (the smaller pad), its twist share (the two pads' mean
+    ``_patch_twist``) and the checks with the twist limit scaled by that share; returns (overlap,
+    twist, checks, overlap_ok, good)."""
     y_axis = np.cross(z_axis, x_axis)
-    overlap = _pad_overlap(ctx, tool, a, x_axis, y_axis, z_axis) if len(a) else np.zeros(0)
+    overlap, twist = _pad_overlap(ctx, tool, a, x_axis, y_axis, z_axis) if len(a) else (np.zeros(0), np.zeros(0))
     # The second pad matters only where the first touches enough: elsewhere the pose fails anyway.
     both = np.flatnonzero(overlap >= tool.min_pad_overlap)
     if len(both):
-        overlap[both] = np.minimum(overlap[both], _pad_overlap(ctx, tool, b[both], -x_axis[both], y_axis[both],
-                                                               z_axis[both]))
+        overlap_b, twist_b = _pad_overlap(ctx, tool, b[both], -x_axis[both], y_axis[both], z_axis[both])
+        overlap[both] = np.minimum(overlap[both], overlap_b)
+        twist[both] = 0.5 * (twist[both] + twist_b)
     if tool.rated_torque_nm is None and len(a):
-        # Twisting friction acts over the area that touches; a partly touching pad holds less than
-        # uniform pressure's square-root law says, so the capacity scales with the touching share
-        # itself (docs/history.md has the simulation that set this).
-        limit = _torque_limit_nm(ctx, tool) * np.maximum(overlap, 1e-9)
+        # Twisting friction acts over the patch each pad touches (the mean of the two pads' shares).
+        limit = _torque_limit_nm(ctx, tool) * np.maximum(twist, 1e-9)
         checks["torque_ratio"] = checks["torque_nm"] / limit
         checks["torque_ok"] = checks["torque_nm"] <= limit
     overlap_ok = overlap >= tool.min_pad_overlap
-    return overlap, checks, overlap_ok, overlap_ok & checks["torque_ok"]
+    return overlap, twist, checks, overlap_ok, overlap_ok & checks["torque_ok"]
 
 
 def _take(checks: dict, index) -> dict:
@@ -353,13 +374,15 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
 
     p = pair_of[keep]
     x_axis, z_axis, clearance = axis[p], z_all[keep], clearance[keep]
-    overlap, checks, overlap_ok, good = _pad_checks(ctx, tool, a[p], b[p], x_axis, z_axis, _take(checks_all, keep))
+    overlap, twist, checks, overlap_ok, good = _pad_checks(ctx, tool, a[p], b[p], x_axis, z_axis,
+                                                           _take(checks_all, keep))
     # A sample that lost all its poses here lost them to the twist limit if some pose had the overlap.
     lost = np.setdiff1d(sample[p], sample[p[good]])
     twisted = np.intersect1d(lost, sample[p[overlap_ok]])
     rejected["torque"] += int(len(twisted))
     rejected["pad_overlap"] = int(len(lost) - len(twisted))
-    p, x_axis, z_axis, clearance, overlap = p[good], x_axis[good], z_axis[good], clearance[good], overlap[good]
+    p, x_axis, z_axis, clearance = p[good], x_axis[good], z_axis[good], clearance[good]
+    overlap, twist = overlap[good], twist[good]
     checks = _take(checks, good)
     spare = (tool.max_opening_mm - width[p]) / 2.0
     margin = np.minimum(np.minimum(clearance, spare), opts.margin_cap_mm)
@@ -372,7 +395,8 @@ def _plan_tool(ctx: PlanContext, tool: ParallelGripper, pairs: dict) -> GraspSet
         score_parts={"torque_ratio": checks["torque_ratio"],
                      "force_safety_factor": checks["force_safety_factor"],
                      "margin_mm": margin, "overlap": overlap},
-        extras={"jaw_width": width[p], "contact_a": a[p], "contact_b": b[p], "pad_overlap": overlap},
+        extras={"jaw_width": width[p], "contact_a": a[p], "contact_b": b[p], "pad_overlap": overlap,
+                "pad_twist": twist},
         rejected=rejected, n_samples=n)
 
 
@@ -396,7 +420,7 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
     tests: the fingers, opened to the grasp's pre-grasp opening, close along the perturbed closing
     axis onto the first surfaces facing them; the jaw width is within the stroke, both contacts
     within the friction cone, both pads touch enough (``_perturbed_overlap``), fingers and palm
-    sweep in freely and the load checks pass (the twist limit scaled by the touching share, as in
+    sweep in freely and the load checks pass (the twist limit of the patches that touch, as in
     ``_pad_checks``)."""
     tool = grasps.tool
     k, m = positions.shape[:2]
@@ -407,12 +431,13 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
     nominal = matrices_from_quaternions(grasps.quaternions)
     x0, y0, z0 = nominal[:, :, 0], nominal[:, :, 1], nominal[:, :, 2]
     frames = [v.reshape(k, m, 3) for v in (x_axis, y_axis, z_axis)]
-    overlap = np.minimum(
-        _perturbed_overlap(ctx, tool, grasps.extras["contact_a"], (x0, y0, z0), a.reshape(k, m, 3), frames),
-        _perturbed_overlap(ctx, tool, grasps.extras["contact_b"], (-x0, y0, z0), b.reshape(k, m, 3),
-                           [-frames[0], frames[1], frames[2]])).ravel()
-    ok &= overlap >= tool.min_pad_overlap
-    limit = _torque_limit_nm(ctx, tool) * (np.maximum(overlap, 1e-9) if tool.rated_torque_nm is None else 1.0)
+    overlap_a, twist_a = _perturbed_overlap(ctx, tool, grasps.extras["contact_a"], (x0, y0, z0),
+                                            a.reshape(k, m, 3), frames)
+    overlap_b, twist_b = _perturbed_overlap(ctx, tool, grasps.extras["contact_b"], (-x0, y0, z0),
+                                            b.reshape(k, m, 3), [-frames[0], frames[1], frames[2]])
+    ok &= np.minimum(overlap_a, overlap_b).ravel() >= tool.min_pad_overlap
+    twist = 0.5 * (twist_a + twist_b).ravel()
+    limit = _torque_limit_nm(ctx, tool) * (np.maximum(twist, 1e-9) if tool.rated_torque_nm is None else 1.0)
     checks = loads.load_checks(ctx, 0.5 * (a + b), x_axis, _capacity_n(tool), limit, tool.max_payload_kg)
     ok &= checks["torque_ok"] & checks["force_ok"] & checks["payload_ok"]
     for start in range(0, len(mid), _CHUNK):
@@ -426,20 +451,18 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
 
 def _perturbed_overlap(ctx: PlanContext, tool: ParallelGripper, nominal_contact, nominal_frame, contacts,
                        frames) -> np.ndarray:
-    """(K, M) pad overlap (``_pad_overlap``'s) of one finger's pad at M perturbed contacts (K, M, 3)
+    """(K, M) pad overlap and patch twist (``_pad_overlap``'s) of one finger's pad at M perturbed contacts (K, M, 3)
     with frames (inward, width, approach axes, (K, M, 3) each) of each of K grasps, read off one map
     per grasp instead of rays per placement: the depth of the surface below the grasp's own pad
     plane (nominal contact (K, 3), frame of three (K, 3) axes), on a grid at the pad probes' spacing
     over everything the perturbed pads cover. A probe touches where the surface lies within the
     pad tolerance of its perturbed pad plane."""
     tol = tool.pad_tolerance_mm
-    ys = np.linspace(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, _PAD_GRID)
-    zs = np.linspace(-tool.pad_mm / 2.0, tool.pad_mm / 2.0, _PAD_GRID)
-    yy, zz = (g.ravel() for g in np.meshgrid(ys, zs, indexing="ij"))
+    yy, zz = _pad_probes(tool)
     inward0, y0, z0 = (np.asarray(v, dtype=float) for v in nominal_frame)
     inward, y, z = frames
-    out = np.zeros(contacts.shape[:2])
-    step = min(ys[1] - ys[0], zs[1] - zs[0])
+    out, twist = np.zeros(contacts.shape[:2]), np.zeros(contacts.shape[:2])
+    step = min(tool.finger_width_mm, tool.pad_mm) / (_PAD_GRID - 1)
     for start in range(0, len(contacts), 64):
         g = slice(start, start + 64)
         # A probe at (yy, zz) on a perturbed pad, in the grasp's own pad frame: each coordinate is
@@ -466,8 +489,9 @@ def _perturbed_overlap(ctx: PlanContext, tool: ParallelGripper, nominal_contact,
         iu = np.clip(np.rint((u - u_lo[:, None, None]) / step).astype(np.int64), 0, nu - 1)
         iv = np.clip(np.rint((v - v_lo[:, None, None]) / step).astype(np.int64), 0, nv - 1)
         rows = np.arange(surface.shape[0])[:, None, None]
-        out[g] = (np.abs(surface[rows, iu, iv] - depth) <= tol).mean(axis=2)
-    return out
+        touching = np.abs(surface[rows, iu, iv] - depth) <= tol
+        out[g], twist[g] = touching.mean(axis=2), _patch_twist(touching, yy, zz)
+    return out, twist
 
 
 def _closing_contacts(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, opening):
