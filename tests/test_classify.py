@@ -68,6 +68,24 @@ def test_grid_classification_on_real_parts(path):
     assert all(np.array_equal(a, b) for a, b in zip(exact, fast))
 
 
+@pytest.mark.parametrize("name", ["holey plate", "cone and torus"])
+def test_a_face_outlined_alone_has_the_outline_of_all_faces_at_once(write_part, name):
+    """Outlines are made for the faces asked for (a reader outlines only the faces it samples):
+    each face's segments and band are those made with every face at once."""
+    path = write_part(SHAPES[name]())
+    together, alone = load_part(path).brep.evaluator, load_part(path).brep.evaluator
+    faces = list(range(len(together.meshes)))
+    together._make_outlines(faces)
+    assert sorted(together._outlines) == faces and sorted(alone._outlines) == []
+    for index in reversed(faces):
+        one, other = alone._outline(index), together._outlines[index]
+        assert sorted(alone._outlines) == list(range(index, len(faces)))
+        assert (one is None) == (other is None)
+        if one is not None:
+            assert np.array_equal(one[0], other[0]) and np.array_equal(one[1], other[1])
+    assert sum(outline is not None for outline in together._outlines.values()) >= len(faces) - 2
+
+
 def test_points_clear_of_the_outline_skip_the_classifier(write_part):
     part = load_part(write_part(_holey_plate()))
     evaluator = part.brep.evaluator

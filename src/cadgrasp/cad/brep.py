@@ -275,7 +275,8 @@ class FaceEvaluator:
         self._classifiers: dict[int, IntTools_FClass2d] = {}
         self._geometries: dict[int, FaceGeometry] = {}
         self._surface_evaluators: dict[int, BRepGProp_Face] = {}
-        self._outlines: classify.Outlines | None = None
+        #: Each face's mesh outline (``_outline``), made on first need.
+        self._outlines: dict[int, tuple | None] = {}
         #: Set when the shape is meshed and weighed (``use_mesh``, ``use_areas``): each face's
         #: FaceMesh (or None), the mesh's chord tolerance (mm) and each face's area (mm^2). Without
         #: them ``inside_grid`` asks the exact classifier about every point.
@@ -285,11 +286,11 @@ class FaceEvaluator:
 
     def use_mesh(self, meshes: list, chord_mm: float) -> None:
         """The faces' FaceMeshes (None where a face has none) and the mesh's chord tolerance, mm."""
-        self.meshes, self.chord_mm, self._outlines = meshes, chord_mm, None
+        self.meshes, self.chord_mm, self._outlines = meshes, chord_mm, {}
 
     def use_areas(self, face_areas: np.ndarray) -> None:
         """The faces' areas (F,) mm^2."""
-        self.face_areas, self._outlines = face_areas, None
+        self.face_areas, self._outlines = face_areas, {}
 
     def geometry(self, index: int) -> FaceGeometry:
         """The face's FaceGeometry (made once)."""
@@ -348,6 +349,7 @@ class FaceEvaluator:
         at once against their mesh outlines (``classify.grids_inside``) where a point is clear of
         its outline, the exact classifier near it and on faces without a usable mesh."""
         out = [None] * len(indices)
+        self._make_outlines(indices)
         outlined = [(k, outline) for k, outline in enumerate(self._outline(index) for index in indices) if outline]
         classified = classify.grids_inside([grids[k] for k, _ in outlined], [outline for _, outline in outlined])
         for (k, _), (inside, unsure) in zip(outlined, classified):
@@ -377,28 +379,38 @@ class FaceEvaluator:
         return inside
 
     def _outline(self, index: int):
-        """The face's mesh outline in UV (S, 2, 2) and its band (2,), or None (``classify.Outlines``);
-        made for every face at once on first need."""
-        if self._outlines is None:
-            self._outlines = self._make_outlines()
-        return self._outlines.of(index)
+        """The face's mesh outline in UV (S, 2, 2) and its band (2,), or None (``classify.Outlines``),
+        made on first need."""
+        self._make_outlines([index])
+        return self._outlines[index]
 
-    def _make_outlines(self) -> classify.Outlines:
-        count = len(self._faces)
+    def _make_outlines(self, indices) -> None:
+        """The outlines of the faces ``indices`` not made yet, made at once (``classify.outlines``)
+        and kept per face. A face's outline depends on its own mesh alone, so the faces one process
+        samples are all it outlines (a reader that samples the plane faces skips the curved faces'
+        many triangles)."""
+        wanted = sorted({index for index in indices if index not in self._outlines})
+        if not wanted:
+            return
         if self.meshes is None or self.face_areas is None:
-            return classify.outlines([None] * count, [None] * count, np.zeros(count, dtype=bool), np.zeros(count),
-                                     np.zeros(count), np.zeros((count, 2)))
-        geometries = [self.geometry(index) for index in range(count)]
-        uvs = []
-        for mesh, geometry in zip(self.meshes, geometries):
+            self._outlines.update(dict.fromkeys(wanted))
+            return
+        count = len(self._faces)
+        meshes, uvs = [None] * count, [None] * count
+        # The faces not asked for have no mesh here, so no outline: any positive size will do.
+        tolerance, uv_size, plane = np.ones(count), np.ones((count, 2)), np.zeros(count, dtype=bool)
+        for index in wanted:
+            geometry, mesh = self.geometry(index), self.meshes[index]
             if mesh is not None and geometry.is_plane:  # a plane's parameters are its in-plane coordinates
-                uvs.append((mesh.nodes - geometry.plane_origin) @ np.column_stack([geometry.plane_u, geometry.plane_v]))
+                uvs[index] = (mesh.nodes - geometry.plane_origin) @ np.column_stack([geometry.plane_u, geometry.plane_v])
             else:
-                uvs.append(None if mesh is None else mesh.uv)
-        tolerance = self.chord_mm + np.array([BRep_Tool.MaxTolerance_s(face, TopAbs_EDGE) for face in self._faces])
-        uv_size = np.array([[g.uv_bounds[1] - g.uv_bounds[0], g.uv_bounds[3] - g.uv_bounds[2]] for g in geometries])
-        plane = np.array([g.is_plane for g in geometries])
-        return classify.outlines(self.meshes, uvs, plane, tolerance, self.face_areas, uv_size)
+                uvs[index] = None if mesh is None else mesh.uv
+            meshes[index] = mesh
+            tolerance[index] = self.chord_mm + BRep_Tool.MaxTolerance_s(self._faces[index], TopAbs_EDGE)
+            u0, u1, v0, v1 = geometry.uv_bounds
+            uv_size[index], plane[index] = (u1 - u0, v1 - v0), geometry.is_plane
+        made = classify.outlines(meshes, uvs, plane, tolerance, self.face_areas, uv_size)
+        self._outlines.update((index, made.of(index)) for index in wanted)
 
     def points_normals(self, index: int, uv: np.ndarray):
         """Exact surface points (K, 3) and outward unit normals (K, 3) at UV parameters."""
