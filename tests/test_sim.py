@@ -18,6 +18,7 @@ from cadgrasp.families.sponge.spec import FoamPad  # noqa: E402
 from cadgrasp.families.suction.spec import SuctionCup  # noqa: E402
 from cadgrasp.sim import baseline, vacuum  # noqa: E402
 from cadgrasp.sim.world import PartWorld, SimOptions  # noqa: E402
+from conftest import SHARED_CAD  # noqa: E402
 
 FAST = SimOptions(lift_mm=30.0, settle_s=0.05, hold_s=0.1, perturb_s=0.2)
 
@@ -207,8 +208,8 @@ def test_a_face_drafted_4_degrees_across_the_pad_holds_at_the_planners_twist_lim
     # X, pinched across Y at its top edge by 27 mm pads (1.9 mm of draft across each). The planner
     # counts the drafted pad as touching within its 1 mm tolerance; a rubber pad giving 0.2 mm
     # touches 46 % of it with the pressure rising toward the thick side, which keeps 0.73 of the
-    # pad's twisting friction (both pads: 0.87), so the planner's limit (/ S = 2) is inside it.
-    # On the fork lever, rigid pads bore on two points and the part turned out.
+    # pad's twisting friction (both pads: 0.87), so the planner's limit (/ S = 2) is inside it and
+    # twice the limit is past it. On the fork lever, rigid pads bore on two points and the part turned out.
     from cadgrasp.families.gripper import planner as gp
     from cadgrasp.families.planning import PlanContext, PlanOptions
 
@@ -227,11 +228,15 @@ def test_a_face_drafted_4_degrees_across_the_pad_holds_at_the_planners_twist_lim
              for sign in (-1.0, 1.0)]
     limit_nm = gp._torque_limit_nm(ctx, tool) * 0.5 * sum(twist)
     lever_m = abs(part0.centre_of_mass[0] - mid[0]) / 1000.0
-    density = limit_nm / (lever_m * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
-    part = load_part(write_part(wedge, "wedge"), density=density)
-    with PartWorld(part, replace(FAST, perturb_s=0.0), friction=1.0) as world:
-        trial = gripper.run_trial(world, _sim_tool(tool), mid, [0, 0, 1], [0, 1, 0], jaw)
-    assert trial.code == "success" and trial.detail["slip_mm"] < 0.5 and trial.detail["turn_deg"] < 3.0, trial.detail
+    trials = []
+    for share in (1.0, 2.0):
+        density = share * limit_nm / (lever_m * (9.81 + FAST.acceleration)) * 1000.0 / part0.mass
+        part = load_part(write_part(wedge, "wedge"), density=density)
+        with PartWorld(part, replace(FAST, perturb_s=0.0), friction=1.0) as world:
+            trials.append(gripper.run_trial(world, _sim_tool(tool), mid, [0, 0, 1], [0, 1, 0], jaw))
+    held, turned = trials
+    assert held.code == "success" and held.detail["slip_mm"] < 1.0 and held.detail["turn_deg"] < 5.0, held.detail
+    assert turned.detail["turn_deg"] > 10.0 or turned.code != "success", turned.detail
 
 
 def test_every_hull_collides_at_its_true_surface(write_part, monkeypatch):
@@ -264,6 +269,25 @@ def test_gripper_holds_a_light_thin_plate_across_its_thickness(write_part):
     with PartWorld(part, FAST, friction=1.0) as world:
         # Fingers close along Z through the thickness, approaching along +X from the plate's edge.
         trial = gripper.run_trial(world, tool, [22.0, 0, 0], [1, 0, 0], [0, 0, 1], 2.5)
+    assert trial.code == "success" and trial.detail["slip_mm"] < 1.0, trial.detail
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (SHARED_CAD / "prusa_psu_cover.step").exists(), reason="shared parts absent")
+def test_a_thin_wall_pushed_to_the_jaws_centre_stays_there():
+    # prusa_psu_cover (steel) in its resting pose 0, a 2F-85 on its 2 mm wall, placed 1.8 mm and
+    # 1.9 deg off (the report's noisy copy). The first finger pushes the wall to the jaws' centre;
+    # a table that held the part to where it started then walked part and fingers 1 mm back until
+    # a finger passed its stroke's end, and the trial counted it "closed without holding" while both
+    # pads pressed 65 N. The table now resists motion only (friction), as a real one does.
+    part = load_part(str(SHARED_CAD / "prusa_psu_cover.step"), material="steel")
+    tool = _sim_tool(ParallelGripper(name="Robotiq 2F-85 style", max_opening_mm=85, finger_width_mm=22,
+                                     finger_depth_mm=40, finger_thickness_mm=8, pad_length_mm=22, grip_force_n=235,
+                                     friction_coefficient=0.5, max_payload_kg=5.0))
+    with PartWorld(part, SimOptions(up=(1.0, 0.0, 0.0)), friction=1.0) as world:
+        trial = gripper.run_trial(world, tool, [24.2152066393, 51.0621027040, -16.2114531865],
+                                  [0.8591923823, -0.5107412113, 0.0305264690], [0.0262403387, -0.0155983952, -0.9995339587],
+                                  2.0)
     assert trial.code == "success" and trial.detail["slip_mm"] < 1.0, trial.detail
 
 

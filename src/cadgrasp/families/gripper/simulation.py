@@ -316,6 +316,7 @@ class _GripperTrial:
         still = 0
         for _ in range(self.options.steps(1.5)):
             self._rest_on_table()
+            self._hold_where_it_is(table)
             self._step()
             speeds = [abs(p.getJointState(gripper, j)[1]) for j in (0, 1)]
             still = still + 1 if max(speeds) < 1e-3 else 0
@@ -326,6 +327,17 @@ class _GripperTrial:
         p.resetBaseVelocity(world.body, [0, 0, 0], [0, 0, 0])
         for j in (0, 1):
             p.resetJointState(gripper, j, p.getJointState(gripper, j)[0], 0.0)
+
+    def _hold_where_it_is(self, table: int) -> None:
+        """The table constraint's target moved to the part's pose now, so that it resists only the
+        part's motion (as friction does, up to its force) and never pulls it back: a finger that
+        pushed an off-centre wall to the jaws' centre left it there, where a target fixed at the
+        start walked the wall and both fingers back, 1 mm, until a finger passed its stroke's end
+        (prusa_psu_cover, a 2 mm wall with 1.8 mm of pose noise, held at 65 N a side, counted
+        "closed without holding")."""
+        position, orientation = self.p.getBasePositionAndOrientation(self.world.body)
+        self.p.changeConstraint(table, jointChildPivot=list(position), jointChildFrameOrientation=orientation,
+                                maxForce=_TABLE_FRICTION * self.world.mass_kg * G)
 
     def _squeeze(self) -> bool:
         """Finger a's force rises to the grip force against finger b; True when both then touch the part."""
