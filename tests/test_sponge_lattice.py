@@ -108,3 +108,17 @@ def test_curved_lattice_casts_every_node_a_rotation_reads_and_no_other(size):
                                                                + (lattice.pad_nodes + 1) * lattice.h + 1e-9)
     assert np.array_equal(cast, read & disk)
     assert cast.sum() < disk.sum()
+
+
+def test_float32_below_is_the_nearest_float32_at_or_below_each_value():
+    from cadgrasp.families.sponge.lattice import _float32_below
+
+    rng = np.random.default_rng(4)
+    values = np.concatenate([rng.normal(0.0, 10.0, 500), [np.inf, -np.inf, 0.0, 0.5, -1e-4, 13.95]])
+    low = _float32_below(values.copy())
+    assert low.dtype == np.float32
+    assert np.all(low.astype(np.float64) <= values)
+    # Nothing float32 lies between: the next float32 up is above the value (or the value is exact).
+    exact = low.astype(np.float64) == values
+    assert np.all(np.nextafter(low[~exact], np.float32(np.inf)).astype(np.float64) > values[~exact])
+    assert exact[-6:-2].all() and not exact[-1]

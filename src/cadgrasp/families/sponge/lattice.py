@@ -130,7 +130,8 @@ class CoverageCounter:
         if self._lowest is None or self._lowest[0] > floor:
             # Hits below every threshold asked for are never covered: they count as misses.
             hits = self.heights >= floor
-            self._lowest = (floor, -window_max(-np.where(hits, self.heights, np.inf), self.nw, self.nh), _summed(hits))
+            low = _float32_below(np.where(hits, self.heights, np.inf))
+            self._lowest = (floor, -window_max(np.negative(low, out=low), self.nw, self.nh), _summed(hits))
         _, lowest, table = self._lowest
         return lowest[starts[:, 0], starts[:, 1]] >= threshold, self._counts(table, starts, 0, 0)
 
@@ -224,6 +225,16 @@ class CoverageCounter:
         table = _summed(self.heights[i0:i1, j0:j1] >= key)
         self.tables[key] = ((i0, j0, i1, j1), table)
         return i0, j0, table
+
+
+def _float32_below(values: np.ndarray) -> np.ndarray:
+    """``values`` (float64) as float32, each rounded down where float32 cannot hold it: a lower
+    bound of each, so a window whose float32 minimum clears a threshold clears it in float64 too
+    (and one that does not is counted level by level, exactly), at half the memory traffic."""
+    low = values.astype(np.float32)
+    over = np.flatnonzero(low.ravel() > values.ravel())
+    low.ravel()[over] = np.nextafter(low.ravel()[over], np.float32(-np.inf))
+    return low
 
 
 def _summed(mask: np.ndarray) -> np.ndarray:
