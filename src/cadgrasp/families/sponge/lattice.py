@@ -2,8 +2,10 @@
 
 A pad's footprint on a lattice of step h is a window of nw x nh nodes (``cells``); its peak is the
 window's highest height, its coverage the share of nodes within d_p below the peak. Here: window
-maxima by doubling running maxima, covered-node counts by summed-area tables per peak level, the
-shift rings of the positional margin, and how far a lattice count can overstate the coverage.
+maxima by doubling running maxima, covered-node counts by summed-area tables per peak level (or
+cell by cell for a level of few windows), pass-or-fail decisions bounded by the counts at a few
+bracket thresholds, the shift rings of the positional margin, and how far a lattice count can
+overstate the coverage.
 """
 from __future__ import annotations
 
