@@ -114,11 +114,16 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
     return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / step)) + 1))
 
 
+def _finger_ys(tool: ParallelGripper, step: float) -> np.ndarray:
+    """(ny,) tool-local y of the finger columns across the finger width, mm."""
+    return _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
+
+
 def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
     """Tool-local ray points over both fingers' cross-sections: x (K, C) and y (C,), mm."""
     clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PRE_GRASP_CLEARANCE_MM)
     frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PRE_GRASP_CLEARANCE_MM))
-    ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
+    ys = _finger_ys(tool, step)
     reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
     offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)
     x = np.concatenate([-offset, offset], axis=1)                                    # (K, 2nx)
@@ -171,11 +176,27 @@ def _pad_overlap(ctx: PlanContext, tool: ParallelGripper, contact, inward, y_axi
     return touching.mean(axis=1), _patch_twist(touching, yy, zz)
 
 
-def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis, z_axis, width):
-    """Mask of poses whose fingers and palm sweep in freely, and their approach clearance (mm).
+def _finger_stages(n_columns: int, ny: int) -> list[np.ndarray]:
+    """Masks over the finger columns (``_finger_local``'s order: row-major over x, ``ny`` columns a
+    row), in the order they are cast: two columns of each finger's inner row (next to the contact),
+    the rest of the inner rows, every ``_COARSE_STRIDE``-th of the other columns, then the rest.
+    Most colliding poses meet the part right beside the contact (on nist_ctc_02 the two-column
+    probe alone decides 98% of them), and a pose stops being cast once one column collides."""
+    column = np.arange(n_columns)
+    nx = n_columns // (2 * ny)
+    inner = (column // ny) % nx == 0
+    probe = inner & np.isin(column % ny, np.rint(np.array([0.25, 0.75]) * (ny - 1)))
+    coarse = ~inner & (column % _COARSE_STRIDE == 0)
+    return [probe, inner & ~probe, coarse, ~inner & ~coarse]
 
-    Coarse to fine: a sparse subset of the finger rays rejects most colliding poses cheaply, then the
-    full finger grid and the palm grid run on the rest only."""
+
+def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis, z_axis, width):
+    """Mask of poses whose fingers and palm sweep in freely, and their approach clearance (mm; final
+    only where free: a pose stops being cast at its first stage that collides).
+
+    Coarse to fine: a few finger rays beside the contact reject most colliding poses cheaply, then
+    the other finger columns and the palm grid run on the rest only (``_finger_stages``). A free
+    pose has every column cast whatever the order, so the verdict and clearance do not depend on it."""
     step_f = max(ctx.options.resolution_mm, _FINGER_STEP_MM)
     finger_x, finger_y = _finger_local(tool, width, step_f)
     palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
@@ -185,13 +206,13 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     # Columns whose top lies more than the margin cap below the fingertip or palm face change
     # neither the verdict nor the capped margin: their rays end there.
     lowest = [floor - _SWEEP_SAFETY_MM - ctx.options.margin_cap_mm - _RAY_SLACK_MM for floor in floors]
-    finger_coarse = np.arange(len(finger_y)) % _COARSE_STRIDE == 0
+    fingers = _finger_stages(len(finger_y), len(_finger_ys(tool, step_f)))
     palm_coarse = np.arange(len(palm)) % _COARSE_STRIDE == 0
-    # Sparse columns first, then the rest; a body's highest top so far is kept, so no column is cast twice.
-    stages = [(0, lambda i, m: (finger_x[i][:, m], finger_y[m]), finger_coarse),
-              (1, lambda i, m: (palm[m, 0], palm[m, 1]), palm_coarse),
-              (0, lambda i, m: (finger_x[i][:, m], finger_y[m]), ~finger_coarse),
-              (1, lambda i, m: (palm[m, 0], palm[m, 1]), ~palm_coarse)]
+    finger_columns = lambda i, m: (finger_x[i][:, m], finger_y[m])   # noqa: E731
+    palm_columns = lambda i, m: (palm[m, 0], palm[m, 1])              # noqa: E731
+    # A body's highest top so far is kept, so no column is cast twice.
+    stages = [(0, finger_columns, fingers[0]), (0, finger_columns, fingers[1]), (0, finger_columns, fingers[2]),
+              (1, palm_columns, palm_coarse), (0, finger_columns, fingers[3]), (1, palm_columns, ~palm_coarse)]
     highest = np.full((2, len(mid)), -np.inf)
     palm_clear = None
     for body, columns, which in stages:
