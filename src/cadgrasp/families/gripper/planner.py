@@ -185,9 +185,10 @@ def _finger_stages(n_columns: int, ny: int) -> list[np.ndarray]:
     column = np.arange(n_columns)
     nx = n_columns // (2 * ny)
     inner = (column // ny) % nx == 0
-    probe = inner & np.isin(column % ny, np.rint(np.array([0.25, 0.75]) * (ny - 1)))
+    middle = inner & (column % ny == (ny - 1) // 2)
+    quarters = inner & ~middle & np.isin(column % ny, np.rint(np.array([0.25, 0.75]) * (ny - 1)))
     coarse = ~inner & (column % _COARSE_STRIDE == 0)
-    return [probe, inner & ~probe, coarse, ~inner & ~coarse]
+    return [middle, quarters, inner & ~middle & ~quarters, coarse, ~inner & ~coarse]
 
 
 def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis, z_axis, width):
@@ -211,8 +212,8 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     finger_columns = lambda i, m: (finger_x[i][:, m], finger_y[m])   # noqa: E731
     palm_columns = lambda i, m: (palm[m, 0], palm[m, 1])              # noqa: E731
     # A body's highest top so far is kept, so no column is cast twice.
-    stages = [(0, finger_columns, fingers[0]), (0, finger_columns, fingers[1]), (0, finger_columns, fingers[2]),
-              (1, palm_columns, palm_coarse), (0, finger_columns, fingers[3]), (1, palm_columns, ~palm_coarse)]
+    stages = ([(0, finger_columns, m) for m in fingers[:-1]]
+              + [(1, palm_columns, palm_coarse), (0, finger_columns, fingers[-1]), (1, palm_columns, ~palm_coarse)])
     highest = np.full((2, len(mid)), -np.inf)
     palm_clear = None
     for body, columns, which in stages:
