@@ -120,14 +120,13 @@ def _finger_ys(tool: ParallelGripper, step: float) -> np.ndarray:
 
 
 def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
-    """Tool-local ray points over both fingers' cross-sections: x (K, C) and y (C,), mm."""
+    """Tool-local ray rows over both fingers' cross-sections: x (K, 2nx) of each row (the inner row of
+    each finger first, -x finger then +x) and y (ny,), mm; column j lies at (x[:, j // ny], y[j % ny])."""
     clearance = np.clip((tool.max_opening_mm - width) / 2.0, 0.0, PRE_GRASP_CLEARANCE_MM)
     frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PRE_GRASP_CLEARANCE_MM))
-    ys = _finger_ys(tool, step)
     reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
     offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)
-    x = np.concatenate([-offset, offset], axis=1)                                    # (K, 2nx)
-    return np.repeat(x, len(ys), axis=1), np.tile(ys, x.shape[1])
+    return np.concatenate([-offset, offset], axis=1), _finger_ys(tool, step)
 
 
 def _palm_local(tool: ParallelGripper, step: float) -> np.ndarray:
@@ -207,9 +206,11 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     # Columns whose top lies more than the margin cap below the fingertip or palm face change
     # neither the verdict nor the capped margin: their rays end there.
     lowest = [floor - _SWEEP_SAFETY_MM - ctx.options.margin_cap_mm - _RAY_SLACK_MM for floor in floors]
-    fingers = _finger_stages(len(finger_y), len(_finger_ys(tool, step_f)))
+    ny = len(finger_y)
+    column = np.arange(finger_x.shape[1] * ny)
+    fingers = _finger_stages(len(column), ny)
     palm_coarse = np.arange(len(palm)) % _COARSE_STRIDE == 0
-    finger_columns = lambda i, m: (finger_x[i][:, m], finger_y[m])   # noqa: E731
+    finger_columns = lambda i, m: (finger_x[i][:, column[m] // ny], finger_y[column[m] % ny])   # noqa: E731
     palm_columns = lambda i, m: (palm[m, 0], palm[m, 1])              # noqa: E731
     # A body's highest top so far is kept, so no column is cast twice.
     stages = ([(0, finger_columns, m) for m in fingers[:-1]]
