@@ -326,3 +326,54 @@ def test_twist_share_is_the_touching_patch_mean_radius(write_part, past_edge_mm)
     # The 15 x 15 probe grid counts the probes on the edge as touching: within one row of probes.
     assert share[0] == pytest.approx(1.0 - past_edge_mm / 20.0, abs=1.0 / 14.0)
     assert twist[0] == pytest.approx(expected, abs=0.03)
+
+
+def _one_pass_sweep(ctx, tool, mid, x_axis, y_axis, z_axis, width):
+    """Every finger and palm column cast for every pose at once: the verdict and clearance the
+    staged sweep must reproduce exactly."""
+    from cadgrasp.families.gripper import planner as gp
+
+    step_f = max(ctx.options.resolution_mm, gp._FINGER_STEP_MM)
+    rows, ys = gp._finger_local(tool, width, step_f)
+    xs = np.repeat(rows, len(ys), axis=1)
+    palm = gp._palm_local(tool, max(ctx.options.resolution_mm, gp._PALM_STEP_MM))
+    floors = (-tool.tip_past_contact_mm, tool.palm_behind_contact_mm)
+    lowest = [f - gp._SWEEP_SAFETY_MM - ctx.options.margin_cap_mm - gp._RAY_SLACK_MM for f in floors]
+    k = len(mid)
+    finger = gp._column_tops(ctx, mid, x_axis, y_axis, z_axis, xs, np.tile(ys, rows.shape[1]), np.full(k, lowest[0]))
+    top = gp._column_tops(ctx, mid, x_axis, y_axis, z_axis, palm[:, 0], palm[:, 1], np.full(k, lowest[1]))
+    room = np.minimum(floors[0] - finger.max(axis=1), floors[1] - top.max(axis=1)) - gp._SWEEP_SAFETY_MM
+    return room > 0, room
+
+
+@pytest.mark.parametrize("path", ["examples/mounting_plate.step", "caxif_as1_lbracket.stp"])
+def test_staged_collision_sweep_matches_casting_every_column(path):
+    """The sweep casts a few finger columns beside the contact first and stops a pose at its first
+    collision; every pose's verdict, and every free pose's clearance, is that of all columns cast."""
+    from pathlib import Path
+
+    from conftest import SHARED_CAD
+    from cadgrasp.families.gripper import planner as gp
+    from cadgrasp.families.planning import PlanContext, PlanOptions
+    from cadgrasp.geometry.raycast import RayCaster
+    from cadgrasp.part.sampling import sample_surface
+
+    full = Path(__file__).resolve().parents[1] / path if path.startswith("examples") else SHARED_CAD / path
+    if not full.exists():
+        pytest.skip("shared parts absent")
+    part = cadgrasp.load_part(full, material="abs")
+    ctx = PlanContext(part=part, samples=sample_surface(part, spacing=SPACING), caster=RayCaster(part.mesh),
+                      options=PlanOptions())
+    tool = gripper()
+    pairs = gp._contact_pairs(ctx, tool.max_opening_mm)
+    sel = gp._graspable_pairs(pairs, tool)
+    pair_of, z_axis = gp._approach_poses(pairs["axis"][sel])
+    pick = np.random.default_rng(1).choice(len(pair_of), size=min(3000, len(pair_of)), replace=False)
+    p, z_axis = sel[pair_of[pick]], z_axis[pick]
+    mid, x_axis, width = 0.5 * (pairs["a"][p] + pairs["b"][p]), pairs["axis"][p], pairs["width"][p]
+    y_axis = np.cross(z_axis, x_axis)
+    free, clearance = gp._collision_free(ctx, tool, mid, x_axis, y_axis, z_axis, width)
+    free_ref, clearance_ref = _one_pass_sweep(ctx, tool, mid, x_axis, y_axis, z_axis, width)
+    assert 0 < free.sum() < len(free)   # both verdicts occur, so the comparison means something
+    np.testing.assert_array_equal(free, free_ref)
+    np.testing.assert_array_equal(clearance[free], clearance_ref[free])
