@@ -195,8 +195,9 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     only where free: a pose stops being cast at its first stage that collides).
 
     Coarse to fine: a few finger rays beside the contact reject most colliding poses cheaply, then
-    the other finger columns and the palm grid run on the rest only (``_finger_stages``). A free
-    pose has every column cast whatever the order, so the verdict and clearance do not depend on it."""
+    the other finger columns and the palm grid (its centre column first) run on the rest only
+    (``_finger_stages``). A free pose has every column cast whatever the order, so the verdict and
+    clearance do not depend on it."""
     step_f = max(ctx.options.resolution_mm, _FINGER_STEP_MM)
     finger_x, finger_y = _finger_local(tool, width, step_f)
     palm = _palm_local(tool, max(ctx.options.resolution_mm, _PALM_STEP_MM))
@@ -210,11 +211,15 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     column = np.arange(finger_x.shape[1] * ny)
     fingers = _finger_stages(len(column), ny)
     palm_coarse = np.arange(len(palm)) % _COARSE_STRIDE == 0
+    # The part's own wall between the contacts meets the palm first straight above the midpoint
+    # (on nist_ctc_01 that one column decides 95% of the palm collisions).
+    palm_centre = np.arange(len(palm)) == np.argmin(np.abs(palm).sum(axis=1))
     finger_columns = lambda i, m: (finger_x[i][:, column[m] // ny], finger_y[column[m] % ny])   # noqa: E731
     palm_columns = lambda i, m: (palm[m, 0], palm[m, 1])              # noqa: E731
     # A body's highest top so far is kept, so no column is cast twice.
     stages = ([(0, finger_columns, m) for m in fingers[:-1]]
-              + [(1, palm_columns, palm_coarse), (0, finger_columns, fingers[-1]), (1, palm_columns, ~palm_coarse)])
+              + [(1, palm_columns, palm_centre), (1, palm_columns, palm_coarse & ~palm_centre),
+                 (0, finger_columns, fingers[-1]), (1, palm_columns, ~palm_coarse & ~palm_centre)])
     highest = np.full((2, len(mid)), -np.inf)
     palm_clear = None
     for body, columns, which in stages:
