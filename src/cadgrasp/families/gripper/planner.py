@@ -217,9 +217,10 @@ def _collision_free(ctx: PlanContext, tool: ParallelGripper, mid, x_axis, y_axis
     finger_columns = lambda i, m: (finger_x[i][:, column[m] // ny], finger_y[column[m] % ny])   # noqa: E731
     palm_columns = lambda i, m: (palm[m, 0], palm[m, 1])              # noqa: E731
     # A body's highest top so far is kept, so no column is cast twice.
-    stages = ([(0, finger_columns, m) for m in fingers[:-1]]
-              + [(1, palm_columns, palm_centre), (1, palm_columns, palm_coarse & ~palm_centre),
-                 (0, finger_columns, fingers[-1]), (1, palm_columns, ~palm_coarse & ~palm_centre)])
+    stages = [(0, finger_columns, fingers[0]), (0, finger_columns, fingers[1]), (1, palm_columns, palm_centre),
+              (0, finger_columns, fingers[2]), (0, finger_columns, fingers[3]),
+              (1, palm_columns, palm_coarse & ~palm_centre), (0, finger_columns, fingers[4]),
+              (1, palm_columns, ~palm_coarse & ~palm_centre)]
     highest = np.full((2, len(mid)), -np.inf)
     palm_clear = None
     for body, columns, which in stages:
