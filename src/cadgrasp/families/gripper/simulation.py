@@ -329,12 +329,10 @@ class _GripperTrial:
             p.resetJointState(gripper, j, p.getJointState(gripper, j)[0], 0.0)
 
     def _hold_where_it_is(self, table: int) -> None:
-        """The table constraint's target moved to the part's pose now, so that it resists only the
-        part's motion (as friction does, up to its force) and never pulls it back: a finger that
-        pushed an off-centre wall to the jaws' centre left it there, where a target fixed at the
-        start walked the wall and both fingers back, 1 mm, until a finger passed its stroke's end
-        (prusa_psu_cover, a 2 mm wall with 1.8 mm of pose noise, held at 65 N a side, counted
-        "closed without holding")."""
+        """The table constraint's target moved to the part's pose now: the table resists only the
+        part's motion (as friction does, up to its force) and never pulls it back, so a wall a
+        finger pushed to the jaws' centre stays there (a fixed target would drag the wall and both
+        fingers back toward the start, past a finger's stroke; see docs/history.md)."""
         position, orientation = self.p.getBasePositionAndOrientation(self.world.body)
         self.p.changeConstraint(table, jointChildPivot=list(position), jointChildFrameOrientation=orientation,
                                 maxForce=_TABLE_FRICTION * self.world.mass_kg * G)
