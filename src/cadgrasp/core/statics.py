@@ -181,7 +181,8 @@ def grip_holds(loads: GraspLoads, grip_n, friction: float, safety_factor: float,
                rated_torque_nm: float | None = None) -> Holding:
     """Module doc, item 3. ``grip_n``: the force each pad presses with, scalar or (K,) N;
     ``twist_mm``: the pads' friction radius for twist about the contact line (the whole pad's mean
-    radius times the twist share of the patches that touch), scalar or (K,) mm. ``loads`` must be taken about the closing axis."""
+    radius times the twist share of the patches that touch), scalar or (K,) mm. ``loads`` must be
+    taken about the closing axis."""
     shape = loads.axial_n.shape
     s = float(safety_factor)
     grip = _column(grip_n, shape)

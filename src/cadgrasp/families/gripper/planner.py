@@ -114,11 +114,6 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
     return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / step)) + 1))
 
 
-def _finger_ys(tool: ParallelGripper, step: float) -> np.ndarray:
-    """(ny,) tool-local y of the finger columns across the finger width, mm."""
-    return _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
-
-
 def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
     """Tool-local ray rows over both fingers' cross-sections: x (K, 2nx) of each row (the inner row of
     each finger first, -x finger then +x) and y (ny,), mm; column j lies at (x[:, j // ny], y[j % ny])."""
@@ -126,7 +121,8 @@ def _finger_local(tool: ParallelGripper, width: np.ndarray, step: float):
     frac = _grid(0.0, 1.0, step / (tool.finger_thickness_mm + PRE_GRASP_CLEARANCE_MM))
     reach = tool.finger_thickness_mm + clearance - _PLANE_GAP_MM
     offset = width[:, None] / 2.0 + _PLANE_GAP_MM + frac[None, :] * reach[:, None]   # (K, nx)
-    return np.concatenate([-offset, offset], axis=1), _finger_ys(tool, step)
+    ys = _grid(-tool.finger_width_mm / 2.0, tool.finger_width_mm / 2.0, step)
+    return np.concatenate([-offset, offset], axis=1), ys
 
 
 def _palm_local(tool: ParallelGripper, step: float) -> np.ndarray:
@@ -180,7 +176,7 @@ def _finger_stages(n_columns: int, ny: int) -> list[np.ndarray]:
     row), in the order they are cast: two columns of each finger's inner row (next to the contact),
     the rest of the inner rows, every ``_COARSE_STRIDE``-th of the other columns, then the rest.
     Most colliding poses meet the part right beside the contact (on nist_ctc_02 the two-column
-    probe alone decides 98% of them), and a pose stops being cast once one column collides."""
+    probe alone decides 94% of them), and a pose stops being cast once one column collides."""
     column = np.arange(n_columns)
     nx = n_columns // (2 * ny)
     inner = (column // ny) % nx == 0
@@ -479,9 +475,9 @@ def perturbed_pass(ctx: PlanContext, grasps: GraspSet, positions: np.ndarray, ax
 
 
 def _perturbed_overlap(ctx: PlanContext, tool: ParallelGripper, nominal_contact, nominal_frame, contacts,
-                       frames) -> np.ndarray:
-    """(K, M) pad overlap and patch twist (``_pad_overlap``'s) of one finger's pad at M perturbed contacts (K, M, 3)
-    with frames (inward, width, approach axes, (K, M, 3) each) of each of K grasps, read off one map
+                       frames) -> tuple[np.ndarray, np.ndarray]:
+    """(K, M) pad overlap and (K, M) patch twist share (``_pad_overlap``'s) of one finger's pad at M
+    perturbed contacts (K, M, 3) with frames (inward, width, approach axes, (K, M, 3) each) of each of K grasps, read off one map
     per grasp instead of rays per placement: the depth of the surface below the grasp's own pad
     plane (nominal contact (K, 3), frame of three (K, 3) axes), on a grid at the pad probes' spacing
     over everything the perturbed pads cover. A probe touches where the surface lies within the

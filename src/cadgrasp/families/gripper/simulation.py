@@ -241,12 +241,11 @@ class _GripperTrial:
         stiffness = tool.pad_stiffness_n_m()
         damping = 2.0 * math.sqrt(stiffness * self.finger_kg)
         for j in (0, 1):
-            # The pads are compliant, as a gripper's rubber pads are: a rigid pad pressed flat on a
-            # rigid face leaves Bullet's solver free to put the whole grip on one point of each pad
-            # (the contact forces are indeterminate), two opposite points hold no twist, and the part
-            # turned about them (the example plate at 0.34-0.56 of the planner's twist limit: lost at
-            # 5 mm of slip). A spring per contact point shares the grip by how far each point is
-            # pressed in, as rubber does; damped critically on the finger's mass.
+            # The pads are compliant, as a gripper's rubber pads are: on a rigid pad pressed flat on
+            # a rigid face the contact forces are indeterminate, Bullet's solver may put the whole
+            # grip on one point of each pad, and two opposite points hold no twist. A spring per
+            # contact point shares the grip by how far each point is pressed in, as rubber does;
+            # damped critically on the finger's mass (docs/history.md has the trials).
             # (PyBullet drops the stiffness when the same call sets the collision margin.)
             p.changeDynamics(gripper, j, lateralFriction=tool.friction, jointDamping=0.0,
                              collisionMargin=COLLISION_MARGIN_M)
